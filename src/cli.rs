@@ -1,0 +1,94 @@
+//! Command-line types (clap only; the work happens in `headless` and `ui`).
+
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(name = "navtui", version, about = "Deep-RL navigation simulator and policy playground")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub session: SessionArgs,
+}
+
+/// Flags of the interactive session opened by a bare `navtui`.
+#[derive(Debug, Args, Clone, Default)]
+pub struct SessionArgs {
+    /// Map: env1..env4, random20, or a TOML file.
+    #[arg(long, global = true)]
+    pub map: Option<String>,
+    /// A policy in policies/ by name, or a path to its .safetensors file.
+    #[arg(long, global = true)]
+    pub policy: Option<String>,
+    /// A classical controller: straight or apf.
+    #[arg(long, global = true)]
+    pub controller: Option<String>,
+    /// A TOML config overriding [sim] and [train] defaults.
+    #[arg(long, global = true)]
+    pub config: Option<PathBuf>,
+    /// Enable the mouse: left click places the target, right click the start.
+    #[arg(long)]
+    pub mouse: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Evaluate a controller or policy on the fixed episode sets.
+    Eval(EvalArgs),
+    /// Train a policy (DDPG).
+    Train(TrainArgs),
+    /// List the bundled maps or draw one as text.
+    Maps(MapsArgs),
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct EvalArgs {
+    /// Run headless and print a report instead of opening the session.
+    #[arg(long)]
+    pub no_ui: bool,
+    /// Episodes per map (default 500; 1000 for random20 under --map all).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON document instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write every episode and step as JSON lines to this file.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct TrainArgs {
+    #[arg(long)]
+    pub no_ui: bool,
+    /// Paper preset: 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
+    /// 4 hierarchical+curriculum.
+    #[arg(long)]
+    pub experiment: Option<u8>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output stem: writes OUT.safetensors, OUT.toml, OUT.csv, OUT.ckpt.*
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Total episodes over all stages (scales the schedule; default the paper's 40 000).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Continue from a checkpoint (OUT.ckpt.safetensors).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Use a second thread inside each DDPG update (deterministic).
+    #[arg(long)]
+    pub threads2: bool,
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct MapsArgs {
+    /// Draw this map (a name or a file) as text.
+    pub name: Option<String>,
+    /// Columns of the drawing (rows are half as many: terminal cells are tall).
+    #[arg(long, default_value_t = 64)]
+    pub width: usize,
+}

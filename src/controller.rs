@@ -1,0 +1,173 @@
+//! The one interface every policy implements: an observation in, an action in [-1, 1] out.
+//! Classical controllers here see only the observation, exactly like a learned actor.
+
+use crate::sim::SimConfig;
+use crate::sim::agent::wrap_angle;
+use crate::sim::env::POSITION_SCALE;
+use std::f64::consts::PI;
+
+pub trait Controller: Send + Sync {
+    /// A short label for reports (`apf`, `policy:NAME`).
+    fn name(&self) -> String;
+    /// The action for `obs` (layout v1, see [`crate::sim::env`]).
+    fn act(&mut self, obs: &[f32]) -> f64;
+    /// A fresh copy for another thread (evaluation runs episodes in parallel).
+    fn clone_box(&self) -> Box<dyn Controller>;
+}
+
+/// The observation decoded into geometric quantities.
+struct Decoded {
+    /// Target angle relative to the heading, radians in (-π, π].
+    goal_angle: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Geometry {
+    beams: usize,
+    /// Relative beam angles (radians).
+    angles: Vec<f64>,
+    max_range: f64,
+    max_turn: f64,
+}
+
+impl Geometry {
+    fn new(cfg: &SimConfig) -> Geometry {
+        Geometry {
+            beams: cfg.beams,
+            angles: crate::sim::lidar::Lidar::new(cfg).relative_angles().collect(),
+            max_range: cfg.max_range,
+            max_turn: cfg.max_turn_deg.to_radians(),
+        }
+    }
+
+    fn decode(&self, obs: &[f32]) -> Decoded {
+        let n = self.beams;
+        let dx = f64::from(obs[n]) * POSITION_SCALE;
+        let dy = f64::from(obs[n + 1]) * POSITION_SCALE;
+        let heading = f64::from(obs[n + 2]) * PI;
+        Decoded {
+            goal_angle: wrap_angle(dy.atan2(dx) - heading),
+        }
+    }
+
+    fn steer_to(&self, relative: f64) -> f64 {
+        (relative / self.max_turn).clamp(-1.0, 1.0)
+    }
+}
+
+/// Turns toward the target and ignores obstacles: the floor every method must beat.
+#[derive(Debug, Clone)]
+pub struct Straight {
+    g: Geometry,
+}
+
+impl Straight {
+    pub fn new(cfg: &SimConfig) -> Straight {
+        Straight {
+            g: Geometry::new(cfg),
+        }
+    }
+}
+
+impl Controller for Straight {
+    fn name(&self) -> String {
+        "straight".into()
+    }
+    fn act(&mut self, obs: &[f32]) -> f64 {
+        self.g.steer_to(self.g.decode(obs).goal_angle)
+    }
+    fn clone_box(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
+}
+
+/// Artificial potential field (Khatib 1986), the classical local method the paper cites:
+/// a unit attraction toward the target plus, for every beam closer than `influence`, a
+/// repulsion away from its hit point growing as (1/d − 1/influence). The agent steers toward
+/// the resulting force.
+#[derive(Debug, Clone)]
+pub struct Apf {
+    g: Geometry,
+    pub influence: f64,
+    pub gain: f64,
+}
+
+impl Apf {
+    pub fn new(cfg: &SimConfig) -> Apf {
+        Apf {
+            g: Geometry::new(cfg),
+            // Chosen by a sweep over influence {40..100} x gain {10..160} on `--map all`
+            // (seed 1); 60/40 was best on every map.
+            influence: 60.0,
+            gain: 40.0,
+        }
+    }
+}
+
+impl Controller for Apf {
+    fn name(&self) -> String {
+        "apf".into()
+    }
+    fn act(&mut self, obs: &[f32]) -> f64 {
+        let d = self.g.decode(obs);
+        let (mut fx, mut fy) = (d.goal_angle.cos(), d.goal_angle.sin());
+        for (i, &a) in self.g.angles.iter().enumerate() {
+            let r = (f64::from(obs[i]) * self.g.max_range).max(1e-3);
+            if r < self.influence {
+                let w = self.gain * (1.0 / r - 1.0 / self.influence);
+                fx -= w * a.cos();
+                fy -= w * a.sin();
+            }
+        }
+        self.g.steer_to(fy.atan2(fx))
+    }
+    fn clone_box(&self) -> Box<dyn Controller> {
+        Box::new(self.clone())
+    }
+}
+
+/// The classical controllers by the name `--controller` takes.
+pub fn classical(name: &str, cfg: &SimConfig) -> Option<Box<dyn Controller>> {
+    match name {
+        "straight" => Some(Box::new(Straight::new(cfg))),
+        "apf" => Some(Box::new(Apf::new(cfg))),
+        _ => None,
+    }
+}
+
+pub const CLASSICAL: [&str; 2] = ["straight", "apf"];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(dx: f32, dy: f32, heading: f32) -> Vec<f32> {
+        let mut o = vec![1.0; 20];
+        o.extend([dx, dy, heading]);
+        o
+    }
+
+    #[test]
+    fn straight_turns_toward_the_target() {
+        let cfg = SimConfig::default();
+        let mut c = Straight::new(&cfg);
+        assert_eq!(c.act(&obs(0.1, 0.0, 0.0)), 0.0);
+        assert_eq!(c.act(&obs(0.0, 0.1, 0.0)), 1.0);
+        assert_eq!(c.act(&obs(0.0, -0.1, 0.0)), -1.0);
+        // 3 degrees left of the heading: half a turn.
+        let a = 3f32.to_radians();
+        assert!((c.act(&obs(a.cos(), a.sin(), 0.0)) - 0.5).abs() < 1e-5);
+    }
+
+    #[test]
+    fn apf_turns_away_from_a_close_obstacle_ahead_right() {
+        let cfg = SimConfig::default();
+        let mut c = Apf::new(&cfg);
+        let mut o = obs(0.5, 0.0, 0.0);
+        // Beams 5..10 point right of the heading; an obstacle there at 20 units.
+        for r in &mut o[5..10] {
+            *r = 20.0 / 150.0;
+        }
+        assert!(c.act(&o) > 0.5);
+    }
+}

@@ -1,0 +1,194 @@
+//! Runs a controller on a map's fixed evaluation episodes, in parallel, and reports the
+//! paper's measures. Episodes run in chunks on rayon and are gathered in episode order, so
+//! results and traces are identical for any thread count.
+
+use crate::controller::Controller;
+use crate::map::{Map, Obstacle};
+use crate::sim::{Drawer, Env, EpisodeSpec, Event, SimConfig};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::Write;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EpisodeResult {
+    pub event: Event,
+    pub steps: u32,
+    pub path_length: f64,
+    /// Start-to-target straight-line distance.
+    pub straight: f64,
+    pub ret: f64,
+}
+
+/// Per-map summary. Ratios are in [0, 1]; means over successful episodes are `null` in JSON
+/// when no episode succeeded.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MapReport {
+    pub map: String,
+    pub controller: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub success: f64,
+    pub collision: f64,
+    pub timeout: f64,
+    pub mean_steps: Option<f64>,
+    pub mean_path_length: Option<f64>,
+    pub path_ratio: Option<f64>,
+    pub mean_return: f64,
+}
+
+impl MapReport {
+    pub fn from_results(
+        map: &str,
+        controller: &str,
+        seed: u64,
+        results: &[EpisodeResult],
+    ) -> MapReport {
+        let n = results.len().max(1) as f64;
+        let ratio = |e: Event| results.iter().filter(|r| r.event == e).count() as f64 / n;
+        let wins: Vec<&EpisodeResult> = results.iter().filter(|r| r.event == Event::Reach).collect();
+        let mean = |f: &dyn Fn(&EpisodeResult) -> f64| {
+            (!wins.is_empty()).then(|| wins.iter().map(|r| f(r)).sum::<f64>() / wins.len() as f64)
+        };
+        MapReport {
+            map: map.to_string(),
+            controller: controller.to_string(),
+            episodes: results.len() as u64,
+            seed,
+            success: ratio(Event::Reach),
+            collision: ratio(Event::Collision),
+            timeout: ratio(Event::Timeout),
+            mean_steps: mean(&|r| f64::from(r.steps)),
+            mean_path_length: mean(&|r| r.path_length),
+            path_ratio: mean(&|r| r.path_length / r.straight),
+            mean_return: results.iter().map(|r| r.ret).sum::<f64>() / n,
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct EpisodeLine<'a> {
+    r#type: &'static str,
+    map: &'a str,
+    episode: u64,
+    seed: u64,
+    start: [f64; 3],
+    target: [f64; 2],
+    obs: &'a [f32],
+    obstacles: &'a [Obstacle],
+}
+
+#[derive(Serialize)]
+struct StepLine<'a> {
+    r#type: &'static str,
+    episode: u64,
+    t: u32,
+    pose: [f64; 3],
+    action: f64,
+    obs: &'a [f32],
+    reward: f64,
+    event: Event,
+}
+
+/// Plays one episode to its end. With `trace`, appends its JSON lines.
+pub fn run_episode(
+    env: &mut Env,
+    spec: &EpisodeSpec,
+    ctrl: &mut dyn Controller,
+    trace: Option<(&mut Vec<u8>, &str, u64, u64)>,
+) -> EpisodeResult {
+    let mut trace = trace;
+    env.reset(spec);
+    if let Some((out, map, seed, k)) = trace.as_mut() {
+        let line = EpisodeLine {
+            r#type: "episode",
+            map,
+            episode: *k,
+            seed: *seed,
+            start: [spec.start.pos.x, spec.start.pos.y, spec.start.heading],
+            target: [spec.target.x, spec.target.y],
+            obs: env.observation(),
+            obstacles: &env.world().obstacles,
+        };
+        serde_json::to_writer(&mut **out, &line).expect("writing to memory");
+        out.push(b'\n');
+    }
+    let mut ret = 0.0;
+    loop {
+        let a = ctrl.act(env.observation());
+        let a = if a.is_nan() { 0.0 } else { a.clamp(-1.0, 1.0) };
+        let step = env.step(a);
+        ret += step.reward;
+        if let Some((out, _, _, k)) = trace.as_mut() {
+            let pose = env.pose();
+            let line = StepLine {
+                r#type: "step",
+                episode: *k,
+                t: env.steps(),
+                pose: [pose.pos.x, pose.pos.y, pose.heading],
+                action: a,
+                obs: env.observation(),
+                reward: step.reward,
+                event: step.event,
+            };
+            serde_json::to_writer(&mut **out, &line).expect("writing to memory");
+            out.push(b'\n');
+        }
+        if step.done() {
+            return EpisodeResult {
+                event: step.event,
+                steps: env.steps(),
+                path_length: env.path_length(),
+                straight: (spec.target - spec.start.pos).norm(),
+                ret,
+            };
+        }
+    }
+}
+
+/// Episodes per parallel chunk: bounds the trace held in memory.
+const CHUNK: u64 = 128;
+
+/// Evaluates `ctrl` on episodes `0..episodes` of `map` under `seed`.
+pub fn evaluate(
+    map: &Map,
+    cfg: &SimConfig,
+    ctrl: &dyn Controller,
+    episodes: u64,
+    seed: u64,
+    mut trace: Option<&mut dyn Write>,
+) -> anyhow::Result<MapReport> {
+    let drawer = Drawer::new(map, cfg)?;
+    let env = Env::new(map, cfg);
+    let tracing = trace.is_some();
+    let mut results = Vec::with_capacity(episodes as usize);
+    let mut start = 0;
+    while start < episodes {
+        let end = (start + CHUNK).min(episodes);
+        let chunk: Vec<anyhow::Result<(EpisodeResult, Vec<u8>)>> = (start..end)
+            .into_par_iter()
+            .map_init(
+                || (drawer.clone(), env.clone(), ctrl.clone_box()),
+                |(drawer, env, ctrl), k| {
+                    let spec = drawer.eval_episode(seed, k)?;
+                    let mut buf = Vec::new();
+                    let t = tracing.then_some((&mut buf, map.name.as_str(), seed, k));
+                    Ok((run_episode(env, &spec, ctrl.as_mut(), t), buf))
+                },
+            )
+            .collect();
+        for r in chunk {
+            let (res, buf) = r?;
+            if let Some(w) = trace.as_mut() {
+                w.write_all(&buf)?;
+            }
+            results.push(res);
+        }
+        start = end;
+    }
+    Ok(MapReport::from_results(
+        &map.name,
+        &ctrl.name(),
+        seed,
+        &results,
+    ))
+}

@@ -1,0 +1,164 @@
+//! The `--no-ui` runs: evaluation reports (table or JSON) and map drawings.
+
+use crate::cli::{EvalArgs, MapsArgs, SessionArgs};
+use crate::config::Config;
+use crate::controller::{self, Controller};
+use crate::eval::{self, MapReport};
+use crate::map::{self, Map};
+use crate::sim::{Vec2, world::World};
+use anyhow::{Context, bail};
+use std::io::Write;
+
+/// The maps `--map` names, with their default episode counts. `all` is env1–env4 (500 each)
+/// and random20 (1000), the paper's Table 2 protocol.
+pub fn resolve_maps(arg: &str) -> anyhow::Result<Vec<(Map, u64)>> {
+    if arg == "all" {
+        return map::BUNDLED
+            .iter()
+            .map(|(name, _)| {
+                let n = if *name == "random20" { 1000 } else { 500 };
+                Ok((Map::resolve(name)?, n))
+            })
+            .collect();
+    }
+    Ok(vec![(Map::resolve(arg)?, 500)])
+}
+
+/// The controller `--controller` or `--policy` names (`--policy` wins when both are given is
+/// refused as ambiguous).
+pub fn resolve_controller(
+    session: &SessionArgs,
+    cfg: &Config,
+) -> anyhow::Result<Box<dyn Controller>> {
+    match (&session.controller, &session.policy) {
+        (Some(_), Some(_)) => bail!("give either --controller or --policy, not both"),
+        (_, Some(policy)) => crate::policy::load_controller(policy, &cfg.sim),
+        (name, None) => {
+            let name = name.as_deref().unwrap_or("apf");
+            controller::classical(name, &cfg.sim).with_context(|| {
+                format!(
+                    "unknown controller `{name}` (known: {})",
+                    controller::CLASSICAL.join(", ")
+                )
+            })
+        }
+    }
+}
+
+pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
+    let cfg = Config::load_or_default(session.config.as_deref())?;
+    let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
+    let ctrl = resolve_controller(session, &cfg)?;
+    let mut trace = match &args.trace {
+        Some(p) => Some(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
+        )),
+        None => None,
+    };
+    let started = std::time::Instant::now();
+    let mut reports = Vec::new();
+    for (map, default_n) in &maps {
+        let n = args.episodes.unwrap_or(*default_n);
+        let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
+        reports.push(eval::evaluate(map, &cfg.sim, ctrl.as_ref(), n, args.seed, t)?);
+    }
+    if let Some(mut w) = trace {
+        w.flush().context("writing the trace")?;
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    let mut out = std::io::stdout().lock();
+    if args.json {
+        let doc = serde_json::json!({
+            "navtui": env!("CARGO_PKG_VERSION"),
+            "controller": ctrl.name(),
+            "seed": args.seed,
+            "maps": reports,
+        });
+        writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
+    } else {
+        write!(out, "{}", table(&reports))?;
+    }
+    eprintln!("evaluated in {elapsed:.2} s");
+    Ok(())
+}
+
+fn pct(x: f64) -> String {
+    format!("{:.1}%", 100.0 * x)
+}
+
+fn opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+pub fn table(reports: &[MapReport]) -> String {
+    let mut s = format!(
+        "{:<10} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
+        "map", "episodes", "success", "collision", "timeout", "mean_steps", "mean_path", "path_ratio"
+    );
+    for r in reports {
+        s += &format!(
+            "{:<10} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
+            r.map,
+            r.episodes,
+            pct(r.success),
+            pct(r.collision),
+            pct(r.timeout),
+            opt(r.mean_steps, 1),
+            opt(r.mean_path_length, 1),
+            opt(r.path_ratio, 3)
+        );
+    }
+    s
+}
+
+/// Draws a map as text: `#` obstacle, `+` border, `.` free. Rows are half as many as columns
+/// because a terminal cell is about twice as tall as it is wide.
+pub fn render_map(map: &Map, cols: usize) -> String {
+    let world = World::new(map);
+    let cols = cols.max(4);
+    let rows = (cols / 2).max(2);
+    let (cw, ch) = (map.size[0] / cols as f64, map.size[1] / rows as f64);
+    let mut s = String::new();
+    s += &format!("+{}+\n", "-".repeat(cols));
+    for j in (0..rows).rev() {
+        s.push('|');
+        for i in 0..cols {
+            // A cell is an obstacle when any of a few points in it is.
+            let hit = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75), (0.5, 0.5)]
+                .iter()
+                .any(|(fx, fy)| {
+                    let p = Vec2::new((i as f64 + fx) * cw, (j as f64 + fy) * ch);
+                    world.shapes().iter().any(|sh| sh.distance_to_point(p) == 0.0)
+                });
+            s.push(if hit { '#' } else { ' ' });
+        }
+        s += "|\n";
+    }
+    s += &format!("+{}+\n", "-".repeat(cols));
+    s
+}
+
+pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
+    let mut out = std::io::stdout().lock();
+    match &args.name {
+        Some(name) => {
+            let m = Map::resolve(name)?;
+            writeln!(out, "{} ({} x {})", m.name, m.size[0], m.size[1])?;
+            write!(out, "{}", render_map(&m, args.width))?;
+            if let Some(r) = m.random {
+                writeln!(
+                    out,
+                    "plus {} random {} x {} squares drawn every episode",
+                    r.count, r.size, r.size
+                )?;
+            }
+        }
+        None => {
+            for (name, _) in map::BUNDLED {
+                let m = Map::resolve(name)?;
+                writeln!(out, "{name:<10} {:<10} {} obstacles", m.name, m.obstacles.len())?;
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,22 @@
+//! navtui: a terminal simulator and policy playground for deep-RL navigation, reproducing
+//! *Autonomous Navigation with Improved Hierarchical Neural Network Based on Deep
+//! Reinforcement Learning*.
+//!
+//! The rooms, in the direction data flows (nothing lower imports anything higher):
+//! - [`map`]: map files (TOML schema, validation, the bundled maps).
+//! - [`sim`]: the world: geometry, agent kinematics, lidar, reward, episode draws, `Env`.
+//! - [`seed`]: named random streams from one `--seed`.
+//! - [`controller`]: the observation → action interface, and the classical controllers.
+//! - [`eval`]: the parallel runner over fixed episode sets, its reports and traces.
+//! - [`config`]: the run's whole configuration (`[sim]`, `[train]`).
+//! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands.
+
+pub mod cli;
+pub mod config;
+pub mod controller;
+pub mod eval;
+pub mod headless;
+pub mod map;
+pub mod policy;
+pub mod seed;
+pub mod sim;

@@ -1,0 +1,125 @@
+//! Every number of the simulated world, with the paper's values as defaults (§3.1, §3.2,
+//! Table 1). Overridable from the `[sim]` table of a config file.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Agent rectangle length along its heading and width across it.
+    pub agent_length: f64,
+    pub agent_width: f64,
+    /// Speed (units per second) and time step (seconds): 5 units a step.
+    pub speed: f64,
+    pub dt: f64,
+    /// Largest heading change per step, degrees (action 1.0).
+    pub max_turn_deg: f64,
+    pub beams: usize,
+    /// Beams spread evenly over this forward field of view, degrees.
+    pub fov_deg: f64,
+    pub max_range: f64,
+    /// The target is reached at a centre-to-centre distance at most this.
+    pub reach_radius: f64,
+    pub max_steps: u32,
+    /// Smallest start-to-target distance of a drawn episode.
+    pub min_start_target_distance: f64,
+    /// Training draws a new target every this many episodes.
+    pub target_redraw_every: u64,
+    /// Occupancy-grid cell for the path-existence check.
+    pub grid_cell: f64,
+    /// Position samples tried before a draw gives up with an error.
+    pub max_draw_tries: u32,
+    pub reward: RewardConfig,
+}
+
+/// Equation (6) with Table 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    pub r_reach: f64,
+    pub r_collision: f64,
+    pub r_penalty: f64,
+    pub n_need: u32,
+    /// λ1, applied when the distance to the target grew.
+    pub lambda_grow: f64,
+    /// λ2, applied when it shrank.
+    pub lambda_shrink: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            agent_length: 20.0,
+            agent_width: 10.0,
+            speed: 50.0,
+            dt: 0.1,
+            max_turn_deg: 6.0,
+            beams: 20,
+            fov_deg: 180.0,
+            max_range: 150.0,
+            reach_radius: 20.0,
+            max_steps: 500,
+            min_start_target_distance: 100.0,
+            target_redraw_every: 30,
+            grid_cell: 5.0,
+            max_draw_tries: 20_000,
+            reward: RewardConfig::default(),
+        }
+    }
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        RewardConfig {
+            r_reach: 1.0,
+            r_collision: -1.0,
+            r_penalty: -0.2,
+            n_need: 200,
+            lambda_grow: -0.1,
+            lambda_shrink: -0.11,
+        }
+    }
+}
+
+impl SimConfig {
+    pub fn step_length(&self) -> f64 {
+        self.speed * self.dt
+    }
+
+    /// Radius that clears the agent rectangle in any heading.
+    pub fn clearance(&self) -> f64 {
+        (self.agent_length * self.agent_length + self.agent_width * self.agent_width).sqrt() / 2.0
+    }
+
+    /// Observation length: the ranges, (dx, dy), heading.
+    pub fn obs_len(&self) -> usize {
+        self.beams + 3
+    }
+
+    /// Checks what serde cannot: positive sizes, at least two beams, and so on.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("agent_length", self.agent_length),
+            ("agent_width", self.agent_width),
+            ("speed", self.speed),
+            ("dt", self.dt),
+            ("max_turn_deg", self.max_turn_deg),
+            ("fov_deg", self.fov_deg),
+            ("max_range", self.max_range),
+            ("reach_radius", self.reach_radius),
+            ("grid_cell", self.grid_cell),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("sim.{name} must be finite and positive, got {v}"));
+            }
+        }
+        if self.beams < 2 {
+            return Err(format!("sim.beams must be at least 2, got {}", self.beams));
+        }
+        if self.max_steps == 0 || self.target_redraw_every == 0 || self.max_draw_tries == 0 {
+            return Err("sim.max_steps, target_redraw_every and max_draw_tries must be positive".into());
+        }
+        Ok(())
+    }
+}

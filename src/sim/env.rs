@@ -1,0 +1,199 @@
+//! The environment: `reset` to an episode, `step` with an action, read the observation.
+//!
+//! Observation layout v1 (23 floats for the default 20 beams), a versioned contract:
+//! `[0..beams)` ranges / max_range, in [0, 1];
+//! `[beams]`, `[beams+1]` (x_target − x, y_target − y) / position_scale (800);
+//! `[beams+2]` heading wrapped to (−π, π], divided by π.
+
+use super::agent::{Pose, swept_footprint};
+use super::config::SimConfig;
+use super::episode::EpisodeSpec;
+use super::geometry::{Obb, Vec2};
+use super::lidar::Lidar;
+use super::reward::{StepFacts, reward};
+use super::world::World;
+use crate::map::Map;
+
+pub const OBS_LAYOUT_VERSION: u32 = 1;
+/// The divisor of the relative target position in the observation.
+pub const POSITION_SCALE: f64 = 800.0;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Event {
+    None,
+    Reach,
+    Collision,
+    Timeout,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    pub reward: f64,
+    /// Reach or collision: the episode's value ends here (no bootstrap).
+    pub terminated: bool,
+    /// The step limit: the episode stops but its value does not end (bootstrap).
+    pub truncated: bool,
+    pub event: Event,
+}
+
+impl Step {
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Env {
+    cfg: SimConfig,
+    world: World,
+    n_static: usize,
+    lidar: Lidar,
+    pose: Pose,
+    start: Pose,
+    target: Vec2,
+    t: u32,
+    distance: f64,
+    path_length: f64,
+    done: bool,
+    ranges: Vec<f64>,
+    obs: Vec<f32>,
+    boxes: Vec<Obb>,
+}
+
+impl Env {
+    pub fn new(map: &Map, cfg: &SimConfig) -> Env {
+        let world = World::new(map);
+        let n = cfg.beams;
+        let pose = Pose {
+            pos: Vec2::new(map.size[0] / 2.0, map.size[1] / 2.0),
+            heading: 0.0,
+        };
+        Env {
+            cfg: cfg.clone(),
+            n_static: map.obstacles.len(),
+            world,
+            lidar: Lidar::new(cfg),
+            pose,
+            start: pose,
+            target: pose.pos,
+            t: 0,
+            distance: 0.0,
+            path_length: 0.0,
+            done: true,
+            ranges: vec![0.0; n],
+            obs: vec![0.0; n + 3],
+            boxes: Vec::with_capacity(16),
+        }
+    }
+
+    pub fn reset(&mut self, spec: &EpisodeSpec) -> &[f32] {
+        if !spec.random.is_empty() || self.world.obstacles.len() != self.n_static {
+            self.world.set_random(&spec.random);
+        }
+        self.pose = spec.start;
+        self.start = spec.start;
+        self.target = spec.target;
+        self.t = 0;
+        self.distance = (self.target - self.pose.pos).norm();
+        self.path_length = 0.0;
+        self.done = false;
+        self.observe();
+        &self.obs
+    }
+
+    fn observe(&mut self) {
+        self.lidar.scan(&self.world, &self.pose, &mut self.ranges);
+        let n = self.cfg.beams;
+        for (o, r) in self.obs.iter_mut().zip(&self.ranges) {
+            *o = (r / self.cfg.max_range) as f32;
+        }
+        let d = self.target - self.pose.pos;
+        self.obs[n] = (d.x / POSITION_SCALE) as f32;
+        self.obs[n + 1] = (d.y / POSITION_SCALE) as f32;
+        self.obs[n + 2] = (self.pose.heading / std::f64::consts::PI) as f32;
+    }
+
+    /// One step with action `a` in [-1, 1] (clipped). Stepping a finished episode is a bug in
+    /// the caller and panics in debug builds; in release it returns the last outcome again.
+    pub fn step(&mut self, a: f64) -> Step {
+        debug_assert!(!self.done, "step after the episode ended");
+        let next = self.pose.stepped(a, &self.cfg);
+        swept_footprint(&self.pose, &next, &self.cfg, &mut self.boxes);
+        let bound = self.cfg.clearance() + self.cfg.step_length();
+        let collided = self.world.collides(&self.boxes, self.pose.pos, bound);
+        self.path_length += (next.pos - self.pose.pos).norm();
+        self.pose = next;
+        self.t += 1;
+        let prev = self.distance;
+        self.distance = (self.target - self.pose.pos).norm();
+        let reached = self.distance <= self.cfg.reach_radius;
+        let r = reward(
+            &self.cfg.reward,
+            &StepFacts {
+                reached,
+                collided,
+                prev_distance: prev,
+                distance: self.distance,
+                step: self.t,
+                step_length: self.cfg.step_length(),
+            },
+        );
+        let terminated = reached || collided;
+        let truncated = !terminated && self.t >= self.cfg.max_steps;
+        let event = if reached {
+            Event::Reach
+        } else if collided {
+            Event::Collision
+        } else if truncated {
+            Event::Timeout
+        } else {
+            Event::None
+        };
+        self.done = terminated || truncated;
+        self.observe();
+        Step {
+            reward: r,
+            terminated,
+            truncated,
+            event,
+        }
+    }
+
+    pub fn observation(&self) -> &[f32] {
+        &self.obs
+    }
+    pub fn ranges(&self) -> &[f64] {
+        &self.ranges
+    }
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+    pub fn start(&self) -> Pose {
+        self.start
+    }
+    pub fn target(&self) -> Vec2 {
+        self.target
+    }
+    pub fn steps(&self) -> u32 {
+        self.t
+    }
+    pub fn path_length(&self) -> f64 {
+        self.path_length
+    }
+    pub fn distance(&self) -> f64 {
+        self.distance
+    }
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+    pub fn lidar(&self) -> &Lidar {
+        &self.lidar
+    }
+}

@@ -1,0 +1,206 @@
+//! Episode draws. An episode is a start pose, a target and this episode's random obstacles;
+//! every draw is a pure function of its coordinates:
+//! - evaluation episode k of (map, seed): the paper's "fixed set of random episodes", the same
+//!   for every run, policy, controller and thread count;
+//! - training episode k: a new start every episode, a new target every `target_redraw_every`.
+
+use super::agent::Pose;
+use super::config::SimConfig;
+use super::geometry::Vec2;
+use super::grid::Grid;
+use super::world::World;
+use crate::map::{Map, Obstacle};
+use crate::seed::{self, Stream};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::PI;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSpec {
+    pub start: Pose,
+    pub target: Vec2,
+    pub random: Vec<Obstacle>,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DrawError {
+    #[error(
+        "map {map}: no valid start/target pair (free for the agent, at least {min_distance} apart, joined by a collision-free path) after {tries} tries"
+    )]
+    NoValidPair {
+        map: String,
+        min_distance: f64,
+        tries: u32,
+    },
+    #[error("map {map}: no free space for the agent ({clearance:.1} units clearance) anywhere")]
+    NoFreeSpace { map: String, clearance: f64 },
+}
+
+/// Draws episodes for one map. Holds the static occupancy grid so that each draw only
+/// rasterises the random obstacles.
+#[derive(Debug, Clone)]
+pub struct Drawer {
+    map_name: String,
+    map_key: u64,
+    random: Option<crate::map::RandomSpec>,
+    n_static: usize,
+    world: World,
+    grid: Grid,
+    cfg: SimConfig,
+}
+
+impl Drawer {
+    pub fn new(map: &Map, cfg: &SimConfig) -> Result<Drawer, DrawError> {
+        let world = World::new(map);
+        let grid = Grid::new(&world, cfg.grid_cell, cfg.agent_width / 2.0);
+        let d = Drawer {
+            map_name: map.name.clone(),
+            map_key: seed::hash_str(&map.name),
+            random: map.random,
+            n_static: map.obstacles.len(),
+            world,
+            grid,
+            cfg: cfg.clone(),
+        };
+        d.check_free_space()?;
+        Ok(d)
+    }
+
+    /// Rejects a map on which no point clears the agent (checked on a coarse lattice).
+    fn check_free_space(&self) -> Result<(), DrawError> {
+        let r = self.cfg.clearance();
+        let step = (r / 2.0).max(1.0);
+        let [w, h] = self.world.size;
+        let mut y = r;
+        while y <= h - r {
+            let mut x = r;
+            while x <= w - r {
+                if self.world.clearance_at(Vec2::new(x, y)) > r {
+                    return Ok(());
+                }
+                x += step;
+            }
+            y += step;
+        }
+        Err(DrawError::NoFreeSpace {
+            map: self.map_name.clone(),
+            clearance: r,
+        })
+    }
+
+    pub fn map_key(&self) -> u64 {
+        self.map_key
+    }
+
+    fn random_obstacles(&self, rng: &mut ChaCha8Rng) -> Vec<Obstacle> {
+        let Some(spec) = self.random else {
+            return Vec::new();
+        };
+        let [w, h] = self.world.size;
+        (0..spec.count)
+            .map(|_| Obstacle::Rect {
+                x: rng.random_range(0.0..w - spec.size),
+                y: rng.random_range(0.0..h - spec.size),
+                w: spec.size,
+                h: spec.size,
+                angle: 0.0,
+            })
+            .collect()
+    }
+
+    fn free_point(&self, rng: &mut ChaCha8Rng, tries: &mut u32) -> Option<Vec2> {
+        let r = self.cfg.clearance();
+        let [w, h] = self.world.size;
+        while *tries < self.cfg.max_draw_tries {
+            *tries += 1;
+            let p = Vec2::new(rng.random_range(r..w - r), rng.random_range(r..h - r));
+            if self.world.clearance_at(p) > r {
+                return Some(p);
+            }
+        }
+        None
+    }
+
+    fn valid_pair(&mut self, start: Vec2, target: Vec2) -> bool {
+        (target - start).norm() >= self.cfg.min_start_target_distance
+            && self.grid.connected(start, target)
+    }
+
+    fn set_random(&mut self, random: &[Obstacle]) {
+        if self.random.is_some() {
+            self.world.set_random(random);
+            self.grid.rebuild(&self.world, self.n_static);
+        }
+    }
+
+    fn no_pair(&self, tries: u32) -> DrawError {
+        DrawError::NoValidPair {
+            map: self.map_name.clone(),
+            min_distance: self.cfg.min_start_target_distance,
+            tries,
+        }
+    }
+
+    /// Draws start and target from one stream.
+    fn draw_pair(&mut self, rng: &mut ChaCha8Rng) -> Result<EpisodeSpec, DrawError> {
+        let random = self.random_obstacles(rng);
+        self.set_random(&random);
+        let mut tries = 0;
+        while tries < self.cfg.max_draw_tries {
+            let start = self.free_point(rng, &mut tries).ok_or_else(|| self.no_pair(tries))?;
+            let target = self.free_point(rng, &mut tries).ok_or_else(|| self.no_pair(tries))?;
+            if self.valid_pair(start, target) {
+                let heading = super::agent::wrap_angle(rng.random_range(-PI..PI));
+                return Ok(EpisodeSpec {
+                    start: Pose {
+                        pos: start,
+                        heading,
+                    },
+                    target,
+                    random,
+                });
+            }
+        }
+        Err(self.no_pair(tries))
+    }
+
+    /// Evaluation episode `k` of this map under `seed`.
+    pub fn eval_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeSpec, DrawError> {
+        let mut rng = seed::rng(seed, Stream::EvalEpisode, self.map_key, k);
+        self.draw_pair(&mut rng)
+    }
+
+    /// Training episode `k`: the start (and random obstacles) from episode k's stream, the
+    /// target from target epoch `k / target_redraw_every`. Where that target admits no start
+    /// (it sits in a pocket, or a random obstacle covers it) the episode draws both itself.
+    pub fn train_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeSpec, DrawError> {
+        let epoch = k / self.cfg.target_redraw_every;
+        let mut target_rng = seed::rng(seed, Stream::TrainTarget, self.map_key, epoch);
+        let mut rng = seed::rng(seed, Stream::TrainStart, self.map_key, k);
+        let random = self.random_obstacles(&mut rng);
+        self.set_random(&random);
+        let mut tries = 0;
+        // `free_point` checks against this episode's random obstacles too.
+        if let Some(target) = self.free_point(&mut target_rng, &mut tries) {
+            let budget = self.cfg.max_draw_tries / 4;
+            let mut tries = 0;
+            while tries < budget {
+                let Some(start) = self.free_point(&mut rng, &mut tries) else {
+                    break;
+                };
+                if self.valid_pair(start, target) {
+                    let heading = rng.random_range(-PI..PI);
+                    return Ok(EpisodeSpec {
+                        start: Pose {
+                            pos: start,
+                            heading,
+                        },
+                        target,
+                        random,
+                    });
+                }
+            }
+        }
+        self.draw_pair(&mut rng)
+    }
+}
