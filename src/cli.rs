@@ -4,7 +4,11 @@ use clap::{Args, Parser, Subcommand};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
-#[command(name = "navtui", version, about = "Deep-RL navigation simulator and policy playground")]
+#[command(
+    name = "navtui",
+    version,
+    about = "Deep-RL navigation simulator and policy playground"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,

@@ -34,7 +34,9 @@ impl Geometry {
     fn new(cfg: &SimConfig) -> Geometry {
         Geometry {
             beams: cfg.beams,
-            angles: crate::sim::lidar::Lidar::new(cfg).relative_angles().collect(),
+            angles: crate::sim::lidar::Lidar::new(cfg)
+                .relative_angles()
+                .collect(),
             max_range: cfg.max_range,
             max_turn: cfg.max_turn_deg.to_radians(),
         }
@@ -97,7 +99,8 @@ impl Apf {
         Apf {
             g: Geometry::new(cfg),
             // Chosen by a sweep over influence {40..100} x gain {10..160} on `--map all`
-            // (seed 1); 60/40 was best on every map.
+            // (seed 0, the reported set itself: apf figures are tuned, not held out); 60/40 was
+            // best or near it on every map.
             influence: 60.0,
             gain: 40.0,
         }

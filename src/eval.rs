@@ -45,7 +45,8 @@ impl MapReport {
     ) -> MapReport {
         let n = results.len().max(1) as f64;
         let ratio = |e: Event| results.iter().filter(|r| r.event == e).count() as f64 / n;
-        let wins: Vec<&EpisodeResult> = results.iter().filter(|r| r.event == Event::Reach).collect();
+        let wins: Vec<&EpisodeResult> =
+            results.iter().filter(|r| r.event == Event::Reach).collect();
         let mean = |f: &dyn Fn(&EpisodeResult) -> f64| {
             (!wins.is_empty()).then(|| wins.iter().map(|r| f(r)).sum::<f64>() / wins.len() as f64)
         };

@@ -60,7 +60,14 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     for (map, default_n) in &maps {
         let n = args.episodes.unwrap_or(*default_n);
         let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
-        reports.push(eval::evaluate(map, &cfg.sim, ctrl.as_ref(), n, args.seed, t)?);
+        reports.push(eval::evaluate(
+            map,
+            &cfg.sim,
+            ctrl.as_ref(),
+            n,
+            args.seed,
+            t,
+        )?);
     }
     if let Some(mut w) = trace {
         w.flush().context("writing the trace")?;
@@ -93,7 +100,14 @@ fn opt(x: Option<f64>, digits: usize) -> String {
 pub fn table(reports: &[MapReport]) -> String {
     let mut s = format!(
         "{:<10} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
-        "map", "episodes", "success", "collision", "timeout", "mean_steps", "mean_path", "path_ratio"
+        "map",
+        "episodes",
+        "success",
+        "collision",
+        "timeout",
+        "mean_steps",
+        "mean_path",
+        "path_ratio"
     );
     for r in reports {
         s += &format!(
@@ -113,8 +127,9 @@ pub fn table(reports: &[MapReport]) -> String {
 
 /// Draws a map as text: `#` obstacle, `+` border, `.` free. Rows are half as many as columns
 /// because a terminal cell is about twice as tall as it is wide.
-pub fn render_map(map: &Map, cols: usize) -> String {
-    let world = World::new(map);
+pub fn render_map(map: &Map, random: &[crate::map::Obstacle], cols: usize) -> String {
+    let mut world = World::new(map);
+    world.set_random(random);
     let cols = cols.max(4);
     let rows = (cols / 2).max(2);
     let (cw, ch) = (map.size[0] / cols as f64, map.size[1] / rows as f64);
@@ -123,13 +138,15 @@ pub fn render_map(map: &Map, cols: usize) -> String {
     for j in (0..rows).rev() {
         s.push('|');
         for i in 0..cols {
-            // A cell is an obstacle when any of a few points in it is.
-            let hit = [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75), (0.5, 0.5)]
-                .iter()
-                .any(|(fx, fy)| {
-                    let p = Vec2::new((i as f64 + fx) * cw, (j as f64 + fy) * ch);
-                    world.shapes().iter().any(|sh| sh.distance_to_point(p) == 0.0)
-                });
+            // Supersampled, so that walls thinner than a cell stay visible.
+            let (sx, sy) = ((cw / 3.0).ceil() as usize, (ch / 3.0).ceil() as usize);
+            let hit = (0..sx * sy).any(|n| {
+                let p = Vec2::new(
+                    (i as f64 + (n % sx) as f64 / sx as f64) * cw,
+                    (j as f64 + (n / sx) as f64 / sy as f64) * ch,
+                );
+                world.shapes().iter().any(|sh| sh.distance_to_point(p) <= 1.5)
+            });
             s.push(if hit { '#' } else { ' ' });
         }
         s += "|\n";
@@ -144,11 +161,18 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
         Some(name) => {
             let m = Map::resolve(name)?;
             writeln!(out, "{} ({} x {})", m.name, m.size[0], m.size[1])?;
-            write!(out, "{}", render_map(&m, args.width))?;
+            // Random obstacles as evaluation episode 0 of seed 0 places them.
+            let random = match m.random {
+                Some(_) => crate::sim::Drawer::new(&m, &Default::default())?
+                    .eval_episode(0, 0)?
+                    .random,
+                None => Vec::new(),
+            };
+            write!(out, "{}", render_map(&m, &random, args.width))?;
             if let Some(r) = m.random {
                 writeln!(
                     out,
-                    "plus {} random {} x {} squares drawn every episode",
+                    "{} random {} x {} squares, drawn anew every episode (shown: episode 0, seed 0)",
                     r.count, r.size, r.size
                 )?;
             }
@@ -156,7 +180,12 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
         None => {
             for (name, _) in map::BUNDLED {
                 let m = Map::resolve(name)?;
-                writeln!(out, "{name:<10} {:<10} {} obstacles", m.name, m.obstacles.len())?;
+                writeln!(
+                    out,
+                    "{name:<10} {:<10} {} obstacles",
+                    m.name,
+                    m.obstacles.len()
+                )?;
             }
         }
     }

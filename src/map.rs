@@ -63,6 +63,9 @@ pub struct RandomSpec {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Map {
     pub name: String,
+    /// Where the map came from (a path, or `<bundled NAME>`), for messages.
+    #[serde(skip)]
+    pub source: String,
     pub size: [f64; 2],
     pub obstacles: Vec<Obstacle>,
     pub random: Option<RandomSpec>,
@@ -188,14 +191,20 @@ impl Map {
                 if v.is_finite() {
                     Ok(v)
                 } else {
-                    Err(err_at(at, format!("{label}: {key} must be finite, got {v}")))
+                    Err(err_at(
+                        at,
+                        format!("{label}: {key} must be finite, got {v}"),
+                    ))
                 }
             };
             let positive = |key: &str, v: Option<f64>| -> Result<f64, MapError> {
                 let v = v.ok_or_else(|| err_at(at, format!("{label}: missing field `{key}`")))?;
                 let v = finite(key, v)?;
                 if v <= 0.0 {
-                    return Err(err_at(at, format!("{label}: {key} must be positive, got {v}")));
+                    return Err(err_at(
+                        at,
+                        format!("{label}: {key} must be positive, got {v}"),
+                    ));
                 }
                 Ok(v)
             };
@@ -259,7 +268,10 @@ impl Map {
                 if !spec.size.is_finite() || spec.size <= 0.0 {
                     return Err(err_at(
                         r.span().start,
-                        format!("random: size must be finite and positive, got {}", spec.size),
+                        format!(
+                            "random: size must be finite and positive, got {}",
+                            spec.size
+                        ),
                     ));
                 }
                 if spec.size >= size[0].min(size[1]) {
@@ -278,6 +290,7 @@ impl Map {
 
         Ok(Map {
             name,
+            source: path.to_string(),
             size,
             obstacles,
             random,

@@ -118,7 +118,9 @@ impl SimConfig {
             return Err(format!("sim.beams must be at least 2, got {}", self.beams));
         }
         if self.max_steps == 0 || self.target_redraw_every == 0 || self.max_draw_tries == 0 {
-            return Err("sim.max_steps, target_redraw_every and max_draw_tries must be positive".into());
+            return Err(
+                "sim.max_steps, target_redraw_every and max_draw_tries must be positive".into(),
+            );
         }
         Ok(())
     }

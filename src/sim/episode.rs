@@ -25,14 +25,14 @@ pub struct EpisodeSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DrawError {
     #[error(
-        "map {map}: no valid start/target pair (free for the agent, at least {min_distance} apart, joined by a collision-free path) after {tries} tries"
+        "{map}: no valid start/target pair (free for the agent, at least {min_distance} apart, joined by a collision-free path) after {tries} tries"
     )]
     NoValidPair {
         map: String,
         min_distance: f64,
         tries: u32,
     },
-    #[error("map {map}: no free space for the agent ({clearance:.1} units clearance) anywhere")]
+    #[error("{map}: no free space for the agent ({clearance:.1} units clearance) anywhere")]
     NoFreeSpace { map: String, clearance: f64 },
 }
 
@@ -54,7 +54,7 @@ impl Drawer {
         let world = World::new(map);
         let grid = Grid::new(&world, cfg.grid_cell, cfg.agent_width / 2.0);
         let d = Drawer {
-            map_name: map.name.clone(),
+            map_name: format!("{} (map {})", map.source, map.name),
             map_key: seed::hash_str(&map.name),
             random: map.random,
             n_static: map.obstacles.len(),
@@ -147,8 +147,12 @@ impl Drawer {
         self.set_random(&random);
         let mut tries = 0;
         while tries < self.cfg.max_draw_tries {
-            let start = self.free_point(rng, &mut tries).ok_or_else(|| self.no_pair(tries))?;
-            let target = self.free_point(rng, &mut tries).ok_or_else(|| self.no_pair(tries))?;
+            let start = self
+                .free_point(rng, &mut tries)
+                .ok_or_else(|| self.no_pair(tries))?;
+            let target = self
+                .free_point(rng, &mut tries)
+                .ok_or_else(|| self.no_pair(tries))?;
             if self.valid_pair(start, target) {
                 let heading = super::agent::wrap_angle(rng.random_range(-PI..PI));
                 return Ok(EpisodeSpec {

@@ -43,7 +43,7 @@ impl Obb {
     }
 
     #[inline]
-    fn to_local(&self, p: Vec2) -> Vec2 {
+    fn local_point(&self, p: Vec2) -> Vec2 {
         let d = p - self.center;
         Vec2::new(d.dot(&self.axis), d.dot(&self.axis_y()))
     }
@@ -87,14 +87,14 @@ impl Obb {
 
     /// Distance from `p` to the box (0 inside).
     pub fn distance_to_point(&self, p: Vec2) -> f64 {
-        let l = self.to_local(p);
+        let l = self.local_point(p);
         let dx = (l.x.abs() - self.half.x).max(0.0);
         let dy = (l.y.abs() - self.half.y).max(0.0);
         (dx * dx + dy * dy).sqrt()
     }
 
     pub fn cast_ray(&self, origin: Vec2, dir: Vec2, max_toi: f64) -> Option<f64> {
-        let o = self.to_local(origin);
+        let o = self.local_point(origin);
         let d = Vec2::new(dir.dot(&self.axis), dir.dot(&self.axis_y()));
         let (mut t0, mut t1) = (0.0f64, max_toi);
         for i in 0..2 {
@@ -241,7 +241,10 @@ mod tests {
     fn ray_misses_box() {
         assert_eq!(square().cast_ray(Vec2::zeros(), unit(1.0), 100.0), None);
         assert_eq!(square().cast_ray(Vec2::zeros(), unit(0.0), 7.9), None);
-        assert_eq!(square().cast_ray(Vec2::zeros(), unit(std::f64::consts::PI), 100.0), None);
+        assert_eq!(
+            square().cast_ray(Vec2::zeros(), unit(std::f64::consts::PI), 100.0),
+            None
+        );
     }
 
     #[test]
@@ -269,13 +272,20 @@ mod tests {
 
     #[test]
     fn ray_from_inside_hits_at_zero() {
-        assert_eq!(square().cast_ray(Vec2::new(10.0, 0.0), unit(0.3), 5.0), Some(0.0));
+        assert_eq!(
+            square().cast_ray(Vec2::new(10.0, 0.0), unit(0.3), 5.0),
+            Some(0.0)
+        );
     }
 
     #[test]
     fn ray_hits_rotated_box_corner_first() {
         // A 45-degree diamond whose left corner sits at x = 10 - 2*sqrt(2).
-        let d = Obb::new(Vec2::new(10.0, 0.0), Vec2::new(2.0, 2.0), std::f64::consts::FRAC_PI_4);
+        let d = Obb::new(
+            Vec2::new(10.0, 0.0),
+            Vec2::new(2.0, 2.0),
+            std::f64::consts::FRAC_PI_4,
+        );
         let t = d.cast_ray(Vec2::zeros(), unit(0.0), 100.0).unwrap();
         assert!((t - (10.0 - 2.0 * 2f64.sqrt())).abs() < 1e-9);
     }
@@ -296,15 +306,27 @@ mod tests {
 
     #[test]
     fn border_distance() {
-        let t = cast_ray_to_border([800.0, 800.0], Vec2::new(100.0, 400.0), unit(std::f64::consts::PI));
+        let t = cast_ray_to_border(
+            [800.0, 800.0],
+            Vec2::new(100.0, 400.0),
+            unit(std::f64::consts::PI),
+        );
         assert!((t - 100.0).abs() < 1e-9);
-        let t = cast_ray_to_border([800.0, 800.0], Vec2::new(700.0, 700.0), unit(std::f64::consts::FRAC_PI_4));
+        let t = cast_ray_to_border(
+            [800.0, 800.0],
+            Vec2::new(700.0, 700.0),
+            unit(std::f64::consts::FRAC_PI_4),
+        );
         assert!((t - 100.0 * 2f64.sqrt()).abs() < 1e-9);
     }
 
     #[test]
     fn rotated_boxes_collide_only_when_overlapping() {
-        let agent = Obb::new(Vec2::new(0.0, 0.0), Vec2::new(10.0, 5.0), std::f64::consts::FRAC_PI_4);
+        let agent = Obb::new(
+            Vec2::new(0.0, 0.0),
+            Vec2::new(10.0, 5.0),
+            std::f64::consts::FRAC_PI_4,
+        );
         // Axis-aligned tests would say the bounding boxes overlap; SAT says no.
         let far_corner = Obb::new(Vec2::new(9.0, -9.0), Vec2::new(2.0, 2.0), 0.0);
         assert!(!agent.intersects_obb(&far_corner));

@@ -38,7 +38,10 @@ impl Grid {
         for j in 0..ny {
             for i in 0..nx {
                 let p = g.center(i, j);
-                let border = p.x.min(p.y).min(world.size[0] - p.x).min(world.size[1] - p.y);
+                let border =
+                    p.x.min(p.y)
+                        .min(world.size[0] - p.x)
+                        .min(world.size[1] - p.y);
                 g.blocked_static[j * nx + i] = border <= inflate;
             }
         }

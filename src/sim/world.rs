@@ -42,12 +42,11 @@ impl World {
 
     /// Distance from `p` to the nearest obstacle or border (0 when inside one).
     pub fn clearance_at(&self, p: Vec2) -> f64 {
-        let border = p
-            .x
-            .min(p.y)
-            .min(self.size[0] - p.x)
-            .min(self.size[1] - p.y)
-            .max(0.0);
+        let border =
+            p.x.min(p.y)
+                .min(self.size[0] - p.x)
+                .min(self.size[1] - p.y)
+                .max(0.0);
         self.shapes
             .iter()
             .map(|s| s.distance_to_point(p))

@@ -1,0 +1,198 @@
+//! The headless evaluator end to end: report schema, trace format and determinism across
+//! thread counts.
+
+use std::process::Command;
+
+fn navtui(args: &[&str], threads: &str) -> std::process::Output {
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", threads)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+#[test]
+fn json_report_has_the_documented_schema() {
+    let out = navtui(
+        &[
+            "eval",
+            "--no-ui",
+            "--map",
+            "all",
+            "--controller",
+            "apf",
+            "--episodes",
+            "20",
+            "--json",
+        ],
+        "2",
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let maps = doc["maps"].as_array().unwrap();
+    let names: Vec<&str> = maps.iter().map(|m| m["map"].as_str().unwrap()).collect();
+    assert_eq!(names, ["Env-1", "Env-2", "Env-3", "Env-4", "random20"]);
+    for m in maps {
+        assert_eq!(m["episodes"], 20);
+        let (s, c, t) = (
+            m["success"].as_f64().unwrap(),
+            m["collision"].as_f64().unwrap(),
+            m["timeout"].as_f64().unwrap(),
+        );
+        for r in [s, c, t] {
+            assert!((0.0..=1.0).contains(&r));
+        }
+        assert!((s + c + t - 1.0).abs() < 1e-9);
+        for key in ["mean_steps", "mean_path_length", "path_ratio"] {
+            assert!(
+                m[key].is_number() || (m[key].is_null() && s == 0.0),
+                "{key}"
+            );
+        }
+        if s > 0.0 {
+            assert!(m["path_ratio"].as_f64().unwrap() >= 1.0 - 1e-9);
+        }
+    }
+    assert_eq!(doc["controller"], "apf");
+    assert_eq!(doc["seed"], 0);
+}
+
+#[test]
+fn trace_is_identical_for_one_and_two_threads() {
+    let dir = std::env::temp_dir().join(format!("navtui-trace-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut traces = Vec::new();
+    for threads in ["1", "2"] {
+        let path = dir.join(format!("t{threads}.jsonl"));
+        let p = path.to_str().unwrap();
+        let out = navtui(
+            &[
+                "eval",
+                "--no-ui",
+                "--map",
+                "random20",
+                "--controller",
+                "apf",
+                "--episodes",
+                "40",
+                "--seed",
+                "7",
+                "--json",
+                "--trace",
+                p,
+            ],
+            threads,
+        );
+        traces.push((std::fs::read(&path).unwrap(), out.stdout));
+    }
+    assert!(traces[0].0.len() > 10_000);
+    assert!(
+        traces[0].0 == traces[1].0,
+        "trace bytes differ across thread counts"
+    );
+    assert_eq!(traces[0].1, traces[1].1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn trace_lines_follow_the_format() {
+    let dir = std::env::temp_dir().join(format!("navtui-fmt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("t.jsonl");
+    navtui(
+        &[
+            "eval",
+            "--no-ui",
+            "--map",
+            "env2",
+            "--controller",
+            "straight",
+            "--episodes",
+            "3",
+            "--trace",
+            path.to_str().unwrap(),
+        ],
+        "2",
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let mut episode = None;
+    let mut last_t = 0;
+    let mut episodes_seen = 0;
+    for l in &lines {
+        match l["type"].as_str().unwrap() {
+            "episode" => {
+                assert_eq!(l["map"], "Env-2");
+                assert_eq!(l["obs"].as_array().unwrap().len(), 23);
+                assert_eq!(l["start"].as_array().unwrap().len(), 3);
+                assert_eq!(l["target"].as_array().unwrap().len(), 2);
+                assert_eq!(l["obstacles"].as_array().unwrap().len(), 18);
+                assert!(l["obstacles"][0]["shape"] == "rect");
+                assert_eq!(l["episode"], episodes_seen);
+                episode = Some(l["episode"].as_u64().unwrap());
+                episodes_seen += 1;
+                last_t = 0;
+            }
+            "step" => {
+                assert_eq!(l["episode"].as_u64(), episode);
+                let t = l["t"].as_u64().unwrap();
+                assert_eq!(t, last_t + 1);
+                last_t = t;
+                assert_eq!(l["pose"].as_array().unwrap().len(), 3);
+                assert_eq!(l["obs"].as_array().unwrap().len(), 23);
+                let a = l["action"].as_f64().unwrap();
+                assert!((-1.0..=1.0).contains(&a));
+                let ev = l["event"].as_str().unwrap();
+                assert!(["none", "reach", "collision", "timeout"].contains(&ev));
+            }
+            other => panic!("unknown line type {other}"),
+        }
+    }
+    assert_eq!(episodes_seen, 3);
+    // Each episode's last step carries its outcome.
+    let ends = lines
+        .iter()
+        .filter(|l| l["type"] == "step" && l["event"] != "none")
+        .count();
+    assert_eq!(ends, 3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn apf_beats_straight_on_every_map() {
+    let run = |c: &str| -> Vec<f64> {
+        let out = navtui(
+            &[
+                "eval",
+                "--no-ui",
+                "--map",
+                "all",
+                "--controller",
+                c,
+                "--episodes",
+                "100",
+                "--json",
+            ],
+            "2",
+        );
+        let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        doc["maps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["success"].as_f64().unwrap())
+            .collect()
+    };
+    let (apf, straight) = (run("apf"), run("straight"));
+    for (a, s) in apf.iter().zip(&straight) {
+        assert!(a > s, "apf {apf:?} vs straight {straight:?}");
+    }
+}

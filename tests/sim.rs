@@ -1,0 +1,306 @@
+//! The simulator through its library API: collision along the step, observation layout,
+//! episode draws, and property tests.
+
+use navtui::map::Map;
+use navtui::sim::agent::Pose;
+use navtui::sim::{Drawer, Env, EpisodeSpec, Event, SimConfig, Vec2};
+use proptest::prelude::*;
+
+fn map(body: &str) -> Map {
+    Map::parse(&format!("name = \"t\"\n{body}"), "t.toml").unwrap()
+}
+
+fn spec(x: f64, y: f64, heading: f64, target: (f64, f64)) -> EpisodeSpec {
+    EpisodeSpec {
+        start: Pose {
+            pos: Vec2::new(x, y),
+            heading,
+        },
+        target: Vec2::new(target.0, target.1),
+        random: vec![],
+    }
+}
+
+fn rect(x: f64, y: f64, w: f64, h: f64, angle: f64) -> String {
+    format!("[[obstacle]]\nshape = \"rect\"\nx = {x}\ny = {y}\nw = {w}\nh = {h}\nangle = {angle}\n")
+}
+
+#[test]
+fn thin_barrier_is_never_crossed() {
+    // A 1-unit wall across the map at x = 400; drive straight at it from several offsets.
+    let m = map(&rect(400.0, 0.0, 1.0, 800.0, 0.0));
+    let cfg = SimConfig::default();
+    for offset in [0.0, 0.5, 1.3, 2.5, 3.7, 4.9] {
+        let mut env = Env::new(&m, &cfg);
+        env.reset(&spec(300.0 + offset, 400.0, 0.0, (700.0, 400.0)));
+        let end = loop {
+            let s = env.step(0.0);
+            if s.done() {
+                break s;
+            }
+        };
+        assert_eq!(end.event, Event::Collision, "offset {offset}");
+        assert!(env.pose().pos.x + 10.0 < 401.0 + 5.0, "offset {offset}");
+        assert!(env.pose().pos.x < 400.0, "offset {offset}: centre crossed");
+    }
+}
+
+#[test]
+fn collision_detected_mid_rotation() {
+    // A tiny obstacle where only the turning rear corner passes: neither the start pose nor
+    // the end pose (nor the move) touches it, but the turn in between does.
+    let cfg = SimConfig::default();
+    let c = Vec2::new(400.0, 400.0);
+    let (h0, h1) = (0.0f64, 6f64.to_radians());
+    let corner = |h: f64| c + nalgebra::Rotation2::new(h) * Vec2::new(-10.0, -5.0);
+    let mid_arc = c + (corner(h0) + corner(h1) - 2.0 * c).normalize() * 125f64.sqrt();
+    let side = 0.3;
+    let m = map(&rect(
+        mid_arc.x - side / 2.0,
+        mid_arc.y - side / 2.0,
+        side,
+        side,
+        0.0,
+    ));
+    let start = Pose {
+        pos: c,
+        heading: h0,
+    };
+    let end = start.stepped(1.0, &cfg);
+    let world = navtui::sim::world::World::new(&m);
+    let shape = world.shapes()[0];
+    assert!(!shape.intersects_obb(&start.footprint(&cfg)));
+    assert!(!shape.intersects_obb(&end.footprint(&cfg)));
+    let rotated_in_place = Pose {
+        pos: c,
+        heading: h1,
+    };
+    assert!(!shape.intersects_obb(&rotated_in_place.footprint(&cfg)));
+    let mut env = Env::new(&m, &cfg);
+    env.reset(&spec(c.x, c.y, h0, (700.0, 700.0)));
+    assert_eq!(env.step(1.0).event, Event::Collision);
+}
+
+#[test]
+fn rotated_agent_collides_by_its_corner() {
+    // A block inside the agent's bounding circle but clear of its rectangle when the agent
+    // points up; at 45 degrees the agent's corner reaches into the block.
+    let cfg = SimConfig::default();
+    let free = map(&rect(411.0, 389.0, 20.0, 4.0, 0.0));
+    let mut env = Env::new(&free, &cfg);
+    env.reset(&spec(
+        400.0,
+        400.0,
+        std::f64::consts::FRAC_PI_2,
+        (400.0, 700.0),
+    ));
+    assert_eq!(env.step(0.0).event, Event::None);
+    let touching = map(&rect(404.0, 398.0, 20.0, 4.0, 0.0));
+    let mut env = Env::new(&touching, &cfg);
+    env.reset(&spec(
+        400.0,
+        400.0,
+        std::f64::consts::FRAC_PI_4,
+        (400.0, 700.0),
+    ));
+    assert_eq!(env.step(0.0).event, Event::Collision);
+}
+
+#[test]
+fn leaving_the_map_is_a_collision() {
+    let m = map("");
+    let cfg = SimConfig::default();
+    let mut env = Env::new(&m, &cfg);
+    env.reset(&spec(50.0, 400.0, std::f64::consts::PI, (700.0, 400.0)));
+    let mut steps = 0;
+    let end = loop {
+        steps += 1;
+        let s = env.step(0.0);
+        if s.done() {
+            break s;
+        }
+    };
+    assert_eq!(end.event, Event::Collision);
+    assert!(end.terminated && !end.truncated);
+    // Rear edge reaches x = 0 when the centre is at 10: after 8 steps (centre at 10).
+    assert_eq!(steps, 8);
+}
+
+#[test]
+fn reach_and_timeout_flags() {
+    let m = map("");
+    let cfg = SimConfig::default();
+    let mut env = Env::new(&m, &cfg);
+    env.reset(&spec(100.0, 400.0, 0.0, (150.0, 400.0)));
+    let mut last = None;
+    for _ in 0..6 {
+        last = Some(env.step(0.0));
+        if last.unwrap().done() {
+            break;
+        }
+    }
+    let s = last.unwrap();
+    assert_eq!(
+        (s.event, s.terminated, s.truncated),
+        (Event::Reach, true, false)
+    );
+    assert_eq!(env.steps(), 6); // distance 50 - 6 * 5 = 20 <= reach radius
+    assert_eq!(s.reward, 1.0);
+
+    let cfg = SimConfig {
+        max_steps: 30,
+        ..SimConfig::default()
+    };
+    let mut env = Env::new(&m, &cfg);
+    env.reset(&spec(400.0, 400.0, 0.0, (400.0, 700.0)));
+    let mut n = 0;
+    let s = loop {
+        n += 1;
+        // Circle: full left turn keeps it inside the map.
+        let s = env.step(1.0);
+        if s.done() {
+            break s;
+        }
+    };
+    assert_eq!(n, 30);
+    assert_eq!(
+        (s.event, s.terminated, s.truncated),
+        (Event::Timeout, false, true)
+    );
+}
+
+#[test]
+fn observation_layout_v1() {
+    let m = map(&rect(500.0, 0.0, 10.0, 800.0, 0.0));
+    let cfg = SimConfig::default();
+    let mut env = Env::new(&m, &cfg);
+    let h = 3.0 * std::f64::consts::FRAC_PI_4;
+    let obs = env.reset(&spec(450.0, 300.0, h, (650.0, 100.0))).to_vec();
+    assert_eq!(obs.len(), 23);
+    assert!(obs[..20].iter().all(|r| (0.0..=1.0).contains(r)));
+    assert_eq!(obs[20], (200.0f64 / 800.0) as f32);
+    assert_eq!(obs[21], (-200.0f64 / 800.0) as f32);
+    assert_eq!(obs[22], (h / std::f64::consts::PI) as f32);
+    // Beam 0 points at heading - 90 degrees = 45 degrees: toward the wall at x = 500.
+    let expect = 50.0 / std::f64::consts::FRAC_PI_4.cos();
+    assert!(
+        (f64::from(obs[0]) * 150.0 - expect).abs() < 1e-3,
+        "{}",
+        obs[0]
+    );
+}
+
+#[test]
+fn eval_draws_are_valid_and_pure() {
+    let cfg = SimConfig::default();
+    for name in ["env1", "env2", "env3", "env4", "random20"] {
+        let m = Map::resolve(name).unwrap();
+        let mut d = Drawer::new(&m, &cfg).unwrap();
+        // Drawn in the opposite order by another drawer: the same episodes.
+        let mut other = Drawer::new(&m, &cfg).unwrap();
+        let mut reversed: Vec<EpisodeSpec> = (0..30)
+            .rev()
+            .map(|k| other.eval_episode(0, k).unwrap())
+            .collect();
+        reversed.reverse();
+        for k in 0..30 {
+            let s = d.eval_episode(0, k).unwrap();
+            assert_eq!(s, reversed[k as usize]);
+            assert!((s.target - s.start.pos).norm() >= 100.0);
+            let mut world = navtui::sim::world::World::new(&m);
+            world.set_random(&s.random);
+            assert!(world.clearance_at(s.start.pos) > cfg.clearance());
+            assert!(world.clearance_at(s.target) > cfg.clearance());
+            assert_eq!(s.random.len(), if name == "random20" { 20 } else { 0 });
+        }
+        assert_ne!(d.eval_episode(0, 1).unwrap(), d.eval_episode(0, 2).unwrap());
+        assert_ne!(d.eval_episode(0, 1).unwrap(), d.eval_episode(1, 1).unwrap());
+    }
+}
+
+#[test]
+fn training_target_changes_every_30_episodes() {
+    let cfg = SimConfig::default();
+    let m = Map::resolve("env2").unwrap();
+    let mut d = Drawer::new(&m, &cfg).unwrap();
+    let eps: Vec<EpisodeSpec> = (0..61).map(|k| d.train_episode(3, k).unwrap()).collect();
+    let targets: Vec<Vec2> = eps.iter().map(|e| e.target).collect();
+    assert!(targets[..30].iter().all(|t| *t == targets[0]));
+    assert!(targets[30..60].iter().all(|t| *t == targets[30]));
+    assert_ne!(targets[0], targets[30]);
+    assert_ne!(targets[60], targets[30]);
+    assert_ne!(eps[0].start, eps[1].start);
+}
+
+#[test]
+fn a_walled_off_map_is_a_clear_error_not_a_hang() {
+    // Two pockets too small for a 100-unit start-target distance.
+    let m = Map::parse(
+        &format!(
+            "name = \"cells\"\nsize = [90.0, 90.0]\n{}",
+            rect(40.0, 0.0, 10.0, 90.0, 0.0)
+        ),
+        "cells.toml",
+    )
+    .unwrap();
+    let cfg = SimConfig {
+        max_draw_tries: 2000,
+        ..SimConfig::default()
+    };
+    let mut d = Drawer::new(&m, &cfg).unwrap();
+    let e = d.eval_episode(0, 0).unwrap_err().to_string();
+    assert!(
+        e.contains("cells.toml") && e.contains("no valid start/target pair"),
+        "{e}"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    #[test]
+    fn ranges_stay_in_bounds(map_i in 0usize..5, k in 0u64..40, actions in prop::collection::vec(-2.0f64..2.0, 1..60)) {
+        let name = ["env1", "env2", "env3", "env4", "random20"][map_i];
+        let m = Map::resolve(name).unwrap();
+        let cfg = SimConfig::default();
+        let mut d = Drawer::new(&m, &cfg).unwrap();
+        let mut env = Env::new(&m, &cfg);
+        env.reset(&d.eval_episode(5, k).unwrap());
+        for a in actions {
+            let s = env.step(a);
+            for r in env.ranges() {
+                prop_assert!(r.is_finite() && (0.0..=150.0).contains(r), "{r}");
+            }
+            prop_assert!(env.observation().iter().all(|o| o.is_finite()));
+            prop_assert!(s.reward.is_finite());
+            if s.done() { break; }
+        }
+    }
+
+    #[test]
+    fn no_missed_collision_against_dense_sampling(
+        x in 100.0f64..700.0, y in 100.0f64..700.0, h in -3.0f64..3.0, a in -1.0f64..1.0,
+        ox in -25.0f64..25.0, oy in -25.0f64..25.0, ow in 0.5f64..6.0, oh in 0.5f64..6.0, oa in 0.0f64..90.0,
+    ) {
+        let m = map(&rect(x + ox, y + oy, ow, oh, oa));
+        let cfg = SimConfig::default();
+        let start = Pose { pos: Vec2::new(x, y), heading: h };
+        let world = navtui::sim::world::World::new(&m);
+        let shape = world.shapes()[0];
+        prop_assume!(!shape.intersects_obb(&start.footprint(&cfg)));
+        let end = start.stepped(a, &cfg);
+        let turn = end.heading - start.heading;
+        let turn = (turn + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        let mut dense = false;
+        for i in 0..=400 {
+            let f = i as f64 / 400.0;
+            let rot = Pose { pos: start.pos, heading: start.heading + turn * f };
+            let mov = Pose { pos: start.pos + (end.pos - start.pos) * f, heading: end.heading };
+            dense |= shape.intersects_obb(&rot.footprint(&cfg)) || shape.intersects_obb(&mov.footprint(&cfg));
+        }
+        let mut env = Env::new(&m, &cfg);
+        env.reset(&EpisodeSpec { start, target: Vec2::new(10_000.0, 0.0), random: vec![] });
+        let got = env.step(a).event == Event::Collision;
+        prop_assert!(!dense || got, "dense sampling collides but the step did not");
+    }
+}
