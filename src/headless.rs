@@ -145,7 +145,10 @@ pub fn render_map(map: &Map, random: &[crate::map::Obstacle], cols: usize) -> St
                     (i as f64 + (n % sx) as f64 / sx as f64) * cw,
                     (j as f64 + (n / sx) as f64 / sy as f64) * ch,
                 );
-                world.shapes().iter().any(|sh| sh.distance_to_point(p) <= 1.5)
+                world
+                    .shapes()
+                    .iter()
+                    .any(|sh| sh.distance_to_point(p) <= 1.5)
             });
             s.push(if hit { '#' } else { ' ' });
         }
@@ -163,9 +166,11 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
             writeln!(out, "{} ({} x {})", m.name, m.size[0], m.size[1])?;
             // Random obstacles as evaluation episode 0 of seed 0 places them.
             let random = match m.random {
-                Some(_) => crate::sim::Drawer::new(&m, &Default::default())?
-                    .eval_episode(0, 0)?
-                    .random,
+                Some(_) => {
+                    crate::sim::Drawer::new(&m, &Default::default())?
+                        .eval_episode(0, 0)?
+                        .random
+                }
                 None => Vec::new(),
             };
             write!(out, "{}", render_map(&m, &random, args.width))?;

@@ -17,6 +17,7 @@ pub mod controller;
 pub mod eval;
 pub mod headless;
 pub mod map;
+pub mod nn;
 pub mod policy;
 pub mod seed;
 pub mod sim;

@@ -1,0 +1,331 @@
+//! Networks on hand-written dense layers over `matrixmultiply` (see `gemm` for why): three
+//! layer types, PyTorch's layout and initialisation, batched forward and backward, and Adam.
+//! Knows nothing of the simulator: an observation is just `obs_len` floats.
+
+pub mod actor;
+pub mod adam;
+pub mod critic;
+pub mod gemm;
+pub mod linear;
+pub mod mlp;
+
+pub use actor::{ActorCache, ActorKind, ActorNet};
+pub use adam::{Adam, soft_update};
+pub use critic::{CriticCache, CriticNet};
+
+use serde::{Deserialize, Serialize};
+
+/// Hidden layer sizes (the output layers, 1 wide, are implied). Defaults are the paper's.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetConfig {
+    pub obstacle: Vec<usize>,
+    pub goal: Vec<usize>,
+    pub trunk: Vec<usize>,
+    pub critic: Vec<usize>,
+}
+
+impl Default for NetConfig {
+    fn default() -> Self {
+        NetConfig {
+            obstacle: vec![300, 150],
+            goal: vec![200, 150],
+            trunk: vec![300, 400, 300, 200, 200],
+            critic: vec![300, 400, 400, 400, 400, 300, 10],
+        }
+    }
+}
+
+impl NetConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("obstacle", &self.obstacle),
+            ("goal", &self.goal),
+            ("trunk", &self.trunk),
+            ("critic", &self.critic),
+        ] {
+            if v.is_empty() || v.contains(&0) {
+                return Err(format!(
+                    "train.net.{name} must be a non-empty list of positive sizes"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A named tensor inside a flat parameter buffer.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Tensor {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub offset: usize,
+    pub len: usize,
+}
+
+fn tensors_of<'a>(layers: impl IntoIterator<Item = &'a linear::Linear>) -> Vec<Tensor> {
+    layers
+        .into_iter()
+        .flat_map(|l| {
+            [
+                Tensor {
+                    name: format!("{}.weight", l.name),
+                    shape: vec![l.out, l.inp],
+                    offset: l.offset,
+                    len: l.out * l.inp,
+                },
+                Tensor {
+                    name: format!("{}.bias", l.name),
+                    shape: vec![l.out],
+                    offset: l.offset + l.out * l.inp,
+                    len: l.out,
+                },
+            ]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::linear::{Act, Linear};
+    use super::mlp::{Mlp, MlpCache};
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    // A seed whose draws put no ReLU pre-activation within the finite-difference step of its
+    // kink (seed 42 has one at -0.00016, where differences measure the kink, not the slope).
+    fn rng() -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(7)
+    }
+
+    fn random(n: usize, r: &mut ChaCha8Rng) -> Vec<f32> {
+        (0..n).map(|_| r.random_range(-1.0f32..1.0)).collect()
+    }
+
+    /// Central finite differences (in f64 around the f32 parameters) against `grad` for the
+    /// scalar `loss`, over `indices`.
+    fn check(
+        label: &str,
+        p: &mut [f32],
+        grad: &[f32],
+        indices: impl Iterator<Item = usize>,
+        loss: &mut dyn FnMut(&[f32]) -> f64,
+    ) {
+        let h = 1e-3f32;
+        let mut checked = 0;
+        for i in indices {
+            let orig = p[i];
+            p[i] = orig + h;
+            let up = loss(p);
+            p[i] = orig - h;
+            let down = loss(p);
+            p[i] = orig;
+            let num = (up - down) / (2.0 * f64::from(h));
+            let ana = f64::from(grad[i]);
+            assert!(
+                (num - ana).abs() <= 2e-3 + 2e-2 * ana.abs().max(num.abs()),
+                "{label}: param {i}: finite difference {num} vs backward {ana}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 0);
+    }
+
+    #[test]
+    fn linear_layer_gradients_for_each_activation() {
+        for act in [Act::Relu, Act::Tanh, Act::Identity] {
+            let mut r = rng();
+            let l = Linear {
+                name: "l".into(),
+                inp: 4,
+                out: 3,
+                offset: 0,
+                act,
+            };
+            let mut p = vec![0.0; l.n_params()];
+            l.init(&mut p, &mut r);
+            let (batch, x, w) = (5, random(20, &mut r), random(15, &mut r));
+            let mut y = vec![0.0; 15];
+            l.forward(&p, &x, batch, &mut y);
+            let mut dz = w.clone();
+            l.activation_backward(&y, &mut dz);
+            let mut g = vec![0.0; p.len()];
+            let mut dx = vec![0.0; 20];
+            l.backward(&p, Some(&mut g), &x, &dz, batch, Some(&mut dx));
+            let loss = |p: &[f32], x: &[f32]| {
+                let mut y = vec![0.0; 15];
+                l.forward(p, x, batch, &mut y);
+                y.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            let xs = x.clone();
+            check(
+                &format!("{act:?} params"),
+                &mut p.clone(),
+                &g,
+                0..l.n_params(),
+                &mut |p| loss(p, &xs),
+            );
+            let pc = p.clone();
+            check(
+                &format!("{act:?} input"),
+                &mut x.clone(),
+                &dx,
+                0..20,
+                &mut |x| loss(&pc, x),
+            );
+        }
+    }
+
+    #[test]
+    fn mlp_gradients() {
+        let mut r = rng();
+        let mut off = 0;
+        let m = Mlp::new("m", 3, &[6, 5, 2], Act::Relu, Act::Tanh, &mut off);
+        let mut p = vec![0.0; off];
+        m.init(&mut p, &mut r);
+        let batch = 4;
+        let x = random(12, &mut r);
+        let w = random(8, &mut r);
+        let mut c = MlpCache::new(&m, batch);
+        m.forward(&p, &x, batch, &mut c);
+        let mut g = vec![0.0; off];
+        let mut dx = vec![0.0; 12];
+        m.backward(&p, Some(&mut g), &x, &w, batch, &mut c, Some(&mut dx));
+        let loss = |p: &[f32], x: &[f32]| {
+            let mut c = MlpCache::new(&m, batch);
+            m.forward(p, x, batch, &mut c);
+            m.output(&c, batch)
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| f64::from(a * b))
+                .sum::<f64>()
+        };
+        let xs = x.clone();
+        check("mlp params", &mut p.clone(), &g, 0..off, &mut |p| {
+            loss(p, &xs)
+        });
+        let pc = p.clone();
+        check("mlp input", &mut x.clone(), &dx, 0..12, &mut |x| {
+            loss(&pc, x)
+        });
+    }
+
+    fn small() -> NetConfig {
+        NetConfig {
+            obstacle: vec![7, 5],
+            goal: vec![4, 5],
+            trunk: vec![6, 4],
+            critic: vec![8, 6, 3],
+        }
+    }
+
+    fn observations(batch: usize, r: &mut ChaCha8Rng) -> Vec<f32> {
+        (0..batch * 8)
+            .map(|_| r.random_range(0.0f32..1.0))
+            .collect()
+    }
+
+    #[test]
+    fn actor_gradients_both_kinds() {
+        for kind in [ActorKind::Hierarchical, ActorKind::Flat] {
+            let mut r = rng();
+            let net = ActorNet::new(kind, 5, &small());
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r);
+            let batch = 6;
+            let obs = observations(batch, &mut r);
+            let w = random(batch, &mut r);
+            let mut c = net.cache(batch);
+            net.forward(&p, &obs, batch, &mut c);
+            let mut g = vec![0.0; net.n_params];
+            net.backward(&p, &mut g, &w, batch, &mut c);
+            let mut loss = |p: &[f32]| {
+                let mut c = net.cache(batch);
+                let a = net.forward(p, &obs, batch, &mut c);
+                a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            check(
+                &format!("{kind} actor"),
+                &mut p,
+                &g,
+                0..net.n_params,
+                &mut loss,
+            );
+        }
+    }
+
+    #[test]
+    fn critic_gradients_weights_and_action() {
+        let mut r = rng();
+        let net = CriticNet::new(8, &small());
+        let mut p = vec![0.0; net.n_params];
+        net.init(&mut p, &mut r);
+        let batch = 6;
+        let obs = observations(batch, &mut r);
+        let act = random(batch, &mut r);
+        let w = random(batch, &mut r);
+        let mut c = net.cache(batch);
+        net.forward(&p, &obs, &act, batch, &mut c);
+        let mut g = vec![0.0; net.n_params];
+        net.backward_weights(&p, &mut g, &w, batch, &mut c);
+        let mut da = vec![0.0; batch];
+        net.forward(&p, &obs, &act, batch, &mut c);
+        net.backward_action(&p, &w, batch, &mut c, &mut da);
+        let loss = |p: &[f32], act: &[f32]| {
+            let mut c = net.cache(batch);
+            let q = net.forward(p, &obs, act, batch, &mut c);
+            q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+        };
+        let acts = act.clone();
+        check(
+            "critic weights",
+            &mut p.clone(),
+            &g,
+            0..net.n_params,
+            &mut |p| loss(p, &acts),
+        );
+        let pc = p.clone();
+        check("critic action", &mut act.clone(), &da, 0..batch, &mut |a| {
+            loss(&pc, a)
+        });
+    }
+
+    #[test]
+    fn paper_sizes_and_names() {
+        let cfg = NetConfig::default();
+        let h = ActorNet::new(ActorKind::Hierarchical, 20, &cfg);
+        assert_eq!(h.n_params, 514_301);
+        let names: Vec<String> = h.tensors().into_iter().map(|t| t.name).collect();
+        assert_eq!(names[0], "actor.obstacle.0.weight");
+        assert!(names.contains(&"actor.goal.1.bias".to_string()));
+        assert_eq!(names.last().unwrap(), "actor.trunk.5.bias");
+        let t = h.tensors();
+        assert_eq!(t[0].shape, vec![300, 21]);
+        assert_eq!(
+            t.iter()
+                .find(|t| t.name == "actor.goal.0.weight")
+                .unwrap()
+                .shape,
+            vec![200, 3]
+        );
+        assert_eq!(
+            t.iter()
+                .find(|t| t.name == "actor.trunk.0.weight")
+                .unwrap()
+                .shape,
+            vec![300, 300]
+        );
+        let c = CriticNet::new(23, &cfg);
+        assert_eq!(c.n_params, 732_721);
+        let ct = c.tensors();
+        assert_eq!(ct[0].shape, vec![300, 25]);
+        assert_eq!(ct.last().unwrap().name, "critic.trunk.7.bias");
+        let f = ActorNet::new(ActorKind::Flat, 20, &cfg);
+        assert_eq!(f.tensors()[0].shape, vec![300, 23]);
+        assert_eq!(f.tensors().last().unwrap().name, "actor.trunk.5.bias");
+        // Tensors tile the buffer exactly.
+        let total: usize = h.tensors().iter().map(|t| t.len).sum();
+        assert_eq!(total, h.n_params);
+    }
+}

@@ -1,0 +1,194 @@
+//! The actors (§2.3, Fig. 2). Hierarchical: an obstacle module on [ranges, heading] and a goal
+//! module on [dx, dy, heading], their outputs concatenated into a shared trunk that ends in
+//! one tanh unit. Flat ("original network"): the whole observation straight into the trunk.
+
+use super::linear::Act;
+use super::mlp::{Mlp, MlpCache};
+use super::{NetConfig, Tensor, tensors_of};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActorKind {
+    Flat,
+    Hierarchical,
+}
+
+impl std::fmt::Display for ActorKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ActorKind::Flat => "flat",
+            ActorKind::Hierarchical => "hierarchical",
+        })
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActorNet {
+    pub kind: ActorKind,
+    pub beams: usize,
+    /// Hierarchical only: (obstacle module, goal module).
+    pub modules: Option<(Mlp, Mlp)>,
+    pub trunk: Mlp,
+    pub n_params: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct ActorCache {
+    input: Vec<f32>,
+    obstacle_in: Vec<f32>,
+    goal_in: Vec<f32>,
+    concat: Vec<f32>,
+    dconcat: Vec<f32>,
+    modules: Option<(MlpCache, MlpCache)>,
+    trunk: MlpCache,
+}
+
+impl ActorNet {
+    pub fn new(kind: ActorKind, beams: usize, net: &NetConfig) -> ActorNet {
+        let mut off = 0;
+        let obs_len = beams + 3;
+        let mut trunk_sizes = net.trunk.clone();
+        trunk_sizes.push(1);
+        let (modules, trunk_in) = match kind {
+            ActorKind::Flat => (None, obs_len),
+            ActorKind::Hierarchical => {
+                let o = Mlp::new(
+                    "actor.obstacle",
+                    beams + 1,
+                    &net.obstacle,
+                    Act::Relu,
+                    Act::Relu,
+                    &mut off,
+                );
+                let g = Mlp::new("actor.goal", 3, &net.goal, Act::Relu, Act::Relu, &mut off);
+                let n = o.out() + g.out();
+                (Some((o, g)), n)
+            }
+        };
+        let trunk = Mlp::new(
+            "actor.trunk",
+            trunk_in,
+            &trunk_sizes,
+            Act::Relu,
+            Act::Tanh,
+            &mut off,
+        );
+        ActorNet {
+            kind,
+            beams,
+            modules,
+            trunk,
+            n_params: off,
+        }
+    }
+
+    pub fn obs_len(&self) -> usize {
+        self.beams + 3
+    }
+
+    pub fn cache(&self, max_batch: usize) -> ActorCache {
+        let (ob, gb, cb) = match &self.modules {
+            Some((o, g)) => (o.inp(), g.inp(), o.out() + g.out()),
+            None => (0, 0, 0),
+        };
+        ActorCache {
+            input: vec![0.0; self.obs_len() * max_batch],
+            obstacle_in: vec![0.0; ob * max_batch],
+            goal_in: vec![0.0; gb * max_batch],
+            concat: vec![0.0; cb * max_batch],
+            dconcat: vec![0.0; cb * max_batch],
+            modules: self
+                .modules
+                .as_ref()
+                .map(|(o, g)| (MlpCache::new(o, max_batch), MlpCache::new(g, max_batch))),
+            trunk: MlpCache::new(&self.trunk, max_batch),
+        }
+    }
+
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
+        if let Some((o, g)) = &self.modules {
+            o.init(p, rng);
+            g.init(p, rng);
+        }
+        self.trunk.init(p, rng);
+    }
+
+    /// Actions in [-1, 1] (batch × 1) for `batch` observations (batch × obs_len, row-major).
+    pub fn forward<'c>(
+        &self,
+        p: &[f32],
+        obs: &[f32],
+        batch: usize,
+        c: &'c mut ActorCache,
+    ) -> &'c [f32] {
+        let n = self.obs_len();
+        let b = self.beams;
+        c.input[..batch * n].copy_from_slice(&obs[..batch * n]);
+        match &self.modules {
+            None => self.trunk.forward(p, &c.input, batch, &mut c.trunk),
+            Some((om, gm)) => {
+                let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
+                for (r, row) in c.input[..batch * n].chunks_exact(n).enumerate() {
+                    let o = &mut c.obstacle_in[r * (b + 1)..(r + 1) * (b + 1)];
+                    o[..b].copy_from_slice(&row[..b]);
+                    o[b] = row[b + 2];
+                    c.goal_in[r * 3..r * 3 + 3].copy_from_slice(&row[b..b + 3]);
+                }
+                om.forward(p, &c.obstacle_in, batch, oc);
+                gm.forward(p, &c.goal_in, batch, gc);
+                let (wo, wg) = (om.out(), gm.out());
+                let (yo, yg) = (om.output(oc, batch), gm.output(gc, batch));
+                for r in 0..batch {
+                    let row = &mut c.concat[r * (wo + wg)..(r + 1) * (wo + wg)];
+                    row[..wo].copy_from_slice(&yo[r * wo..(r + 1) * wo]);
+                    row[wo..].copy_from_slice(&yg[r * wg..(r + 1) * wg]);
+                }
+                self.trunk.forward(p, &c.concat, batch, &mut c.trunk);
+            }
+        }
+        self.trunk.output(&c.trunk, batch)
+    }
+
+    /// Weight gradients into `g` for the gradient `da` (batch × 1) of the last forward's
+    /// actions. The observation's own gradient is never needed.
+    pub fn backward(&self, p: &[f32], g: &mut [f32], da: &[f32], batch: usize, c: &mut ActorCache) {
+        match &self.modules {
+            None => self
+                .trunk
+                .backward(p, Some(g), &c.input, da, batch, &mut c.trunk, None),
+            Some((om, gm)) => {
+                self.trunk.backward(
+                    p,
+                    Some(&mut *g),
+                    &c.concat,
+                    da,
+                    batch,
+                    &mut c.trunk,
+                    Some(&mut c.dconcat),
+                );
+                let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
+                let (wo, wg) = (om.out(), gm.out());
+                // Split the concatenated gradient back into the modules' (reusing `concat`).
+                let (dobst, dgoal) = c.concat[..batch * (wo + wg)].split_at_mut(batch * wo);
+                for r in 0..batch {
+                    let row = &c.dconcat[r * (wo + wg)..(r + 1) * (wo + wg)];
+                    dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
+                    dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
+                }
+                om.backward(p, Some(&mut *g), &c.obstacle_in, dobst, batch, oc, None);
+                gm.backward(p, Some(g), &c.goal_in, dgoal, batch, gc, None);
+            }
+        }
+    }
+
+    pub fn tensors(&self) -> Vec<Tensor> {
+        let mut layers = Vec::new();
+        if let Some((o, g)) = &self.modules {
+            layers.extend(o.layers.iter());
+            layers.extend(g.layers.iter());
+        }
+        layers.extend(self.trunk.layers.iter());
+        tensors_of(layers)
+    }
+}

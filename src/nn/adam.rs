@@ -1,0 +1,129 @@
+//! Adam with PyTorch's semantics (β 0.9/0.999, ε 1e-8 outside the square root, bias
+//! correction), fused over a network's flat parameter buffer, and the soft target update.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Adam {
+    pub lr: f32,
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    /// Steps taken.
+    pub t: u64,
+    #[serde(skip)]
+    pub m: Vec<f32>,
+    #[serde(skip)]
+    pub v: Vec<f32>,
+}
+
+/// Moments below this are flushed to zero. Dead ReLUs give exact-zero gradients, and a
+/// moment decaying by β each step turns subnormal after a few hundred steps, which made a
+/// measured Adam loop 4.6x slower (PERF-NOTES.md). At 1e-30 a moment moves no parameter:
+/// lr · m̂ / (√v̂ + ε) ≤ 3e-4 · 1e-30 / 1e-8.
+const FLUSH: f32 = 1e-30;
+
+impl Adam {
+    pub fn new(n: usize, lr: f32) -> Adam {
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            t: 0,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
+    }
+
+    pub fn step(&mut self, p: &mut [f32], g: &[f32]) {
+        assert!(p.len() == g.len() && p.len() == self.m.len());
+        self.t += 1;
+        let t = self.t as i32;
+        let bc1 = 1.0 - self.beta1.powi(t);
+        let bc2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
+        let step_size = self.lr / bc1;
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        for (((p, g), m), v) in p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
+            let mut mi = b1 * *m + (1.0 - b1) * g;
+            let mut vi = b2 * *v + (1.0 - b2) * g * g;
+            if mi.abs() < FLUSH {
+                mi = 0.0;
+            }
+            if vi < FLUSH {
+                vi = 0.0;
+            }
+            *m = mi;
+            *v = vi;
+            *p -= step_size * mi / (vi.sqrt() / bc2_sqrt + eps);
+        }
+    }
+}
+
+/// θ' ← τ θ + (1 − τ) θ' (equations 4 and 5).
+pub fn soft_update(target: &mut [f32], online: &[f32], tau: f32) {
+    assert_eq!(target.len(), online.len());
+    for (t, o) in target.iter_mut().zip(online) {
+        *t = tau * o + (1.0 - tau) * *t;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_hand_computed_steps() {
+        // Reference values by hand (and by torch.optim.Adam(lr=0.1) on p = [1.0, -2.0]):
+        // step 1, g = [0.5, -1.0]: m̂ = g, v̂ = g², update = lr · g / (|g| + ε) ≈ lr · sign(g).
+        let mut a = Adam::new(2, 0.1);
+        let mut p = vec![1.0f32, -2.0];
+        a.step(&mut p, &[0.5, -1.0]);
+        assert!(
+            (p[0] - 0.9).abs() < 1e-6 && (p[1] + 1.9).abs() < 1e-6,
+            "{p:?}"
+        );
+        // Step 2, g = [0.1, 0.0]:
+        // m = 0.9·0.05 + 0.1·0.1 = 0.055, m̂ = 0.055 / 0.19;
+        // v = 0.999·0.00025 + 0.001·0.01 = 0.00026, v̂ = 0.00026 / (1 − 0.999²).
+        a.step(&mut p, &[0.1, 0.0]);
+        let mhat = 0.055f64 / 0.19;
+        let vhat = 0.000_259_75f64 / (1.0 - 0.999f64 * 0.999);
+        let want0 = 0.9 - 0.1 * mhat / (vhat.sqrt() + 1e-8);
+        assert!(
+            (f64::from(p[0]) - want0).abs() < 1e-6,
+            "{} vs {want0}",
+            p[0]
+        );
+        // Second coordinate: m = 0.9·(−0.1) = −0.09, v = 0.999·0.001.
+        let mhat = -0.09f64 / 0.19;
+        let vhat = 0.000_999f64 / (1.0 - 0.999f64 * 0.999);
+        let want1 = -1.9 - 0.1 * mhat / (vhat.sqrt() + 1e-8);
+        assert!(
+            (f64::from(p[1]) - want1).abs() < 1e-6,
+            "{} vs {want1}",
+            p[1]
+        );
+        assert_eq!(a.t, 2);
+    }
+
+    #[test]
+    fn zero_gradients_never_leave_subnormal_moments() {
+        let mut a = Adam::new(1, 1e-3);
+        let mut p = vec![0.0f32];
+        a.step(&mut p, &[1e-3]);
+        for _ in 0..2000 {
+            a.step(&mut p, &[0.0]);
+            assert!(a.m[0] == 0.0 || a.m[0].is_normal());
+            assert!(a.v[0] == 0.0 || a.v[0].is_normal());
+        }
+        assert_eq!(a.m[0], 0.0);
+    }
+
+    #[test]
+    fn soft_update_mixes() {
+        let mut t = vec![1.0f32, 0.0];
+        soft_update(&mut t, &[0.0, 2.0], 0.01);
+        assert!((t[0] - 0.99).abs() < 1e-7 && (t[1] - 0.02).abs() < 1e-7);
+    }
+}

@@ -1,0 +1,116 @@
+//! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
+//! ReLU layers to a linear Q value.
+
+use super::linear::Act;
+use super::mlp::{Mlp, MlpCache};
+use super::{NetConfig, Tensor, tensors_of};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CriticNet {
+    pub obs_len: usize,
+    pub trunk: Mlp,
+    pub n_params: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct CriticCache {
+    input: Vec<f32>,
+    dinput: Vec<f32>,
+    trunk: MlpCache,
+}
+
+impl CriticNet {
+    pub fn new(obs_len: usize, net: &NetConfig) -> CriticNet {
+        let mut sizes = net.critic.clone();
+        sizes.push(1);
+        let mut off = 0;
+        let trunk = Mlp::new(
+            "critic.trunk",
+            obs_len + 2,
+            &sizes,
+            Act::Relu,
+            Act::Identity,
+            &mut off,
+        );
+        CriticNet {
+            obs_len,
+            trunk,
+            n_params: off,
+        }
+    }
+
+    pub fn cache(&self, max_batch: usize) -> CriticCache {
+        let w = self.obs_len + 2;
+        CriticCache {
+            input: vec![0.0; w * max_batch],
+            dinput: vec![0.0; w * max_batch],
+            trunk: MlpCache::new(&self.trunk, max_batch),
+        }
+    }
+
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
+        self.trunk.init(p, rng);
+    }
+
+    /// Q values (batch × 1) of `batch` observations and actions.
+    pub fn forward<'c>(
+        &self,
+        p: &[f32],
+        obs: &[f32],
+        act: &[f32],
+        batch: usize,
+        c: &'c mut CriticCache,
+    ) -> &'c [f32] {
+        let (n, w) = (self.obs_len, self.obs_len + 2);
+        for r in 0..batch {
+            let row = &mut c.input[r * w..(r + 1) * w];
+            row[..n].copy_from_slice(&obs[r * n..(r + 1) * n]);
+            row[n] = act[r];
+            row[n + 1] = 1.0;
+        }
+        self.trunk.forward(p, &c.input, batch, &mut c.trunk);
+        self.trunk.output(&c.trunk, batch)
+    }
+
+    /// Weight gradients into `g` for the gradient `dq` of the last forward's Q values.
+    pub fn backward_weights(
+        &self,
+        p: &[f32],
+        g: &mut [f32],
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+    ) {
+        self.trunk
+            .backward(p, Some(g), &c.input, dq, batch, &mut c.trunk, None);
+    }
+
+    /// dQ/da·dq into `da` (batch × 1) for the last forward, touching no weight gradient:
+    /// the actor step of eq. 3 must leave the critic as it is.
+    pub fn backward_action(
+        &self,
+        p: &[f32],
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+        da: &mut [f32],
+    ) {
+        let w = self.obs_len + 2;
+        self.trunk.backward(
+            p,
+            None,
+            &c.input,
+            dq,
+            batch,
+            &mut c.trunk,
+            Some(&mut c.dinput),
+        );
+        for r in 0..batch {
+            da[r] = c.dinput[r * w + self.obs_len];
+        }
+    }
+
+    pub fn tensors(&self) -> Vec<Tensor> {
+        tensors_of(self.trunk.layers.iter())
+    }
+}

@@ -1,0 +1,140 @@
+//! A dense layer as a descriptor into its network's flat parameter buffer: weight (out, in)
+//! row-major like PyTorch's `nn.Linear`, then bias (out). Keeping every parameter of a network
+//! in one buffer makes Adam and the soft update single fused loops.
+
+use super::gemm::{gemm, rm, tr};
+use rand::RngExt;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Act {
+    Relu,
+    Tanh,
+    Identity,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Linear {
+    /// Dotted name, e.g. `actor.trunk.0`; tensors are `NAME.weight` and `NAME.bias`.
+    pub name: String,
+    pub inp: usize,
+    pub out: usize,
+    /// Offset of the weight in the parameter buffer; the bias follows it.
+    pub offset: usize,
+    pub act: Act,
+}
+
+impl Linear {
+    pub fn n_params(&self) -> usize {
+        self.out * self.inp + self.out
+    }
+
+    pub fn weight<'a>(&self, p: &'a [f32]) -> &'a [f32] {
+        &p[self.offset..self.offset + self.out * self.inp]
+    }
+
+    pub fn bias<'a>(&self, p: &'a [f32]) -> &'a [f32] {
+        let b = self.offset + self.out * self.inp;
+        &p[b..b + self.out]
+    }
+
+    /// PyTorch's default: weight and bias uniform in ±1/√fan_in.
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
+        let bound = 1.0 / (self.inp as f32).sqrt();
+        for x in &mut p[self.offset..self.offset + self.n_params()] {
+            *x = rng.random_range(-bound..bound);
+        }
+    }
+
+    /// `y = act(x · Wᵀ + b)` for `batch` rows.
+    pub fn forward(&self, p: &[f32], x: &[f32], batch: usize, y: &mut [f32]) {
+        let y = &mut y[..batch * self.out];
+        gemm(
+            batch,
+            self.inp,
+            self.out,
+            x,
+            rm(self.inp),
+            self.weight(p),
+            tr(self.inp),
+            0.0,
+            y,
+            rm(self.out),
+        );
+        let b = self.bias(p);
+        for row in y.chunks_exact_mut(self.out) {
+            match self.act {
+                Act::Relu => row
+                    .iter_mut()
+                    .zip(b)
+                    .for_each(|(v, b)| *v = (*v + b).max(0.0)),
+                Act::Tanh => row
+                    .iter_mut()
+                    .zip(b)
+                    .for_each(|(v, b)| *v = (*v + b).tanh()),
+                Act::Identity => row.iter_mut().zip(b).for_each(|(v, b)| *v += b),
+            }
+        }
+    }
+
+    /// Turns `d`, the gradient w.r.t. this layer's output `y`, into the gradient w.r.t. its
+    /// pre-activation, in place.
+    pub fn activation_backward(&self, y: &[f32], d: &mut [f32]) {
+        match self.act {
+            Act::Relu => d.iter_mut().zip(y).for_each(|(d, y)| {
+                if *y <= 0.0 {
+                    *d = 0.0
+                }
+            }),
+            Act::Tanh => d.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y),
+            Act::Identity => {}
+        }
+    }
+
+    /// Given `dz` (gradient w.r.t. the pre-activation, batch × out) and the layer's input `x`:
+    /// writes the weight and bias gradients into `g` (when given) and `dx = dz · W` (when given).
+    pub fn backward(
+        &self,
+        p: &[f32],
+        g: Option<&mut [f32]>,
+        x: &[f32],
+        dz: &[f32],
+        batch: usize,
+        dx: Option<&mut [f32]>,
+    ) {
+        if let Some(g) = g {
+            let (gw, gb) =
+                g[self.offset..self.offset + self.n_params()].split_at_mut(self.out * self.inp);
+            gemm(
+                self.out,
+                batch,
+                self.inp,
+                dz,
+                tr(self.out),
+                x,
+                rm(self.inp),
+                0.0,
+                gw,
+                rm(self.inp),
+            );
+            gb.fill(0.0);
+            for row in dz[..batch * self.out].chunks_exact(self.out) {
+                gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+            }
+        }
+        if let Some(dx) = dx {
+            gemm(
+                batch,
+                self.out,
+                self.inp,
+                dz,
+                rm(self.out),
+                self.weight(p),
+                rm(self.inp),
+                0.0,
+                dx,
+                rm(self.inp),
+            );
+        }
+    }
+}
