@@ -83,9 +83,12 @@ pub struct TrainArgs {
     /// Continue from a checkpoint (OUT.ckpt.safetensors).
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Use a second thread inside each DDPG update (deterministic).
+    /// Use a second thread inside each DDPG update (same results, faster).
     #[arg(long)]
     pub threads2: bool,
+    /// Stop (with a checkpoint) after this many episodes of this invocation; --resume goes on.
+    #[arg(long)]
+    pub stop_after: Option<u64>,
 }
 
 #[derive(Debug, Args, Clone)]

@@ -1,6 +1,7 @@
 //! The one configuration of a run: `[sim]` (the world) and `[train]` (learning), each with
 //! the paper's values as defaults. A TOML file overrides any of it; unknown keys are errors.
 
+use crate::rl::train::TrainConfig;
 use crate::sim::SimConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -9,6 +10,7 @@ use std::path::Path;
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
     pub sim: SimConfig,
+    pub train: TrainConfig,
 }
 
 impl Config {
@@ -29,10 +31,18 @@ impl Config {
             });
             anyhow::anyhow!("{label}:{line}:{col}: {}", e.message().trim())
         })?;
-        cfg.sim
-            .validate()
+        cfg.validate()
             .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
         Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.sim.validate()?;
+        self.train.validate()
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the config serialises")
     }
 
     pub fn load_or_default(path: Option<&Path>) -> anyhow::Result<Config> {

@@ -21,7 +21,7 @@ pub struct EpisodeResult {
 
 /// Per-map summary. Ratios are in [0, 1]; means over successful episodes are `null` in JSON
 /// when no episode succeeded.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct MapReport {
     pub map: String,
     pub controller: String,

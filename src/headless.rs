@@ -1,4 +1,6 @@
-//! The `--no-ui` runs: evaluation reports (table or JSON) and map drawings.
+//! The `--no-ui` runs: evaluation reports (table or JSON), training, and map drawings.
+
+pub mod train;
 
 use crate::cli::{EvalArgs, MapsArgs, SessionArgs};
 use crate::config::Config;

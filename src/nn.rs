@@ -6,6 +6,7 @@ pub mod actor;
 pub mod adam;
 pub mod critic;
 pub mod gemm;
+pub mod io;
 pub mod linear;
 pub mod mlp;
 

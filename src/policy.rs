@@ -1,8 +1,245 @@
-//! Policy files (filled in by the learning core).
+//! Policy files: `NAME.safetensors` (the actor's tensors under PyTorch-style names) beside
+//! `NAME.toml` (what the network is, what it was trained on and how well it did). Loading
+//! checks the format version, every name and every shape, and says what is wrong.
 
+use crate::config::Config;
 use crate::controller::Controller;
-use crate::sim::SimConfig;
+use crate::fsio::write_atomic;
+use crate::nn::io::{Loaded, named, serialize};
+use crate::nn::{ActorCache, ActorKind, ActorNet, NetConfig};
+use crate::sim::{OBS_LAYOUT_VERSION, SimConfig};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-pub fn load_controller(name: &str, _sim: &SimConfig) -> anyhow::Result<Box<dyn Controller>> {
-    anyhow::bail!("policy `{name}`: loading policies is not available yet")
+pub const FORMAT_VERSION: u32 = 1;
+pub const POLICY_DIR: &str = "policies";
+
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {what}")]
+    Invalid { path: String, what: String },
+}
+
+fn invalid(path: &Path, what: impl Into<String>) -> PolicyError {
+    PolicyError::Invalid {
+        path: path.display().to_string(),
+        what: what.into(),
+    }
+}
+
+/// How well a policy did on an evaluation set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub map: String,
+    pub episodes: u64,
+    pub seed: u64,
+    pub success: f64,
+    pub collision: f64,
+    pub timeout: f64,
+    /// Training episode at which this actor was taken.
+    pub at_episode: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyMeta {
+    pub format_version: u32,
+    pub network: ActorKind,
+    pub beams: usize,
+    pub obs_layout_version: u32,
+    /// Degrees of heading change for action 1.0.
+    pub action_scale_deg: f64,
+    pub sizes: NetConfig,
+    pub seed: u64,
+    pub episodes_trained: u64,
+    pub steps_trained: u64,
+    pub updates: u64,
+    pub wall_time_s: f64,
+    #[serde(default)]
+    pub evaluation: Option<EvalSummary>,
+    /// The full merged configuration of the run.
+    pub config: Config,
+}
+
+/// An actor and what is known of it.
+#[derive(Debug, Clone)]
+pub struct Policy {
+    pub meta: PolicyMeta,
+    pub net: ActorNet,
+    pub params: Vec<f32>,
+}
+
+/// `NAME` → `policies/NAME.safetensors`; anything with a path separator or the extension is
+/// a path.
+pub fn resolve_path(name_or_path: &str) -> PathBuf {
+    let p = Path::new(name_or_path);
+    if name_or_path.ends_with(".safetensors") || p.components().count() > 1 {
+        p.to_path_buf()
+    } else {
+        Path::new(POLICY_DIR).join(format!("{name_or_path}.safetensors"))
+    }
+}
+
+fn meta_path(weights: &Path) -> PathBuf {
+    weights.with_extension("toml")
+}
+
+impl Policy {
+    /// Writes `STEM.safetensors` and `STEM.toml`, each atomically.
+    pub fn save(&self, weights: &Path) -> Result<(), PolicyError> {
+        let io = |e| PolicyError::Io {
+            path: weights.display().to_string(),
+            source: e,
+        };
+        let mut md = BTreeMap::new();
+        md.insert("format".to_string(), "navtui-policy".to_string());
+        md.insert("format_version".to_string(), FORMAT_VERSION.to_string());
+        md.insert("network".to_string(), self.meta.network.to_string());
+        let bytes = serialize(&named("", &self.net.tensors(), &self.params), &md)
+            .map_err(|e| invalid(weights, e))?;
+        write_atomic(weights, &bytes).map_err(io)?;
+        let toml = toml::to_string(&self.meta).map_err(|e| invalid(weights, e.to_string()))?;
+        write_atomic(&meta_path(weights), toml.as_bytes()).map_err(io)
+    }
+
+    /// Loads a policy by name (from `policies/`) or path, checking it against `sim`.
+    pub fn load(name_or_path: &str, sim: &SimConfig) -> Result<Policy, PolicyError> {
+        let weights = resolve_path(name_or_path);
+        let mpath = meta_path(&weights);
+        let read = |p: &Path| {
+            std::fs::read(p).map_err(|e| PolicyError::Io {
+                path: p.display().to_string(),
+                source: e,
+            })
+        };
+        let text = String::from_utf8(read(&mpath)?).map_err(|_| invalid(&mpath, "not UTF-8"))?;
+        // Check the version before the rest, so that a future format gets a clear message.
+        let version = toml::from_str::<toml::Table>(&text)
+            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?
+            .get("format_version")
+            .and_then(|v| v.as_integer());
+        match version {
+            Some(v) if v == i64::from(FORMAT_VERSION) => {}
+            Some(v) => {
+                return Err(invalid(
+                    &mpath,
+                    format!("format version {v}, this navtui reads version {FORMAT_VERSION}"),
+                ));
+            }
+            None => return Err(invalid(&mpath, "missing format_version")),
+        }
+        let meta: PolicyMeta = toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map_or(0, |s| text[..s.start].matches('\n').count() + 1);
+            invalid(&mpath, format!("line {line}: {}", e.message().trim()))
+        })?;
+        if meta.obs_layout_version != OBS_LAYOUT_VERSION {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "observation layout version {}, this navtui produces version {OBS_LAYOUT_VERSION}",
+                    meta.obs_layout_version
+                ),
+            ));
+        }
+        if meta.beams != sim.beams {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "trained with {} beams, the simulator has {}",
+                    meta.beams, sim.beams
+                ),
+            ));
+        }
+        meta.sizes.validate().map_err(|e| invalid(&mpath, e))?;
+        let net = ActorNet::new(meta.network, meta.beams, &meta.sizes);
+        let bytes = read(&weights)?;
+        let file = Loaded::parse(&bytes).map_err(|e| invalid(&weights, e))?;
+        let layout = net.tensors();
+        let mut params = vec![0.0; net.n_params];
+        file.read_layout("", &layout, &mut params)
+            .map_err(|e| invalid(&weights, e))?;
+        let expected: Vec<&str> = layout.iter().map(|t| t.name.as_str()).collect();
+        if let Some(extra) = file
+            .names()
+            .iter()
+            .find(|n| !expected.contains(&n.as_str()))
+        {
+            return Err(invalid(
+                &weights,
+                format!("unexpected tensor `{extra}` for a {} actor", meta.network),
+            ));
+        }
+        Ok(Policy { meta, net, params })
+    }
+}
+
+/// A trained actor as a controller: noiseless μ(s). The weights are shared between clones.
+pub struct PolicyController {
+    name: String,
+    net: Arc<(ActorNet, Vec<f32>)>,
+    cache: ActorCache,
+}
+
+impl PolicyController {
+    pub fn new(name: String, net: ActorNet, params: Vec<f32>) -> PolicyController {
+        let cache = net.cache(1);
+        PolicyController {
+            name,
+            net: Arc::new((net, params)),
+            cache,
+        }
+    }
+}
+
+impl Controller for PolicyController {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn act(&mut self, obs: &[f32]) -> f64 {
+        let (net, p) = &*self.net;
+        f64::from(net.forward(p, obs, 1, &mut self.cache)[0])
+    }
+    fn clone_box(&self) -> Box<dyn Controller> {
+        Box::new(PolicyController {
+            name: self.name.clone(),
+            net: Arc::clone(&self.net),
+            cache: self.net.0.cache(1),
+        })
+    }
+}
+
+pub fn load_controller(name: &str, sim: &SimConfig) -> anyhow::Result<Box<dyn Controller>> {
+    let p = Policy::load(name, sim)?;
+    Ok(Box::new(PolicyController::new(
+        format!("policy:{name}"),
+        p.net,
+        p.params,
+    )))
+}
+
+/// What `policies/` holds: the names of the policies with both files.
+pub fn list(dir: &Path) -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            let stem = name.strip_suffix(".safetensors")?;
+            (!stem.contains(".ckpt") && dir.join(format!("{stem}.toml")).exists())
+                .then(|| stem.to_string())
+        })
+        .collect();
+    names.sort();
+    names
 }

@@ -18,7 +18,7 @@ pub const OBS_LAYOUT_VERSION: u32 = 1;
 /// The divisor of the relative target position in the observation.
 pub const POSITION_SCALE: f64 = 800.0;
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Event {
     None,

@@ -1,0 +1,150 @@
+//! The DDPG update at the paper's sizes (batch 32), beside the same 85 GEMM shapes run alone
+//! into preallocated buffers: the ratio of the two is the update's overhead over its matrix
+//! arithmetic, on any machine.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use navtui::nn::gemm::{Strides, gemm, rm, tr};
+use navtui::nn::linear::Linear;
+use navtui::nn::{ActorKind, NetConfig};
+use navtui::rl::ddpg::{Ddpg, DdpgConfig};
+use navtui::rl::replay::Batch;
+use rand::{RngExt, SeedableRng};
+use std::hint::black_box;
+
+#[derive(Clone, Copy)]
+struct Shape {
+    m: usize,
+    k: usize,
+    n: usize,
+    sa: Strides,
+    sb: Strides,
+}
+
+fn fwd(l: &Linear, b: usize) -> Shape {
+    Shape {
+        m: b,
+        k: l.inp,
+        n: l.out,
+        sa: rm(l.inp),
+        sb: tr(l.inp),
+    }
+}
+fn dw(l: &Linear, b: usize) -> Shape {
+    Shape {
+        m: l.out,
+        k: b,
+        n: l.inp,
+        sa: tr(l.out),
+        sb: rm(l.inp),
+    }
+}
+fn dx(l: &Linear, b: usize) -> Shape {
+    Shape {
+        m: b,
+        k: l.out,
+        n: l.inp,
+        sa: rm(l.out),
+        sb: rm(l.inp),
+    }
+}
+
+/// The products one update performs, in its order (see `rl/ddpg.rs`).
+fn update_shapes(d: &Ddpg, b: usize) -> Vec<Shape> {
+    let (mods, trunk) = (d.actor.modules.as_ref().unwrap(), &d.actor.trunk.layers);
+    let actor: Vec<&Linear> = mods
+        .0
+        .layers
+        .iter()
+        .chain(&mods.1.layers)
+        .chain(trunk)
+        .collect();
+    let critic: Vec<&Linear> = d.critic.trunk.layers.iter().collect();
+    let mut s = Vec::new();
+    for _ in 0..2 {
+        s.extend(actor.iter().map(|l| fwd(l, b))); // target actor, then online actor
+        s.extend(critic.iter().map(|l| fwd(l, b))); // target critic, then critic on μ(s)
+    }
+    s.extend(critic.iter().map(|l| fwd(l, b))); // critic on (s, a)
+    s.extend(critic.iter().map(|l| dw(l, b))); // critic weights
+    s.extend(critic.iter().skip(1).map(|l| dx(l, b)));
+    s.extend(critic.iter().map(|l| dx(l, b))); // dQ/da, down to the input
+    s.extend(actor.iter().map(|l| dw(l, b)));
+    s.extend(trunk.iter().map(|l| dx(l, b))); // into the concatenation
+    s.extend([&mods.0.layers[1], &mods.1.layers[1]].map(|l| dx(l, b)));
+    s
+}
+
+fn paper_agent() -> (Ddpg, Batch) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let cfg = DdpgConfig::default();
+    let d = Ddpg::new(
+        ActorKind::Hierarchical,
+        20,
+        &NetConfig::default(),
+        &cfg,
+        &mut rng,
+    );
+    let mut b = Batch::new(cfg.batch, 23);
+    for v in b.obs.iter_mut().chain(b.next.iter_mut()) {
+        *v = rng.random_range(-1.0f32..1.0);
+    }
+    for i in 0..cfg.batch {
+        b.act[i] = rng.random_range(-1.0f32..1.0);
+        b.rew[i] = rng.random_range(-0.1f32..0.1);
+        b.term[i] = if i % 8 == 0 { 1.0 } else { 0.0 };
+    }
+    (d, b)
+}
+
+fn bench(c: &mut Criterion) {
+    let (mut d, b) = paper_agent();
+    let shapes = update_shapes(&d, 32);
+    assert_eq!(shapes.len(), 85);
+    let flops: usize = shapes.iter().map(|s| 2 * s.m * s.k * s.n).sum();
+    eprintln!(
+        "update: {} GEMMs, {:.1} MFLOP",
+        shapes.len(),
+        flops as f64 / 1e6
+    );
+    let bufs: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)> = shapes
+        .iter()
+        .map(|s| {
+            (
+                vec![0.5; s.m * s.k],
+                vec![0.25; s.k * s.n],
+                vec![0.0; s.m * s.n],
+            )
+        })
+        .collect();
+    let mut bufs = bufs;
+    let mut g = c.benchmark_group("ddpg");
+    g.sample_size(30);
+    g.bench_function("gemm_shapes_alone", |bench| {
+        bench.iter(|| {
+            for (s, (a, bb, cc)) in shapes.iter().zip(bufs.iter_mut()) {
+                gemm(s.m, s.k, s.n, a, s.sa, bb, s.sb, 0.0, cc, rm(s.n));
+            }
+            black_box(bufs[0].2[0])
+        })
+    });
+    g.bench_function("update_1thread", |bench| {
+        bench.iter(|| black_box(d.update(&b, false)))
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    g.bench_function("update_2threads", |bench| {
+        bench.iter(|| pool.install(|| black_box(d.update(&b, true))))
+    });
+    let mut adam = navtui::nn::Adam::new(d.actor_p.len() + d.critic_p.len(), 3e-4);
+    let mut p = vec![0.1f32; adam.m.len()];
+    let gr = vec![0.01f32; adam.m.len()];
+    g.bench_function("adam_all_params", |bench| {
+        bench.iter(|| adam.step(&mut p, &gr))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,285 @@
+//! `navtui train --no-ui`: the training loop with its logs, progress bar, selection, policy
+//! files and checkpoints, stoppable with Ctrl-C (checkpoint saved, exit 130).
+
+use crate::cli::{SessionArgs, TrainArgs};
+use crate::config::Config;
+use crate::fsio::{with_suffix, write_atomic};
+use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyMeta};
+use crate::rl::checkpoint;
+use crate::rl::train::{CSV_HEADER, Trainer};
+use crate::sim::{Event, OBS_LAYOUT_VERSION};
+use anyhow::{Context, bail};
+use std::collections::VecDeque;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+/// How a training invocation ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ended {
+    Finished,
+    /// `--stop-after` reached.
+    Stopped,
+    /// Ctrl-C: checkpoint saved.
+    Interrupted,
+}
+
+/// The output files of a run with stem `policies/NAME`.
+pub struct Outputs {
+    pub stem: PathBuf,
+}
+
+impl Outputs {
+    pub fn policy(&self) -> PathBuf {
+        with_suffix(&self.stem, ".safetensors")
+    }
+    pub fn last(&self) -> PathBuf {
+        with_suffix(&self.stem, ".last.safetensors")
+    }
+    pub fn csv(&self) -> PathBuf {
+        with_suffix(&self.stem, ".csv")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        with_suffix(&self.stem, ".ckpt.safetensors")
+    }
+    pub fn config(&self) -> PathBuf {
+        with_suffix(&self.stem, ".config.toml")
+    }
+}
+
+/// The trainer a command line asks for: fresh from flags and config, or resumed.
+pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer, Outputs)> {
+    if let Some(ckpt) = &args.resume {
+        if args.experiment.is_some() || args.episodes.is_some() || session.config.is_some() {
+            bail!(
+                "--resume continues the checkpoint's own run: drop --experiment, --episodes and --config"
+            );
+        }
+        let name = ckpt.to_string_lossy();
+        let Some(stem) = name.strip_suffix(".ckpt.safetensors") else {
+            bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
+        };
+        let mut t = checkpoint::load(ckpt)?;
+        if args.threads2 {
+            // The mode changes speed only, never results, so a resumed run may pick it.
+            t.set_parallel(true)?;
+        }
+        return Ok((
+            t,
+            Outputs {
+                stem: PathBuf::from(stem),
+            },
+        ));
+    }
+    let mut cfg = Config::load_or_default(session.config.as_deref())?;
+    if let Some(n) = args.experiment {
+        cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
+    }
+    if let Some(e) = args.episodes {
+        cfg.train.episodes = e;
+    }
+    if args.threads2 {
+        cfg.train.parallel_update = true;
+    }
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    let stem = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "policies/exp{}-seed{}",
+            args.experiment.map_or("x".to_string(), |e| e.to_string()),
+            args.seed
+        ))
+    });
+    Ok((Trainer::new(cfg, args.seed)?, Outputs { stem }))
+}
+
+pub fn policy_of(t: &Trainer, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
+    let evaluation = best
+        .then(|| t.best.as_ref())
+        .flatten()
+        .map(|b| EvalSummary {
+            map: b.report.map.clone(),
+            episodes: b.report.episodes,
+            seed: b.report.seed,
+            success: b.report.success,
+            collision: b.report.collision,
+            timeout: b.report.timeout,
+            at_episode: b.episode,
+        });
+    Policy {
+        meta: PolicyMeta {
+            format_version: FORMAT_VERSION,
+            network: t.cfg.train.actor,
+            beams: t.cfg.sim.beams,
+            obs_layout_version: OBS_LAYOUT_VERSION,
+            action_scale_deg: t.cfg.sim.max_turn_deg,
+            sizes: t.cfg.train.net.clone(),
+            seed: t.seed,
+            episodes_trained: t.episode,
+            steps_trained: t.total_steps,
+            updates: t.updates,
+            wall_time_s: seconds,
+            evaluation,
+            config: t.cfg.clone(),
+        },
+        net: t.agent.actor.clone(),
+        params,
+    }
+}
+
+/// Saves the best actor (or the current one before any selection) as the policy, and the
+/// current one as `.last`.
+pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
+    let last = policy_of(t, t.agent.actor_p.clone(), seconds, false);
+    last.save(&out.last())?;
+    match &t.best {
+        Some(b) => policy_of(t, b.params.clone(), seconds, true).save(&out.policy())?,
+        None => last.save(&out.policy())?,
+    }
+    Ok(())
+}
+
+/// Opens the CSV log: fresh with its header, or (resuming) cut back to the checkpoint's
+/// episodes so that the log matches the state. Returns the kept outcomes, newest last.
+fn open_csv(
+    path: &Path,
+    keep: u64,
+) -> anyhow::Result<(std::io::BufWriter<std::fs::File>, Vec<Event>)> {
+    let mut outcomes = Vec::new();
+    let mut text = format!("{CSV_HEADER}\n");
+    if keep > 0 {
+        let old = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: the run's log is needed to resume", path.display()))?;
+        let rows: Vec<&str> = old.lines().skip(1).take(keep as usize).collect();
+        if rows.len() as u64 != keep {
+            bail!(
+                "{}: has {} episodes, the checkpoint {keep}",
+                path.display(),
+                rows.len()
+            );
+        }
+        for r in rows {
+            text.push_str(r);
+            text.push('\n');
+            outcomes.push(match r.split(',').nth(5) {
+                Some("reach") => Event::Reach,
+                Some("collision") => Event::Collision,
+                _ => Event::Timeout,
+            });
+        }
+    }
+    write_atomic(path, text.as_bytes())?;
+    let f = std::fs::OpenOptions::new().append(true).open(path)?;
+    Ok((std::io::BufWriter::new(f), outcomes))
+}
+
+pub fn train(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<Ended> {
+    let (mut t, out) = build(session, args)?;
+    let interrupted = Arc::new(AtomicBool::new(false));
+    {
+        let flag = Arc::clone(&interrupted);
+        ctrlc::set_handler(move || {
+            if flag.swap(true, Ordering::SeqCst) {
+                eprintln!("\ninterrupted twice: exiting without a checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("\ninterrupted: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)");
+        })
+        .context("installing the Ctrl-C handler")?;
+    }
+    run(&mut t, &out, args.stop_after, &interrupted, true)
+}
+
+/// The loop, shared by the command and the tests.
+pub fn run(
+    t: &mut Trainer,
+    out: &Outputs,
+    stop_after: Option<u64>,
+    interrupted: &AtomicBool,
+    progress: bool,
+) -> anyhow::Result<Ended> {
+    write_atomic(&out.config(), t.cfg.to_toml().as_bytes())?;
+    let (mut csv, outcomes) = open_csv(&out.csv(), t.episode)?;
+    let mut recent: VecDeque<Event> = outcomes.into_iter().rev().take(100).rev().collect();
+    let total = t.total_episodes();
+    let pb = if progress {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  eta {eta}")
+            .expect("a valid template"),
+    );
+    pb.set_position(t.episode);
+    let started = Instant::now();
+    let (start_steps, start_episode) = (t.total_steps, t.episode);
+    let seconds = |t: &Trainer| t.prior_seconds + started.elapsed().as_secs_f64();
+    let mut ended = Ended::Finished;
+    while !t.finished() {
+        let s = t.run_episode()?;
+        writeln!(csv, "{}", s.csv_row())?;
+        csv.flush()?;
+        recent.push_back(s.event);
+        if recent.len() > 100 {
+            recent.pop_front();
+        }
+        let success =
+            recent.iter().filter(|e| **e == Event::Reach).count() as f64 / recent.len() as f64;
+        let sps = (t.total_steps - start_steps) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        pb.set_position(t.episode);
+        pb.set_message(format!(
+            "stage {} ({})  success/100 {:>5.1}%  {:>6.0} steps/s",
+            s.stage + 1,
+            s.map,
+            100.0 * success,
+            sps
+        ));
+        if t.selection_due() {
+            let (r, better) = t.select()?;
+            pb.println(format!(
+                "episode {}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
+                t.episode,
+                r.map,
+                r.episodes,
+                r.seed,
+                100.0 * r.success,
+                if better { "  (best so far, saved)" } else { "" }
+            ));
+            if better {
+                save_policies(t, out, seconds(t))?;
+            }
+        }
+        if t.checkpoint_due() {
+            checkpoint::save(t, &out.checkpoint(), seconds(t))?;
+        }
+        if interrupted.load(Ordering::SeqCst) {
+            ended = Ended::Interrupted;
+            break;
+        }
+        if stop_after.is_some_and(|n| t.episode - start_episode >= n) && !t.finished() {
+            ended = Ended::Stopped;
+            break;
+        }
+    }
+    pb.finish_and_clear();
+    checkpoint::save(t, &out.checkpoint(), seconds(t))?;
+    save_policies(t, out, seconds(t))?;
+    eprintln!(
+        "{} after {} episodes ({} steps, {} updates, {:.0} s); policy {}, log {}, checkpoint {}",
+        match ended {
+            Ended::Finished => "finished",
+            Ended::Stopped => "stopped",
+            Ended::Interrupted => "interrupted",
+        },
+        t.episode,
+        t.total_steps,
+        t.updates,
+        seconds(t),
+        out.policy().display(),
+        out.csv().display(),
+        out.checkpoint().display()
+    );
+    Ok(ended)
+}

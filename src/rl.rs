@@ -1,0 +1,8 @@
+//! Learning: the replay memory, exploration noise, the DDPG update, and the training loop with
+//! its schedules, logs and checkpoints.
+
+pub mod checkpoint;
+pub mod ddpg;
+pub mod noise;
+pub mod replay;
+pub mod train;

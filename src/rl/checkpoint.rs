@@ -1,0 +1,179 @@
+//! Checkpoints: everything a run needs to continue exactly where it stopped (all four
+//! networks, both Adam states, the replay memory, the counters, the best actor and the merged
+//! config), in one safetensors file written atomically. Taken between episodes only, where
+//! every random stream restarts from its episode key, so no RNG state needs saving.
+
+use super::train::{Best, Trainer};
+use crate::config::Config;
+use crate::eval::MapReport;
+use crate::fsio::write_atomic;
+use crate::nn::io::{Loaded, Out, named, serialize};
+use anyhow::{Context, anyhow, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, Serialize, Deserialize)]
+struct State {
+    seed: u64,
+    episode: u64,
+    total_steps: u64,
+    updates: u64,
+    actor_adam_t: u64,
+    critic_adam_t: u64,
+    replay_len: usize,
+    replay_pos: usize,
+    best_episode: Option<u64>,
+    best_report: Option<MapReport>,
+    last_selection: Option<MapReport>,
+    elapsed_s: f64,
+}
+
+fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
+    Out {
+        name: name.to_string(),
+        shape: vec![data.len()],
+        data,
+    }
+}
+
+/// Writes the trainer's state; it must be between episodes.
+pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
+    if t.in_episode() {
+        bail!("a checkpoint is taken between episodes");
+    }
+    let a = &t.agent;
+    let (al, cl) = (a.actor.tensors(), a.critic.tensors());
+    let mut out = named("", &al, &a.actor_p);
+    out.extend(named("", &cl, &a.critic_p));
+    out.extend(named("target.", &al, &a.actor_t));
+    out.extend(named("target.", &cl, &a.critic_t));
+    out.push(flat("adam.actor.m", &a.actor_adam.m));
+    out.push(flat("adam.actor.v", &a.actor_adam.v));
+    out.push(flat("adam.critic.m", &a.critic_adam.m));
+    out.push(flat("adam.critic.v", &a.critic_adam.v));
+    if let Some(b) = &t.best {
+        out.push(flat("best.actor", &b.params));
+    }
+    let r = &t.replay;
+    for (name, data, w) in [
+        ("replay.obs", &r.obs, r.obs_len),
+        ("replay.next", &r.next, r.obs_len),
+        ("replay.act", &r.act, 1),
+        ("replay.rew", &r.rew, 1),
+        ("replay.term", &r.term, 1),
+    ] {
+        out.push(Out {
+            name: name.into(),
+            shape: vec![r.capacity, w],
+            data,
+        });
+    }
+    let state = State {
+        seed: t.seed,
+        episode: t.episode,
+        total_steps: t.total_steps,
+        updates: t.updates,
+        actor_adam_t: a.actor_adam.t,
+        critic_adam_t: a.critic_adam.t,
+        replay_len: r.len,
+        replay_pos: r.pos,
+        best_episode: t.best.as_ref().map(|b| b.episode),
+        best_report: t.best.as_ref().map(|b| b.report.clone()),
+        last_selection: t.last_selection.clone(),
+        elapsed_s,
+    };
+    let mut md = BTreeMap::new();
+    md.insert("format".into(), "navtui-checkpoint".into());
+    md.insert("format_version".into(), FORMAT_VERSION.to_string());
+    md.insert("state".into(), serde_json::to_string(&state)?);
+    md.insert("config".into(), t.cfg.to_toml());
+    let bytes = serialize(&out, &md).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    write_atomic(path, &bytes)
+        .with_context(|| format!("{}: cannot write checkpoint", path.display()))
+}
+
+/// Rebuilds a trainer from a checkpoint.
+pub fn load(path: &Path) -> anyhow::Result<Trainer> {
+    let shown = path.display().to_string();
+    let bytes = std::fs::read(path).with_context(|| format!("{shown}: cannot read"))?;
+    let file = Loaded::parse(&bytes).map_err(|e| anyhow!("{shown}: {e}"))?;
+    let md = &file.metadata;
+    if md.get("format").map(String::as_str) != Some("navtui-checkpoint") {
+        bail!("{shown}: not a navtui checkpoint");
+    }
+    if md.get("format_version") != Some(&FORMAT_VERSION.to_string()) {
+        bail!(
+            "{shown}: checkpoint format version {}, this navtui reads {FORMAT_VERSION}",
+            md.get("format_version").map_or("?", String::as_str)
+        );
+    }
+    let state: State = serde_json::from_str(
+        md.get("state")
+            .ok_or_else(|| anyhow!("{shown}: no state"))?,
+    )
+    .with_context(|| format!("{shown}: bad state"))?;
+    let cfg = Config::parse(
+        md.get("config")
+            .ok_or_else(|| anyhow!("{shown}: no config"))?,
+        &format!("{shown} (embedded config)"),
+    )?;
+    let mut t = Trainer::new(cfg, state.seed)?;
+    let err = |e: String| anyhow!("{shown}: {e}");
+    {
+        let a = &mut t.agent;
+        let (al, cl) = (a.actor.tensors(), a.critic.tensors());
+        file.read_layout("", &al, &mut a.actor_p).map_err(err)?;
+        file.read_layout("", &cl, &mut a.critic_p).map_err(err)?;
+        file.read_layout("target.", &al, &mut a.actor_t)
+            .map_err(err)?;
+        file.read_layout("target.", &cl, &mut a.critic_t)
+            .map_err(err)?;
+        let (na, nc) = (a.actor_p.len(), a.critic_p.len());
+        file.read_into("adam.actor.m", &[na], &mut a.actor_adam.m)
+            .map_err(err)?;
+        file.read_into("adam.actor.v", &[na], &mut a.actor_adam.v)
+            .map_err(err)?;
+        file.read_into("adam.critic.m", &[nc], &mut a.critic_adam.m)
+            .map_err(err)?;
+        file.read_into("adam.critic.v", &[nc], &mut a.critic_adam.v)
+            .map_err(err)?;
+        a.actor_adam.t = state.actor_adam_t;
+        a.critic_adam.t = state.critic_adam_t;
+    }
+    {
+        let r = &mut t.replay;
+        let (cap, w) = (r.capacity, r.obs_len);
+        file.read_into("replay.obs", &[cap, w], &mut r.obs)
+            .map_err(err)?;
+        file.read_into("replay.next", &[cap, w], &mut r.next)
+            .map_err(err)?;
+        file.read_into("replay.act", &[cap, 1], &mut r.act)
+            .map_err(err)?;
+        file.read_into("replay.rew", &[cap, 1], &mut r.rew)
+            .map_err(err)?;
+        file.read_into("replay.term", &[cap, 1], &mut r.term)
+            .map_err(err)?;
+        if state.replay_len > cap || state.replay_pos >= cap {
+            bail!("{shown}: replay position out of range");
+        }
+        r.len = state.replay_len;
+        r.pos = state.replay_pos;
+    }
+    if let (Some(episode), Some(report)) = (state.best_episode, state.best_report) {
+        let mut params = vec![0.0; t.agent.actor_p.len()];
+        file.read_into("best.actor", &[params.len()], &mut params)
+            .map_err(err)?;
+        t.best = Some(Best {
+            params,
+            episode,
+            report,
+        });
+    }
+    t.last_selection = state.last_selection;
+    t.prior_seconds = state.elapsed_s;
+    t.restore_counters(state.episode, state.total_steps, state.updates);
+    Ok(t)
+}

@@ -1,0 +1,401 @@
+//! DDPG (§2.2, equations 1–5): the four networks, their optimisers and one update, read top
+//! to bottom in the paper's order. The update runs as three phases of two independent halves;
+//! with `parallel` the halves run side by side on two threads (task-level parallelism: a
+//! batch-32 GEMM split across threads is slower, PERF-NOTES.md). Either way each half computes
+//! exactly the same numbers, so results do not depend on the mode.
+
+use super::replay::Batch;
+use crate::nn::{
+    ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, soft_update,
+};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DdpgConfig {
+    pub gamma: f64,
+    pub tau: f64,
+    pub actor_lr: f64,
+    pub critic_lr: f64,
+    pub batch: usize,
+    pub replay_capacity: usize,
+    /// Transitions in memory before updates start (at least `batch`).
+    pub warmup: usize,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        DdpgConfig {
+            gamma: 0.9,
+            tau: 0.01,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            batch: 32,
+            replay_capacity: 7000,
+            warmup: 32,
+        }
+    }
+}
+
+impl DdpgConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.tau) {
+            return Err("train.ddpg.gamma and tau must be in [0, 1]".into());
+        }
+        if !(self.actor_lr > 0.0 && self.critic_lr > 0.0) {
+            return Err("train.ddpg learning rates must be positive".into());
+        }
+        if self.batch == 0 || self.replay_capacity < self.batch || self.warmup < self.batch {
+            return Err(
+                "train.ddpg: need batch > 0, replay_capacity >= batch and warmup >= batch".into(),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// What one update measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    pub critic_loss: f64,
+    pub mean_q: f64,
+    pub max_q: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Buffers {
+    actor_c: ActorCache,
+    actor_tc: ActorCache,
+    actor_one: ActorCache,
+    critic_c: CriticCache,
+    critic_ac: CriticCache,
+    critic_tc: CriticCache,
+    y: Vec<f32>,
+    q: Vec<f32>,
+    dq: Vec<f32>,
+    da: Vec<f32>,
+    a_next: Vec<f32>,
+    a_pi: Vec<f32>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Ddpg {
+    pub cfg: DdpgConfig,
+    pub actor: ActorNet,
+    pub critic: CriticNet,
+    pub actor_p: Vec<f32>,
+    pub actor_g: Vec<f32>,
+    pub actor_t: Vec<f32>,
+    pub critic_p: Vec<f32>,
+    pub critic_g: Vec<f32>,
+    pub critic_t: Vec<f32>,
+    pub actor_adam: Adam,
+    pub critic_adam: Adam,
+    buf: Buffers,
+}
+
+fn join<A: Send, B: Send>(
+    parallel: bool,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if parallel {
+        rayon::join(a, b)
+    } else {
+        (a(), b())
+    }
+}
+
+impl Ddpg {
+    pub fn new(
+        kind: ActorKind,
+        beams: usize,
+        net: &NetConfig,
+        cfg: &DdpgConfig,
+        rng: &mut impl rand::Rng,
+    ) -> Ddpg {
+        let actor = ActorNet::new(kind, beams, net);
+        let critic = CriticNet::new(beams + 3, net);
+        let mut actor_p = vec![0.0; actor.n_params];
+        let mut critic_p = vec![0.0; critic.n_params];
+        actor.init(&mut actor_p, rng);
+        critic.init(&mut critic_p, rng);
+        let n = cfg.batch;
+        let buf = Buffers {
+            actor_c: actor.cache(n),
+            actor_tc: actor.cache(n),
+            actor_one: actor.cache(1),
+            critic_c: critic.cache(n),
+            critic_ac: critic.cache(n),
+            critic_tc: critic.cache(n),
+            y: vec![0.0; n],
+            q: vec![0.0; n],
+            dq: vec![0.0; n],
+            da: vec![0.0; n],
+            a_next: vec![0.0; n],
+            a_pi: vec![0.0; n],
+        };
+        Ddpg {
+            cfg: cfg.clone(),
+            actor_g: vec![0.0; actor.n_params],
+            critic_g: vec![0.0; critic.n_params],
+            actor_t: actor_p.clone(),
+            critic_t: critic_p.clone(),
+            actor_adam: Adam::new(actor.n_params, cfg.actor_lr as f32),
+            critic_adam: Adam::new(critic.n_params, cfg.critic_lr as f32),
+            actor,
+            critic,
+            actor_p,
+            critic_p,
+            buf,
+        }
+    }
+
+    /// The deterministic action μ(s) for one observation.
+    pub fn act(&mut self, obs: &[f32]) -> f32 {
+        self.actor
+            .forward(&self.actor_p, obs, 1, &mut self.buf.actor_one)[0]
+    }
+
+    /// One DDPG update on `b`.
+    pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
+        let n = b.n;
+        assert_eq!(n, self.cfg.batch);
+        let (gamma, tau) = (self.cfg.gamma as f32, self.cfg.tau as f32);
+        let Ddpg {
+            actor,
+            critic,
+            actor_p,
+            actor_g,
+            actor_t,
+            critic_p,
+            critic_g,
+            critic_t,
+            actor_adam,
+            critic_adam,
+            buf,
+            ..
+        } = self;
+        let Buffers {
+            actor_c,
+            actor_tc,
+            critic_c,
+            critic_ac,
+            critic_tc,
+            y,
+            q,
+            dq,
+            da,
+            a_next,
+            a_pi,
+            ..
+        } = buf;
+        let (actor, critic) = (&*actor, &*critic);
+
+        // Phase 1. Eq. 1, the target y = r + γ (1 − terminated) Q'(s', μ'(s')), beside the
+        // critic's own Q(s, a). A truncated transition (the step limit) bootstraps.
+        join(
+            parallel,
+            || {
+                a_next.copy_from_slice(actor.forward(actor_t, &b.next, n, actor_tc));
+                let q_next = critic.forward(critic_t, &b.next, a_next, n, critic_tc);
+                for i in 0..n {
+                    y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
+                }
+            },
+            || q.copy_from_slice(critic.forward(critic_p, &b.obs, &b.act, n, critic_c)),
+        );
+
+        // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N.
+        let mut stats = UpdateStats {
+            max_q: f64::NEG_INFINITY,
+            ..UpdateStats::default()
+        };
+        for i in 0..n {
+            let e = q[i] - y[i];
+            stats.critic_loss += f64::from(e * e) / n as f64;
+            stats.mean_q += f64::from(q[i]) / n as f64;
+            stats.max_q = stats.max_q.max(f64::from(q[i]));
+            dq[i] = 2.0 * e / n as f32;
+        }
+
+        // Phase 2. The critic step, beside the actor's forward μ(s) (which reads no critic).
+        join(
+            parallel,
+            || {
+                critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
+                critic_adam.step(critic_p, critic_g);
+            },
+            || a_pi.copy_from_slice(actor.forward(actor_p, &b.obs, n, actor_c)),
+        );
+
+        // Phase 3. Eq. 3, the sampled policy gradient through the updated critic, which only
+        // passes dQ/da back (its weights are frozen here); beside it, eq. 4 for the critic.
+        let critic_p = &*critic_p;
+        join(
+            parallel,
+            || soft_update(critic_t, critic_p, tau),
+            || {
+                critic.forward(critic_p, &b.obs, a_pi, n, critic_ac);
+                // Ascend Q: J = mean Q(s, μ(s)), so the loss gradient is −1/N per sample.
+                dq.fill(-1.0 / n as f32);
+                critic.backward_action(critic_p, dq, n, critic_ac, da);
+                actor.backward(actor_p, actor_g, da, n, actor_c);
+                actor_adam.step(actor_p, actor_g);
+                // Eq. 5.
+                soft_update(actor_t, actor_p, tau);
+            },
+        );
+        stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn small() -> NetConfig {
+        NetConfig {
+            obstacle: vec![8, 6],
+            goal: vec![5, 6],
+            trunk: vec![8, 6],
+            critic: vec![10, 8],
+        }
+    }
+
+    fn batch(n: usize, obs_len: usize, term: f32) -> Batch {
+        let mut b = Batch::new(n, obs_len);
+        for (i, x) in b.obs.iter_mut().enumerate() {
+            *x = ((i * 7 % 11) as f32) / 11.0;
+        }
+        for (i, x) in b.next.iter_mut().enumerate() {
+            *x = ((i * 5 % 13) as f32) / 13.0;
+        }
+        for i in 0..n {
+            b.act[i] = (i as f32 / n as f32) * 2.0 - 1.0;
+            b.rew[i] = 0.1 * i as f32;
+            b.term[i] = term;
+        }
+        b
+    }
+
+    fn agent(batch: usize) -> Ddpg {
+        let cfg = DdpgConfig {
+            batch,
+            ..DdpgConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        Ddpg::new(ActorKind::Hierarchical, 5, &small(), &cfg, &mut rng)
+    }
+
+    /// The critic's target for a batch, recomputed independently of `update`.
+    fn targets(d: &mut Ddpg, b: &Batch) -> Vec<f32> {
+        let n = b.n;
+        let mut ac = d.actor.cache(n);
+        let mut cc = d.critic.cache(n);
+        let a = d.actor.forward(&d.actor_t, &b.next, n, &mut ac).to_vec();
+        let q = d
+            .critic
+            .forward(&d.critic_t, &b.next, &a, n, &mut cc)
+            .to_vec();
+        (0..n)
+            .map(|i| b.rew[i] + 0.9 * (1.0 - b.term[i]) * q[i])
+            .collect()
+    }
+
+    #[test]
+    fn terminated_targets_do_not_bootstrap_and_truncated_ones_do() {
+        let mut d = agent(4);
+        let term = batch(4, 8, 1.0);
+        assert_eq!(targets(&mut d, &term), term.rew);
+        let trunc = batch(4, 8, 0.0);
+        let y = targets(&mut d, &trunc);
+        assert!(y.iter().zip(&trunc.rew).all(|(y, r)| y != r));
+        // The update's loss is the mean squared error against exactly these targets.
+        let mut c = d.critic.cache(4);
+        let q = d
+            .critic
+            .forward(&d.critic_p, &trunc.obs, &trunc.act, 4, &mut c)
+            .to_vec();
+        let want: f64 = q
+            .iter()
+            .zip(&y)
+            .map(|(q, y)| f64::from((q - y) * (q - y)))
+            .sum::<f64>()
+            / 4.0;
+        let stats = d.update(&trunc, false);
+        assert!((stats.critic_loss - want).abs() < 1e-6 * want.max(1.0));
+    }
+
+    #[test]
+    fn actor_step_leaves_the_critic_alone() {
+        // After an update the critic must equal a critic stepped on eq. 2 alone.
+        let mut d = agent(4);
+        let b = batch(4, 8, 0.0);
+        let mut reference = d.clone();
+        d.update(&b, false);
+        let y = targets(&mut reference, &b);
+        let mut c = reference.critic.cache(4);
+        let q = reference
+            .critic
+            .forward(&reference.critic_p, &b.obs, &b.act, 4, &mut c)
+            .to_vec();
+        let dq: Vec<f32> = q.iter().zip(&y).map(|(q, y)| 2.0 * (q - y) / 4.0).collect();
+        let mut g = vec![0.0; reference.critic.n_params];
+        reference
+            .critic
+            .backward_weights(&reference.critic_p, &mut g, &dq, 4, &mut c);
+        reference.critic_adam.step(&mut reference.critic_p, &g);
+        assert_eq!(d.critic_p, reference.critic_p);
+    }
+
+    #[test]
+    fn actor_step_raises_q() {
+        let mut d = agent(4);
+        let b = batch(4, 8, 0.0);
+        let q_of_policy = |d: &mut Ddpg| {
+            let mut ac = d.actor.cache(4);
+            let mut cc = d.critic.cache(4);
+            let a = d.actor.forward(&d.actor_p, &b.obs, 4, &mut ac).to_vec();
+            d.critic
+                .forward(&d.critic_p, &b.obs, &a, 4, &mut cc)
+                .iter()
+                .sum::<f32>()
+        };
+        // Freeze the critic's learning so that only the actor moves Q.
+        d.critic_adam.lr = 0.0;
+        let before = q_of_policy(&mut d);
+        for _ in 0..20 {
+            d.update(&b, false);
+        }
+        assert!(q_of_policy(&mut d) > before);
+    }
+
+    #[test]
+    fn soft_updates_track_the_online_networks() {
+        let mut d = agent(4);
+        let b = batch(4, 8, 0.0);
+        let old_t = d.actor_t.clone();
+        d.update(&b, false);
+        for i in (0..d.actor_p.len()).step_by(7) {
+            let want = 0.01 * d.actor_p[i] + 0.99 * old_t[i];
+            assert!((d.actor_t[i] - want).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn parallel_update_is_bit_identical_and_seeded_runs_repeat() {
+        let b = batch(32, 8, 0.0);
+        let (mut a, mut c) = (agent(32), agent(32));
+        for _ in 0..5 {
+            let sa = a.update(&b, false);
+            let sc = c.update(&b, true);
+            assert_eq!(sa, sc);
+        }
+        assert_eq!(a.actor_p, c.actor_p);
+        assert_eq!(a.critic_p, c.critic_p);
+        assert_eq!(a.actor_t, c.actor_t);
+        assert_eq!(a.critic_t, c.critic_t);
+    }
+}

@@ -1,0 +1,480 @@
+//! The training loop, read top to bottom in one function (`Trainer::step`): act with noise,
+//! step, store (terminated ≠ truncated), sample, update, log. Schedules, the periodic
+//! selection evaluation and checkpoints live around it.
+//!
+//! Every random draw comes from a stream keyed by the episode index (see `seed`), so a run
+//! checkpointed between episodes and resumed is the same run, byte for byte.
+
+use super::ddpg::{Ddpg, DdpgConfig, UpdateStats};
+use super::noise::{Noise, NoiseConfig};
+use super::replay::{Batch, Replay};
+use crate::config::Config;
+use crate::eval::{self, MapReport};
+use crate::map::Map;
+use crate::nn::{ActorKind, NetConfig};
+use crate::policy::PolicyController;
+use crate::seed::{self, Stream};
+use crate::sim::{Drawer, Env, Event};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// Env-2 only.
+    Simple,
+    /// Env-1 for the first half, then Env-2.
+    Curriculum,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    pub map: String,
+    pub episodes: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub actor: ActorKind,
+    pub schedule: Schedule,
+    /// Episodes over all stages (the paper: 40 000).
+    pub episodes: u64,
+    /// When non-empty, these stages replace the schedule (maps by name or path).
+    pub stages: Vec<StageConfig>,
+    /// Run the two halves of each update on two threads.
+    pub parallel_update: bool,
+    /// Evaluate the noiseless actor every this many episodes and keep the best (0: never).
+    pub select_every: u64,
+    pub select_episodes: u64,
+    pub select_map: String,
+    /// Seed of the selection episodes: not the seed-0 set the paper's table is reported on.
+    pub select_seed: u64,
+    /// Save a checkpoint every this many episodes (0: only at the end and on Ctrl-C).
+    pub checkpoint_every: u64,
+    pub net: NetConfig,
+    pub ddpg: DdpgConfig,
+    pub noise: NoiseConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            actor: ActorKind::Hierarchical,
+            schedule: Schedule::Curriculum,
+            episodes: 40_000,
+            stages: Vec::new(),
+            parallel_update: false,
+            select_every: 500,
+            select_episodes: 100,
+            select_map: "env2".into(),
+            select_seed: 1000,
+            checkpoint_every: 250,
+            net: NetConfig::default(),
+            ddpg: DdpgConfig::default(),
+            noise: NoiseConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The paper's experiments (Table 2 is authoritative): 1 flat + simple, 2 hierarchical +
+    /// simple, 3 flat + curriculum, 4 hierarchical + curriculum.
+    pub fn apply_experiment(&mut self, n: u8) -> Result<(), String> {
+        let (actor, schedule) = match n {
+            1 => (ActorKind::Flat, Schedule::Simple),
+            2 => (ActorKind::Hierarchical, Schedule::Simple),
+            3 => (ActorKind::Flat, Schedule::Curriculum),
+            4 => (ActorKind::Hierarchical, Schedule::Curriculum),
+            _ => return Err(format!("--experiment must be 1, 2, 3 or 4, got {n}")),
+        };
+        self.actor = actor;
+        self.schedule = schedule;
+        Ok(())
+    }
+
+    /// The stages this run goes through.
+    pub fn stage_plan(&self) -> Vec<StageConfig> {
+        if !self.stages.is_empty() {
+            return self.stages.clone();
+        }
+        let e = self.episodes;
+        match self.schedule {
+            Schedule::Simple => vec![StageConfig {
+                map: "env2".into(),
+                episodes: e,
+            }],
+            Schedule::Curriculum => vec![
+                StageConfig {
+                    map: "env1".into(),
+                    episodes: e / 2,
+                },
+                StageConfig {
+                    map: "env2".into(),
+                    episodes: e - e / 2,
+                },
+            ],
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.net.validate()?;
+        self.ddpg.validate()?;
+        self.noise.validate()?;
+        if self.stage_plan().iter().map(|s| s.episodes).sum::<u64>() == 0 {
+            return Err("train: the schedule has no episodes".into());
+        }
+        Ok(())
+    }
+}
+
+/// One finished training episode, as the CSV log and the UI see it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeSummary {
+    pub episode: u64,
+    pub stage: usize,
+    pub map: String,
+    pub steps: u32,
+    pub ret: f64,
+    pub event: Event,
+    /// Means over the episode's updates (`None` before updates start).
+    pub critic_loss: Option<f64>,
+    pub mean_q: Option<f64>,
+    pub max_q: Option<f64>,
+    pub sigma: f64,
+}
+
+pub const CSV_HEADER: &str =
+    "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise";
+
+impl EpisodeSummary {
+    pub fn csv_row(&self) -> String {
+        let o = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
+        let outcome = match self.event {
+            Event::Reach => "reach",
+            Event::Collision => "collision",
+            Event::Timeout => "timeout",
+            Event::None => "none",
+        };
+        format!(
+            "{},{},{},{},{},{},{},{},{},{}",
+            self.episode,
+            self.stage,
+            self.map,
+            self.steps,
+            self.ret,
+            outcome,
+            o(self.critic_loss),
+            o(self.mean_q),
+            o(self.max_q),
+            self.sigma
+        )
+    }
+}
+
+struct Stage {
+    map: Map,
+    drawer: Drawer,
+    env: Env,
+    /// Global index of the stage's first episode, and its length.
+    first: u64,
+    episodes: u64,
+}
+
+/// The episode under way.
+struct Current {
+    stage: usize,
+    noise_rng: ChaCha8Rng,
+    replay_rng: ChaCha8Rng,
+    sigma: f64,
+    ret: f64,
+    updates: u32,
+    loss: f64,
+    q: f64,
+    q_max: f64,
+    obs: Vec<f32>,
+}
+
+/// The best noiseless actor found by the selection evaluation.
+#[derive(Debug, Clone)]
+pub struct Best {
+    pub params: Vec<f32>,
+    pub episode: u64,
+    pub report: MapReport,
+}
+
+pub struct Trainer {
+    pub cfg: Config,
+    pub seed: u64,
+    stages: Vec<Stage>,
+    pub agent: Ddpg,
+    pub replay: Replay,
+    noise: Noise,
+    batch: Batch,
+    /// Episodes finished, environment steps and updates taken.
+    pub episode: u64,
+    pub total_steps: u64,
+    pub updates: u64,
+    cur: Option<Current>,
+    pub best: Option<Best>,
+    pub last_selection: Option<MapReport>,
+    /// Wall seconds spent before this process (from a checkpoint).
+    pub prior_seconds: f64,
+    pool: Option<rayon::ThreadPool>,
+    select_map: Map,
+}
+
+impl Trainer {
+    pub fn new(cfg: Config, seed: u64) -> anyhow::Result<Trainer> {
+        cfg.train.validate().map_err(anyhow::Error::msg)?;
+        let mut stages = Vec::new();
+        let mut first = 0;
+        for s in cfg.train.stage_plan() {
+            let map = Map::resolve(&s.map)?;
+            let drawer = Drawer::new(&map, &cfg.sim)?;
+            let env = Env::new(&map, &cfg.sim);
+            stages.push(Stage {
+                map,
+                drawer,
+                env,
+                first,
+                episodes: s.episodes,
+            });
+            first += s.episodes;
+        }
+        let t = &cfg.train;
+        let mut init = seed::rng(seed, Stream::Init, 0, 0);
+        let agent = Ddpg::new(t.actor, cfg.sim.beams, &t.net, &t.ddpg, &mut init);
+        let obs_len = cfg.sim.obs_len();
+        let pool = if t.parallel_update {
+            Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
+        } else {
+            None
+        };
+        Ok(Trainer {
+            replay: Replay::new(t.ddpg.replay_capacity, obs_len),
+            batch: Batch::new(t.ddpg.batch, obs_len),
+            noise: Noise::default(),
+            agent,
+            stages,
+            seed,
+            episode: 0,
+            total_steps: 0,
+            updates: 0,
+            cur: None,
+            best: None,
+            last_selection: None,
+            prior_seconds: 0.0,
+            pool,
+            select_map: Map::resolve(&t.select_map)?,
+            cfg,
+        })
+    }
+
+    pub fn total_episodes(&self) -> u64 {
+        self.stages.iter().map(|s| s.episodes).sum()
+    }
+
+    pub fn finished(&self) -> bool {
+        self.episode >= self.total_episodes()
+    }
+
+    /// The stage of global episode `e` (the last one past the end).
+    fn stage_of(&self, e: u64) -> usize {
+        self.stages
+            .iter()
+            .position(|s| e < s.first + s.episodes)
+            .unwrap_or(self.stages.len() - 1)
+    }
+
+    pub fn stage_map(&self, stage: usize) -> &Map {
+        &self.stages[stage].map
+    }
+
+    /// The stage the next (or current) step belongs to.
+    pub fn current_stage(&self) -> usize {
+        self.cur
+            .as_ref()
+            .map_or_else(|| self.stage_of(self.episode), |c| c.stage)
+    }
+
+    /// The environment of the current stage, for display.
+    pub fn env(&self) -> &Env {
+        &self.stages[self.current_stage()].env
+    }
+
+    pub fn in_episode(&self) -> bool {
+        self.cur.is_some()
+    }
+
+    fn begin_episode(&mut self) -> anyhow::Result<()> {
+        let e = self.episode;
+        let stage = self.stage_of(e);
+        let total = self.total_episodes();
+        let s = &mut self.stages[stage];
+        let spec = s.drawer.train_episode(self.seed, e - s.first)?;
+        s.env.reset(&spec);
+        self.noise.reset();
+        self.cur = Some(Current {
+            stage,
+            noise_rng: seed::rng(self.seed, Stream::Noise, 0, e),
+            replay_rng: seed::rng(self.seed, Stream::Replay, 0, e),
+            sigma: self.cfg.train.noise.sigma(e, total),
+            ret: 0.0,
+            updates: 0,
+            loss: 0.0,
+            q: 0.0,
+            q_max: f64::NEG_INFINITY,
+            obs: s.env.observation().to_vec(),
+        });
+        Ok(())
+    }
+
+    /// One environment step and (once the memory holds `warmup` transitions) one update.
+    /// Returns the episode's summary when this step ended it.
+    pub fn step(&mut self) -> anyhow::Result<Option<EpisodeSummary>> {
+        if self.cur.is_none() {
+            self.begin_episode()?;
+        }
+        let cur = self.cur.as_mut().expect("episode under way");
+        let env = &mut self.stages[cur.stage].env;
+
+        // Act: μ(s) plus exploration noise, clipped to the action range.
+        let mu = f64::from(self.agent.act(&cur.obs));
+        let noise = self
+            .noise
+            .sample(&self.cfg.train.noise, cur.sigma, &mut cur.noise_rng);
+        let a = (mu + noise).clamp(-1.0, 1.0);
+
+        // Step and store. Only reach and collision terminate; the step limit truncates, and
+        // the update bootstraps through it.
+        let step = env.step(a);
+        self.replay.push(
+            &cur.obs,
+            a as f32,
+            step.reward as f32,
+            env.observation(),
+            step.terminated,
+        );
+        cur.obs.copy_from_slice(env.observation());
+        cur.ret += step.reward;
+        self.total_steps += 1;
+
+        // Learn: one update per environment step.
+        if self.replay.len >= self.cfg.train.ddpg.warmup {
+            self.replay.sample(&mut cur.replay_rng, &mut self.batch);
+            let UpdateStats {
+                critic_loss,
+                mean_q,
+                max_q,
+            } = match &self.pool {
+                Some(pool) => {
+                    let (agent, batch) = (&mut self.agent, &self.batch);
+                    pool.install(|| agent.update(batch, true))
+                }
+                None => self.agent.update(&self.batch, false),
+            };
+            self.updates += 1;
+            cur.updates += 1;
+            cur.loss += critic_loss;
+            cur.q += mean_q;
+            cur.q_max = cur.q_max.max(max_q);
+        }
+
+        if !step.done() {
+            return Ok(None);
+        }
+        let cur = self.cur.take().expect("episode under way");
+        let n = f64::from(cur.updates);
+        let summary = EpisodeSummary {
+            episode: self.episode,
+            stage: cur.stage,
+            map: self.stages[cur.stage].map.name.clone(),
+            steps: self.stages[cur.stage].env.steps(),
+            ret: cur.ret,
+            event: step.event,
+            critic_loss: (cur.updates > 0).then(|| cur.loss / n),
+            mean_q: (cur.updates > 0).then(|| cur.q / n),
+            max_q: (cur.updates > 0).then_some(cur.q_max),
+            sigma: cur.sigma,
+        };
+        self.episode += 1;
+        Ok(Some(summary))
+    }
+
+    pub fn run_episode(&mut self) -> anyhow::Result<EpisodeSummary> {
+        loop {
+            if let Some(s) = self.step()? {
+                return Ok(s);
+            }
+        }
+    }
+
+    /// The noiseless current actor as a controller.
+    pub fn controller(&self) -> PolicyController {
+        PolicyController::new(
+            "training".into(),
+            self.agent.actor.clone(),
+            self.agent.actor_p.clone(),
+        )
+    }
+
+    /// Whether the episode just finished calls for a selection evaluation.
+    pub fn selection_due(&self) -> bool {
+        let every = self.cfg.train.select_every;
+        every > 0 && self.episode > 0 && (self.episode % every == 0 || self.finished())
+    }
+
+    /// Evaluates the noiseless actor on the selection set; keeps it when it is the best so
+    /// far. Returns the report and whether it became the best.
+    pub fn select(&mut self) -> anyhow::Result<(MapReport, bool)> {
+        let t = &self.cfg.train;
+        let ctrl = self.controller();
+        let report = eval::evaluate(
+            &self.select_map,
+            &self.cfg.sim,
+            &ctrl,
+            t.select_episodes,
+            t.select_seed,
+            None,
+        )?;
+        let better = self
+            .best
+            .as_ref()
+            .is_none_or(|b| report.success > b.report.success);
+        if better {
+            self.best = Some(Best {
+                params: self.agent.actor_p.clone(),
+                episode: self.episode,
+                report: report.clone(),
+            });
+        }
+        self.last_selection = Some(report.clone());
+        Ok((report, better))
+    }
+
+    pub fn checkpoint_due(&self) -> bool {
+        let every = self.cfg.train.checkpoint_every;
+        every > 0 && self.episode > 0 && self.episode % every == 0
+    }
+
+    /// Switches the two-thread update on or off (results are the same either way).
+    pub fn set_parallel(&mut self, on: bool) -> anyhow::Result<()> {
+        self.cfg.train.parallel_update = on;
+        self.pool = if on {
+            Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
+        } else {
+            None
+        };
+        Ok(())
+    }
+
+    /// Internal pieces the checkpoint module reads and restores.
+    pub(crate) fn restore_counters(&mut self, episode: u64, total_steps: u64, updates: u64) {
+        self.episode = episode;
+        self.total_steps = total_steps;
+        self.updates = updates;
+        self.cur = None;
+    }
+}
