@@ -70,7 +70,7 @@ pub struct TrainArgs {
     pub no_ui: bool,
     /// Paper preset: 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
     /// 4 hierarchical+curriculum.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub experiment: Option<u8>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

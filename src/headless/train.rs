@@ -96,7 +96,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
 
 pub fn policy_of(t: &Trainer, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
     let evaluation = best
-        .then(|| t.best.as_ref())
+        .then_some(t.best.as_ref())
         .flatten()
         .map(|b| EvalSummary {
             map: b.report.map.clone(),

@@ -37,14 +37,28 @@ impl Adam {
     }
 
     pub fn step(&mut self, p: &mut [f32], g: &[f32]) {
+        self.step_tracking(p, g, None, 0.0);
+    }
+
+    /// One Adam step, then (when `target` is given) the soft update
+    /// `target ← τ p + (1 − τ) target` with the new parameters, in the same pass: both are
+    /// memory-bound, and one pass reads `p` once instead of twice.
+    pub fn step_tracking(
+        &mut self,
+        p: &mut [f32],
+        g: &[f32],
+        target: Option<&mut [f32]>,
+        tau: f32,
+    ) {
         assert!(p.len() == g.len() && p.len() == self.m.len());
+        assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
         self.t += 1;
         let t = self.t as i32;
         let bc1 = 1.0 - self.beta1.powi(t);
         let bc2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
         let step_size = self.lr / bc1;
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        for (((p, g), m), v) in p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v) {
+        let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
             let mut mi = b1 * *m + (1.0 - b1) * g;
             let mut vi = b2 * *v + (1.0 - b2) * g * g;
             if mi.abs() < FLUSH {
@@ -56,6 +70,14 @@ impl Adam {
             *m = mi;
             *v = vi;
             *p -= step_size * mi / (vi.sqrt() / bc2_sqrt + eps);
+        };
+        let pgmv = p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v);
+        match target {
+            None => pgmv.for_each(|(((p, g), m), v)| update(p, *g, m, v)),
+            Some(t) => pgmv.zip(t).for_each(|((((p, g), m), v), t)| {
+                update(p, *g, m, v);
+                *t = tau * *p + (1.0 - tau) * *t;
+            }),
         }
     }
 }
@@ -118,6 +140,21 @@ mod tests {
             assert!(a.v[0] == 0.0 || a.v[0].is_normal());
         }
         assert_eq!(a.m[0], 0.0);
+    }
+
+    #[test]
+    fn fused_step_equals_step_then_soft_update() {
+        let g: Vec<f32> = (0..50).map(|i| (i as f32 * 0.7).sin()).collect();
+        let (mut p1, mut t1) = (vec![0.3f32; 50], vec![0.1f32; 50]);
+        let (mut p2, mut t2) = (p1.clone(), t1.clone());
+        let (mut a1, mut a2) = (Adam::new(50, 1e-2), Adam::new(50, 1e-2));
+        for _ in 0..3 {
+            a1.step(&mut p1, &g);
+            soft_update(&mut t1, &p1, 0.01);
+            a2.step_tracking(&mut p2, &g, Some(&mut t2), 0.01);
+        }
+        assert_eq!(p1, p2);
+        assert_eq!(t1, t2);
     }
 
     #[test]

@@ -105,8 +105,8 @@ impl CriticNet {
             &mut c.trunk,
             Some(&mut c.dinput),
         );
-        for r in 0..batch {
-            da[r] = c.dinput[r * w + self.obs_len];
+        for (r, d) in da[..batch].iter_mut().enumerate() {
+            *d = c.dinput[r * w + self.obs_len];
         }
     }
 

@@ -1,13 +1,11 @@
 //! DDPG (§2.2, equations 1–5): the four networks, their optimisers and one update, read top
-//! to bottom in the paper's order. The update runs as three phases of two independent halves;
+//! to bottom in the paper's order. The update runs as two phases of two independent halves;
 //! with `parallel` the halves run side by side on two threads (task-level parallelism: a
 //! batch-32 GEMM split across threads is slower, PERF-NOTES.md). Either way each half computes
 //! exactly the same numbers, so results do not depend on the mode.
 
 use super::replay::Batch;
-use crate::nn::{
-    ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, soft_update,
-};
+use crate::nn::{ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,6 +72,8 @@ struct Buffers {
     q: Vec<f32>,
     dq: Vec<f32>,
     da: Vec<f32>,
+    /// −1/N for every sample: the actor's loss gradient w.r.t. Q.
+    ascend: Vec<f32>,
     a_next: Vec<f32>,
     a_pi: Vec<f32>,
 }
@@ -132,6 +132,7 @@ impl Ddpg {
             q: vec![0.0; n],
             dq: vec![0.0; n],
             da: vec![0.0; n],
+            ascend: vec![-1.0 / n as f32; n],
             a_next: vec![0.0; n],
             a_pi: vec![0.0; n],
         };
@@ -158,6 +159,11 @@ impl Ddpg {
     }
 
     /// One DDPG update on `b`.
+    ///
+    /// The actor's gradient (eq. 3) is taken through the critic as it is at the start of the
+    /// update, as OpenAI Baselines' DDPG does (the paper does not say which). That makes the
+    /// critic step and the actor step independent, which is what lets `parallel` run them
+    /// side by side.
     pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);
@@ -186,25 +192,37 @@ impl Ddpg {
             q,
             dq,
             da,
+            ascend,
             a_next,
             a_pi,
             ..
         } = buf;
         let (actor, critic) = (&*actor, &*critic);
 
-        // Phase 1. Eq. 1, the target y = r + γ (1 − terminated) Q'(s', μ'(s')), beside the
-        // critic's own Q(s, a). A truncated transition (the step limit) bootstraps.
-        join(
-            parallel,
-            || {
-                a_next.copy_from_slice(actor.forward(actor_t, &b.next, n, actor_tc));
-                let q_next = critic.forward(critic_t, &b.next, a_next, n, critic_tc);
-                for i in 0..n {
-                    y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
-                }
-            },
-            || q.copy_from_slice(critic.forward(critic_p, &b.obs, &b.act, n, critic_c)),
-        );
+        // Phase 1 reads parameters only. One half: eq. 1, the target
+        // y = r + γ (1 − terminated) Q'(s', μ'(s')) (a truncated transition bootstraps), and
+        // the critic's Q(s, a). The other half: μ(s), and dQ/da at a = μ(s), which the critic
+        // passes back without computing any weight gradient of its own.
+        {
+            let (critic_p, ascend) = (&*critic_p, &*ascend);
+            join(
+                parallel,
+                || {
+                    a_next.copy_from_slice(actor.forward(actor_t, &b.next, n, actor_tc));
+                    let q_next = critic.forward(critic_t, &b.next, a_next, n, critic_tc);
+                    for i in 0..n {
+                        y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
+                    }
+                    q.copy_from_slice(critic.forward(critic_p, &b.obs, &b.act, n, critic_c));
+                },
+                || {
+                    a_pi.copy_from_slice(actor.forward(actor_p, &b.obs, n, actor_c));
+                    critic.forward(critic_p, &b.obs, a_pi, n, critic_ac);
+                    // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
+                    critic.backward_action(critic_p, ascend, n, critic_ac, da);
+                },
+            );
+        }
 
         // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N.
         let mut stats = UpdateStats {
@@ -219,31 +237,17 @@ impl Ddpg {
             dq[i] = 2.0 * e / n as f32;
         }
 
-        // Phase 2. The critic step, beside the actor's forward μ(s) (which reads no critic).
+        // Phase 2 writes: the critic step with its soft update (eq. 4) beside the actor step
+        // (eq. 3) with its soft update (eq. 5); each half owns the parameters it writes.
         join(
             parallel,
             || {
                 critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
-                critic_adam.step(critic_p, critic_g);
+                critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau);
             },
-            || a_pi.copy_from_slice(actor.forward(actor_p, &b.obs, n, actor_c)),
-        );
-
-        // Phase 3. Eq. 3, the sampled policy gradient through the updated critic, which only
-        // passes dQ/da back (its weights are frozen here); beside it, eq. 4 for the critic.
-        let critic_p = &*critic_p;
-        join(
-            parallel,
-            || soft_update(critic_t, critic_p, tau),
             || {
-                critic.forward(critic_p, &b.obs, a_pi, n, critic_ac);
-                // Ascend Q: J = mean Q(s, μ(s)), so the loss gradient is −1/N per sample.
-                dq.fill(-1.0 / n as f32);
-                critic.backward_action(critic_p, dq, n, critic_ac, da);
                 actor.backward(actor_p, actor_g, da, n, actor_c);
-                actor_adam.step(actor_p, actor_g);
-                // Eq. 5.
-                soft_update(actor_t, actor_p, tau);
+                actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau);
             },
         );
         stats

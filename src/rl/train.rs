@@ -423,7 +423,7 @@ impl Trainer {
     /// Whether the episode just finished calls for a selection evaluation.
     pub fn selection_due(&self) -> bool {
         let every = self.cfg.train.select_every;
-        every > 0 && self.episode > 0 && (self.episode % every == 0 || self.finished())
+        every > 0 && self.episode > 0 && (self.episode.is_multiple_of(every) || self.finished())
     }
 
     /// Evaluates the noiseless actor on the selection set; keeps it when it is the best so
@@ -456,7 +456,7 @@ impl Trainer {
 
     pub fn checkpoint_due(&self) -> bool {
         let every = self.cfg.train.checkpoint_every;
-        every > 0 && self.episode > 0 && self.episode % every == 0
+        every > 0 && self.episode > 0 && self.episode.is_multiple_of(every)
     }
 
     /// Switches the two-thread update on or off (results are the same either way).

@@ -1,0 +1,386 @@
+//! The learning core through the library API and the binary: determinism, resume
+//! equivalence, the two-thread mode, policy files (and every way they can be wrong), Ctrl-C,
+//! and a real (tiny) learning run.
+
+use navtui::config::Config;
+use navtui::controller::Controller;
+use navtui::headless::train::{Outputs, run};
+use navtui::policy::{Policy, PolicyController};
+use navtui::rl::checkpoint;
+use navtui::rl::train::{StageConfig, Trainer};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("navtui-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small but real configuration: paper algorithm, small networks, short stages.
+fn small(episodes: u64) -> Config {
+    let mut c = Config::default();
+    c.train.episodes = episodes;
+    c.train.net.obstacle = vec![16, 8];
+    c.train.net.goal = vec![16, 8];
+    c.train.net.trunk = vec![16, 16];
+    c.train.net.critic = vec![32, 16];
+    c.train.select_every = 4;
+    c.train.select_episodes = 8;
+    c.train.checkpoint_every = 0;
+    c
+}
+
+fn same_state(a: &Trainer, b: &Trainer) {
+    assert_eq!(a.episode, b.episode);
+    assert_eq!(a.total_steps, b.total_steps);
+    assert_eq!(a.updates, b.updates);
+    assert!(a.agent.actor_p == b.agent.actor_p, "actor differs");
+    assert!(a.agent.critic_p == b.agent.critic_p, "critic differs");
+    assert!(a.agent.actor_t == b.agent.actor_t, "target actor differs");
+    assert!(
+        a.agent.critic_t == b.agent.critic_t,
+        "target critic differs"
+    );
+    assert!(
+        a.agent.actor_adam.m == b.agent.actor_adam.m
+            && a.agent.actor_adam.v == b.agent.actor_adam.v
+    );
+    assert!(
+        a.agent.critic_adam.m == b.agent.critic_adam.m
+            && a.agent.critic_adam.v == b.agent.critic_adam.v
+    );
+    assert_eq!(a.agent.actor_adam.t, b.agent.actor_adam.t);
+    assert!(a.replay == b.replay, "replay differs");
+    assert_eq!(
+        a.best.as_ref().map(|b| &b.params),
+        b.best.as_ref().map(|b| &b.params)
+    );
+}
+
+#[test]
+fn same_seed_same_weights_and_log_other_seed_differs() {
+    let run_rows = |seed: u64| {
+        let mut t = Trainer::new(small(6), seed).unwrap();
+        let rows: Vec<String> = (0..6).map(|_| t.run_episode().unwrap().csv_row()).collect();
+        (t, rows)
+    };
+    let (a, ra) = run_rows(3);
+    let (b, rb) = run_rows(3);
+    same_state(&a, &b);
+    assert_eq!(ra, rb);
+    let (c, _) = run_rows(4);
+    assert!(a.agent.actor_p != c.agent.actor_p);
+}
+
+#[test]
+fn two_thread_updates_give_identical_training() {
+    let mut cfg = small(4);
+    let mut a = Trainer::new(cfg.clone(), 5).unwrap();
+    cfg.train.parallel_update = true;
+    let mut b = Trainer::new(cfg, 5).unwrap();
+    for _ in 0..4 {
+        assert_eq!(a.run_episode().unwrap(), b.run_episode().unwrap());
+    }
+    same_state(&a, &b);
+}
+
+#[test]
+fn resumed_run_equals_uninterrupted_run() {
+    let dir = tmp("resume");
+    // Curriculum of 12 episodes (6 on Env-1, 6 on Env-2), selection every 4, checkpoint
+    // after episode 5: the resume crosses a selection and the stage boundary.
+    let full = {
+        let mut t = Trainer::new(small(12), 8).unwrap();
+        let out = Outputs {
+            stem: dir.join("full"),
+        };
+        run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
+        t
+    };
+    let out = Outputs {
+        stem: dir.join("part"),
+    };
+    let mut t = Trainer::new(small(12), 8).unwrap();
+    run(&mut t, &out, Some(5), &AtomicBool::new(false), false).unwrap();
+    assert_eq!(t.episode, 5);
+    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    same_state(&t, &resumed);
+    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+    same_state(&full, &resumed);
+    for (a, b) in [
+        (dir.join("full.safetensors"), dir.join("part.safetensors")),
+        (
+            dir.join("full.last.safetensors"),
+            dir.join("part.last.safetensors"),
+        ),
+        (dir.join("full.csv"), dir.join("part.csv")),
+    ] {
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{} differs",
+            b.display()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn resume_from_the_command_line_is_byte_identical() {
+    let dir = tmp("cli");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(10).to_toml()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    let train = |extra: &[&str]| {
+        let out = Command::new(bin)
+            .arg("train")
+            .arg("--no-ui")
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    let c = cfg.to_str().unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    train(&[
+        "--experiment",
+        "2",
+        "--seed",
+        "2",
+        "--config",
+        c,
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    train(&[
+        "--experiment",
+        "2",
+        "--seed",
+        "2",
+        "--config",
+        c,
+        "--out",
+        b.to_str().unwrap(),
+        "--stop-after",
+        "4",
+    ]);
+    let ckpt = dir.join("b.ckpt.safetensors");
+    train(&["--resume", ckpt.to_str().unwrap()]);
+    for ext in [".safetensors", ".last.safetensors", ".csv"] {
+        let (x, y) = (dir.join(format!("a{ext}")), dir.join(format!("b{ext}")));
+        assert!(
+            std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
+            "{ext} differs"
+        );
+    }
+    // And the result evaluates through the controller interface.
+    let out = Command::new(bin)
+        .args(["eval", "--no-ui", "--episodes", "5", "--json", "--policy"])
+        .arg(dir.join("a.safetensors"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(doc["controller"].as_str().unwrap().starts_with("policy:"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn saved_policy(dir: &Path) -> (PathBuf, Policy) {
+    let mut t = Trainer::new(small(2), 1).unwrap();
+    t.run_episode().unwrap();
+    let p = navtui::headless::train::policy_of(&t, t.agent.actor_p.clone(), 1.5, false);
+    let path = dir.join("p.safetensors");
+    p.save(&path).unwrap();
+    (path, p)
+}
+
+#[test]
+fn policy_round_trip_reproduces_actions() {
+    let dir = tmp("roundtrip");
+    let (path, p) = saved_policy(&dir);
+    let q = Policy::load(path.to_str().unwrap(), &Default::default()).unwrap();
+    assert!(p.params == q.params);
+    assert_eq!(p.meta, q.meta);
+    let mut a = PolicyController::new("a".into(), p.net.clone(), p.params.clone());
+    let mut b = PolicyController::new("b".into(), q.net, q.params);
+    let obs: Vec<f32> = (0..23).map(|i| (i as f32 * 0.37).sin()).collect();
+    assert_eq!(a.act(&obs), b.act(&obs));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn refused(path: &Path) -> String {
+    Policy::load(path.to_str().unwrap(), &Default::default())
+        .expect_err("the policy should be refused")
+        .to_string()
+}
+
+#[test]
+fn policy_files_refused_with_reasons() {
+    let dir = tmp("refuse");
+    let (path, p) = saved_policy(&dir);
+    let meta = path.with_extension("toml");
+    let toml_text = std::fs::read_to_string(&meta).unwrap();
+    let weights = std::fs::read(&path).unwrap();
+
+    // Wrong format version.
+    std::fs::write(
+        &meta,
+        toml_text.replacen("format_version = 1", "format_version = 99", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(
+        e.contains("format version 99") && e.contains("p.toml"),
+        "{e}"
+    );
+
+    // Wrong shape: the metadata says the trunk is wider than the tensors are.
+    std::fs::write(
+        &meta,
+        toml_text.replacen("trunk = [16, 16]", "trunk = [16, 17]", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(
+        e.contains("shape [16, 16], expected [17, 16]") && e.contains("actor.trunk.1.weight"),
+        "{e}"
+    );
+    std::fs::write(&meta, &toml_text).unwrap();
+
+    // Truncated weights.
+    std::fs::write(&path, &weights[..weights.len() / 2]).unwrap();
+    let e = refused(&path);
+    assert!(
+        e.contains("p.safetensors") && e.contains("not a safetensors file"),
+        "{e}"
+    );
+
+    // A missing tensor: write the file again without the goal module's first bias.
+    let layout: Vec<_> = p
+        .net
+        .tensors()
+        .into_iter()
+        .filter(|t| t.name != "actor.goal.0.bias")
+        .collect();
+    let bytes = navtui::nn::io::serialize(
+        &navtui::nn::io::named("", &layout, &p.params),
+        &Default::default(),
+    )
+    .unwrap();
+    std::fs::write(&path, bytes).unwrap();
+    let e = refused(&path);
+    assert!(e.contains("missing tensor `actor.goal.0.bias`"), "{e}");
+
+    // A flat actor's file under hierarchical metadata: unexpected and missing names.
+    std::fs::write(&path, &weights).unwrap();
+    std::fs::write(
+        &meta,
+        toml_text.replacen("network = \"hierarchical\"", "network = \"flat\"", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(
+        e.contains("actor.trunk.0.weight") && e.contains("expected [16, 23]"),
+        "{e}"
+    );
+
+    // A missing metadata file.
+    std::fs::remove_file(&meta).unwrap();
+    let e = refused(&path);
+    assert!(e.contains("p.toml"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn ctrl_c_saves_a_checkpoint_and_exits_130() {
+    let dir = tmp("sigint");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(100_000).to_toml()).unwrap();
+    let stem = dir.join("run");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["train", "--no-ui", "--seed", "1", "--config"])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&stem)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = dir.join("run.csv");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 4 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "training did not start"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let killed = Command::new("kill")
+        .arg("-INT")
+        .arg(child.id().to_string())
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
+    assert!(t.episode >= 3);
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() as u64 - 1;
+    assert_eq!(rows, t.episode, "the log matches the checkpoint");
+    assert!(dir.join("run.safetensors").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn learns_to_reach_targets_on_an_empty_map() {
+    let dir = tmp("learn");
+    let map = dir.join("empty.toml");
+    std::fs::write(&map, "name = \"empty\"\n").unwrap();
+    let mut cfg = Config::default();
+    cfg.train.stages = vec![StageConfig {
+        map: map.to_str().unwrap().into(),
+        episodes: 300,
+    }];
+    cfg.train.net.obstacle = vec![32, 32];
+    cfg.train.net.goal = vec![32, 32];
+    cfg.train.net.trunk = vec![64, 64];
+    cfg.train.net.critic = vec![64, 64];
+    cfg.train.select_every = 50;
+    cfg.train.select_episodes = 50;
+    cfg.train.select_map = map.to_str().unwrap().into();
+    cfg.train.checkpoint_every = 0;
+    let mut t = Trainer::new(cfg, 1).unwrap();
+    let mut outcomes = Vec::new();
+    while !t.finished() {
+        outcomes.push(t.run_episode().unwrap().event);
+        if t.selection_due() {
+            t.select().unwrap();
+        }
+    }
+    let first: usize = outcomes[..50]
+        .iter()
+        .filter(|e| **e == navtui::sim::Event::Reach)
+        .count();
+    let last: usize = outcomes[200..]
+        .iter()
+        .filter(|e| **e == navtui::sim::Event::Reach)
+        .count();
+    let best = t.best.as_ref().unwrap().report.success;
+    eprintln!("learning: first {first}/50, last {last}/100, best {best}");
+    assert!(first <= 10, "reached {first}/50 before learning");
+    assert!(
+        last >= 60,
+        "reached only {last}/100 of the last training episodes"
+    );
+    assert!(best >= 0.6, "best noiseless actor reached only {best}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
