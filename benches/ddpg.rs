@@ -143,6 +143,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("adam_all_params", |bench| {
         bench.iter(|| adam.step(&mut p, &gr))
     });
+    // A whole training step at the paper's sizes on Env-2: act (batch-1 forward) + noise,
+    // simulate, store, sample, update. Episode starts (draws) are included as they come.
+    let mut cfg = navtui::config::Config::default();
+    cfg.train.schedule = navtui::rl::train::Schedule::Simple;
+    let mut t = navtui::rl::train::Trainer::new(cfg, 0).unwrap();
+    while t.updates < 200 {
+        t.step().unwrap();
+    }
+    g.bench_function("train_step_1thread", |bench| {
+        bench.iter(|| black_box(t.step().unwrap()))
+    });
+    let mut act_agent = paper_agent().0;
+    let obs = vec![0.5f32; 23];
+    g.bench_function("act_batch1", |bench| {
+        bench.iter(|| black_box(act_agent.act(&obs)))
+    });
     g.finish();
 }
 

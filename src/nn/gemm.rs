@@ -4,6 +4,13 @@
 //! 1-wide output layer) it leaves matrixmultiply for a slow loop, and with a transposed view it
 //! writes out of bounds (see PERF-NOTES.md). Strides give transposes for free at full speed.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Products computed so far, process-wide. matrixmultiply allocates one packing buffer per
+/// product and offers no way to pass one in; counting products lets a test prove that these
+/// are the only allocations a training step makes.
+pub static PRODUCTS: AtomicU64 = AtomicU64::new(0);
+
 /// A matrix view's strides: element (i, j) is at `i * row + j * col`.
 #[derive(Debug, Clone, Copy)]
 pub struct Strides {
@@ -51,6 +58,7 @@ pub fn gemm(
     if m == 0 || n == 0 {
         return;
     }
+    PRODUCTS.fetch_add(1, Ordering::Relaxed);
     // SAFETY: the asserts above keep every element the views address inside the slices,
     // and `c` is borrowed mutably, so it aliases neither `a` nor `b`.
     unsafe {

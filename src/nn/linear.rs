@@ -5,6 +5,22 @@
 use super::gemm::{gemm, rm, tr};
 use rand::RngExt;
 
+/// Dot product with 16 independent partial sums, so that the compiler can keep them in
+/// vector registers (a single running sum would serialise every addition).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    const L: usize = 16;
+    let mut acc = [0.0f32; L];
+    let (ca, cb) = (a.chunks_exact(L), b.chunks_exact(L));
+    let (ta, tb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..L {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let tail: f32 = ta.iter().zip(tb).map(|(x, y)| x * y).sum();
+    acc.iter().sum::<f32>() + tail
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Act {
@@ -49,6 +65,20 @@ impl Linear {
     /// `y = act(x · Wᵀ + b)` for `batch` rows.
     pub fn forward(&self, p: &[f32], x: &[f32], batch: usize, y: &mut [f32]) {
         let y = &mut y[..batch * self.out];
+        if batch == 1 {
+            // Acting is one row: a GEMM would pack the whole weight matrix first (measured
+            // 245 µs for the paper's actor); dot products over W's contiguous rows do not.
+            let x = &x[..self.inp];
+            for (v, row) in y.iter_mut().zip(self.weight(p).chunks_exact(self.inp)) {
+                *v = dot(row, x);
+            }
+        } else {
+            self.gemm_forward(p, x, batch, y);
+        }
+        self.bias_activation(p, y);
+    }
+
+    fn gemm_forward(&self, p: &[f32], x: &[f32], batch: usize, y: &mut [f32]) {
         gemm(
             batch,
             self.inp,
@@ -61,6 +91,9 @@ impl Linear {
             y,
             rm(self.out),
         );
+    }
+
+    fn bias_activation(&self, p: &[f32], y: &mut [f32]) {
         let b = self.bias(p);
         for row in y.chunks_exact_mut(self.out) {
             match self.act {
@@ -135,6 +168,35 @@ impl Linear {
                 dx,
                 rm(self.inp),
             );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn one_row_forward_matches_the_batched_one() {
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        for (inp, out) in [(3, 200), (21, 300), (300, 1), (37, 5)] {
+            let l = Linear {
+                name: "l".into(),
+                inp,
+                out,
+                offset: 0,
+                act: Act::Tanh,
+            };
+            let mut p = vec![0.0; l.n_params()];
+            l.init(&mut p, &mut r);
+            let x: Vec<f32> = (0..2 * inp).map(|i| (i as f32 * 0.31).cos()).collect();
+            let (mut one, mut two) = (vec![0.0; out], vec![0.0; 2 * out]);
+            l.forward(&p, &x, 1, &mut one);
+            l.forward(&p, &x, 2, &mut two);
+            for (a, b) in one.iter().zip(&two[..out]) {
+                assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+            }
         }
     }
 }

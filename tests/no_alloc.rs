@@ -1,0 +1,73 @@
+//! After warm-up, a training step (act, simulate, store, sample, update) allocates nothing of
+//! its own: the only allocations are matrixmultiply's packing buffers, one per matrix product
+//! (it takes no caller-provided buffer). A counting global allocator sees every allocation of
+//! this test binary; `nn::gemm::PRODUCTS` counts the products.
+
+use navtui::config::Config;
+use navtui::nn::gemm::PRODUCTS;
+use navtui::rl::train::Trainer;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn training_steps_do_not_allocate() {
+    for parallel in [false, true] {
+        let mut cfg = Config::default();
+        cfg.train.episodes = 1000;
+        cfg.train.parallel_update = parallel;
+        cfg.train.net.trunk = vec![64, 64];
+        cfg.train.net.critic = vec![64, 64];
+        let mut t = Trainer::new(cfg, 1).unwrap();
+        // Warm up: fill past the warm-up length and finish an episode.
+        while t.updates < 50 || t.in_episode() {
+            t.step().unwrap();
+        }
+        // Start the next episode (episode starts may allocate), then count a stretch of
+        // steps inside it.
+        t.step().unwrap();
+        // Count steps inside the episode; the step that ends it (its summary owns a String)
+        // is left out.
+        let (mut steps, mut during, mut products) = (0u64, 0, 0);
+        while steps < 30 {
+            let (a0, p0) = (
+                ALLOCATIONS.load(Ordering::SeqCst),
+                PRODUCTS.load(Ordering::SeqCst),
+            );
+            if t.step().unwrap().is_some() {
+                break;
+            }
+            during += ALLOCATIONS.load(Ordering::SeqCst) - a0;
+            products += PRODUCTS.load(Ordering::SeqCst) - p0;
+            steps += 1;
+        }
+        assert!(steps >= 5, "episode too short to measure");
+        assert!(
+            products >= 40 * steps,
+            "{products} products in {steps} steps"
+        );
+        assert_eq!(
+            during, products,
+            "parallel {parallel}: {during} allocations for {products} products in {steps} steps"
+        );
+    }
+}
