@@ -9,6 +9,11 @@
 //! - [`controller`]: the observation → action interface, and the classical controllers.
 //! - [`eval`]: the parallel runner over fixed episode sets, its reports and traces.
 //! - [`config`]: the run's whole configuration (`[sim]`, `[train]`).
+//! - [`nn`]: dense layers over matrixmultiply, the actors and the critic, Adam, tensor files.
+//! - [`rl`]: replay, noise, the DDPG update, the training loop, checkpoints.
+//! - [`policy`]: policy files and the policy controller.
+//! - [`worker`]: the thread that owns env + agent: commands in, reports and snapshots out.
+//! - [`ui`]: the interactive session (app state, keymap, views), drawn from snapshots only.
 //! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands.
 
 pub mod cli;
@@ -23,3 +28,5 @@ pub mod policy;
 pub mod rl;
 pub mod seed;
 pub mod sim;
+pub mod ui;
+pub mod worker;

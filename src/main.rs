@@ -1,6 +1,8 @@
 use clap::Parser;
-use navtui::cli::{Cli, Command};
+use navtui::cli::{Cli, Command, SessionArgs, TrainArgs};
+use navtui::config::Config;
 use navtui::headless;
+use navtui::worker::{Mode, Speed, WorkerConfig};
 
 fn run(cli: Cli) -> anyhow::Result<i32> {
     match &cli.command {
@@ -12,8 +14,49 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             }
         }
         Some(Command::Maps(args)) => headless::maps(args).map(|_| 0),
-        _ => anyhow::bail!("the interactive session is not built yet: pass --no-ui"),
+        Some(Command::Train(args)) => session(&cli.session, Mode::Train, Some(args)),
+        Some(Command::Eval(_)) | None => session(&cli.session, Mode::Eval, None),
     }
+}
+
+/// Opens the interactive session: on Env-1 with the bundled default policy if there is
+/// one (else `apf`) unless the flags say otherwise.
+fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
+    let mut cfg = Config::load_or_default(s.config.as_deref())?;
+    let mut seed = 0;
+    if let Some(t) = train {
+        if t.resume.is_some() || t.stop_after.is_some() {
+            anyhow::bail!("--resume and --stop-after are for headless runs: add --no-ui");
+        }
+        if let Some(n) = t.experiment {
+            cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
+        }
+        if let Some(e) = t.episodes {
+            cfg.train.episodes = e;
+        }
+        cfg.train.parallel_update |= t.threads2;
+        seed = t.seed;
+    }
+    let default_policy =
+        std::path::Path::new(navtui::policy::POLICY_DIR).join("default.safetensors");
+    let policy = match (&s.policy, &s.controller) {
+        (Some(p), _) => Some(p.clone()),
+        (None, None) if default_policy.exists() => Some("default".to_string()),
+        _ => None,
+    };
+    let w = WorkerConfig {
+        cfg,
+        seed,
+        map: s.map.clone().unwrap_or_else(|| "env1".into()),
+        mode,
+        policy,
+        controller: s.controller.clone(),
+        policies_dir: navtui::policy::POLICY_DIR.into(),
+        speed: Speed::RealTime,
+        paused: false,
+    };
+    navtui::ui::run(w, s.mouse)?;
+    Ok(0)
 }
 
 fn main() {

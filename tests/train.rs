@@ -198,7 +198,7 @@ fn resume_from_the_command_line_is_byte_identical() {
 fn saved_policy(dir: &Path) -> (PathBuf, Policy) {
     let mut t = Trainer::new(small(2), 1).unwrap();
     t.run_episode().unwrap();
-    let p = navtui::headless::train::policy_of(&t, t.agent.actor_p.clone(), 1.5, false);
+    let p = t.to_policy(t.agent.actor_p.clone(), 1.5, false);
     let path = dir.join("p.safetensors");
     p.save(&path).unwrap();
     (path, p)

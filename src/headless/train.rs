@@ -4,10 +4,9 @@
 use crate::cli::{SessionArgs, TrainArgs};
 use crate::config::Config;
 use crate::fsio::{with_suffix, write_atomic};
-use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyMeta};
 use crate::rl::checkpoint;
 use crate::rl::train::{CSV_HEADER, Trainer};
-use crate::sim::{Event, OBS_LAYOUT_VERSION};
+use crate::sim::Event;
 use anyhow::{Context, bail};
 use std::collections::VecDeque;
 use std::io::Write;
@@ -94,47 +93,15 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     Ok((Trainer::new(cfg, args.seed)?, Outputs { stem }))
 }
 
-pub fn policy_of(t: &Trainer, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
-    let evaluation = best
-        .then_some(t.best.as_ref())
-        .flatten()
-        .map(|b| EvalSummary {
-            map: b.report.map.clone(),
-            episodes: b.report.episodes,
-            seed: b.report.seed,
-            success: b.report.success,
-            collision: b.report.collision,
-            timeout: b.report.timeout,
-            at_episode: b.episode,
-        });
-    Policy {
-        meta: PolicyMeta {
-            format_version: FORMAT_VERSION,
-            network: t.cfg.train.actor,
-            beams: t.cfg.sim.beams,
-            obs_layout_version: OBS_LAYOUT_VERSION,
-            action_scale_deg: t.cfg.sim.max_turn_deg,
-            sizes: t.cfg.train.net.clone(),
-            seed: t.seed,
-            episodes_trained: t.episode,
-            steps_trained: t.total_steps,
-            updates: t.updates,
-            wall_time_s: seconds,
-            evaluation,
-            config: t.cfg.clone(),
-        },
-        net: t.agent.actor.clone(),
-        params,
-    }
-}
-
 /// Saves the best actor (or the current one before any selection) as the policy, and the
 /// current one as `.last`.
 pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
-    let last = policy_of(t, t.agent.actor_p.clone(), seconds, false);
+    let last = t.to_policy(t.agent.actor_p.clone(), seconds, false);
     last.save(&out.last())?;
     match &t.best {
-        Some(b) => policy_of(t, b.params.clone(), seconds, true).save(&out.policy())?,
+        Some(b) => t
+            .to_policy(b.params.clone(), seconds, true)
+            .save(&out.policy())?,
         None => last.save(&out.policy())?,
     }
     Ok(())

@@ -12,8 +12,9 @@ use crate::config::Config;
 use crate::eval::{self, MapReport};
 use crate::map::Map;
 use crate::nn::{ActorKind, NetConfig};
-use crate::policy::PolicyController;
+use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
+use crate::sim::OBS_LAYOUT_VERSION;
 use crate::sim::{Drawer, Env, Event};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -223,6 +224,9 @@ pub struct Trainer {
     pub prior_seconds: f64,
     pool: Option<rayon::ThreadPool>,
     select_map: Map,
+    /// A stage chosen by hand (the interactive session's map keys), replacing the schedule's
+    /// map for the episodes that follow. Its index in `stages`.
+    map_override: Option<usize>,
 }
 
 impl Trainer {
@@ -268,12 +272,43 @@ impl Trainer {
             prior_seconds: 0.0,
             pool,
             select_map: Map::resolve(&t.select_map)?,
+            map_override: None,
             cfg,
         })
     }
 
     pub fn total_episodes(&self) -> u64 {
-        self.stages.iter().map(|s| s.episodes).sum()
+        self.stages[..self.n_scheduled()]
+            .iter()
+            .map(|s| s.episodes)
+            .sum()
+    }
+
+    fn n_scheduled(&self) -> usize {
+        self.stages.len() - usize::from(self.map_override.is_some())
+    }
+
+    /// Trains on `map` from the next episode on, whatever the schedule says (the session's
+    /// map keys). Not part of a headless run: it changes what the run learns from.
+    pub fn set_map(&mut self, map: Map) -> anyhow::Result<()> {
+        let drawer = Drawer::new(&map, &self.cfg.sim)?;
+        let env = Env::new(&map, &self.cfg.sim);
+        let stage = Stage {
+            map,
+            drawer,
+            env,
+            first: 0,
+            episodes: 0,
+        };
+        match self.map_override {
+            Some(i) => self.stages[i] = stage,
+            None => {
+                self.stages.push(stage);
+                self.map_override = Some(self.stages.len() - 1);
+            }
+        }
+        self.cur = None;
+        Ok(())
     }
 
     pub fn finished(&self) -> bool {
@@ -282,6 +317,9 @@ impl Trainer {
 
     /// The stage of global episode `e` (the last one past the end).
     fn stage_of(&self, e: u64) -> usize {
+        if let Some(i) = self.map_override {
+            return i;
+        }
         self.stages
             .iter()
             .position(|s| e < s.first + s.episodes)
@@ -308,12 +346,27 @@ impl Trainer {
         self.cur.is_some()
     }
 
+    /// Abandons the episode under way (the session's "next episode"): the next step starts a
+    /// fresh one. What it stored in the replay memory stays.
+    pub fn abandon_episode(&mut self) {
+        if self.cur.take().is_some() {
+            self.episode += 1;
+        }
+    }
+
+    /// Return so far, and σ, of the episode under way.
+    pub fn episode_progress(&self) -> Option<(f64, f64)> {
+        self.cur.as_ref().map(|c| (c.ret, c.sigma))
+    }
+
     fn begin_episode(&mut self) -> anyhow::Result<()> {
         let e = self.episode;
         let stage = self.stage_of(e);
         let total = self.total_episodes();
         let s = &mut self.stages[stage];
-        let spec = s.drawer.train_episode(self.seed, e - s.first)?;
+        let spec = s
+            .drawer
+            .train_episode(self.seed, e.saturating_sub(s.first))?;
         s.env.reset(&spec);
         self.noise.reset();
         self.cur = Some(Current {
@@ -418,6 +471,43 @@ impl Trainer {
             self.agent.actor.clone(),
             self.agent.actor_p.clone(),
         )
+    }
+
+    /// A policy of this run's actor with `params` (the current or the best ones), with the
+    /// best actor's selection results when `best`.
+    pub fn to_policy(&self, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
+        let t = self;
+        let evaluation = best
+            .then_some(t.best.as_ref())
+            .flatten()
+            .map(|b| EvalSummary {
+                map: b.report.map.clone(),
+                episodes: b.report.episodes,
+                seed: b.report.seed,
+                success: b.report.success,
+                collision: b.report.collision,
+                timeout: b.report.timeout,
+                at_episode: b.episode,
+            });
+        Policy {
+            meta: PolicyMeta {
+                format_version: FORMAT_VERSION,
+                network: t.cfg.train.actor,
+                beams: t.cfg.sim.beams,
+                obs_layout_version: OBS_LAYOUT_VERSION,
+                action_scale_deg: t.cfg.sim.max_turn_deg,
+                sizes: t.cfg.train.net.clone(),
+                seed: t.seed,
+                episodes_trained: t.episode,
+                steps_trained: t.total_steps,
+                updates: t.updates,
+                wall_time_s: seconds,
+                evaluation,
+                config: t.cfg.clone(),
+            },
+            net: t.agent.actor.clone(),
+            params,
+        }
     }
 
     /// Whether the episode just finished calls for a selection evaluation.

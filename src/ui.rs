@@ -1,0 +1,116 @@
+//! The interactive session: terminal setup and teardown, and the event loop joining input,
+//! the worker's reports and its latest snapshot. Knows nothing of the simulator or of
+//! gradients: it sees `worker::Snapshot`s only.
+
+pub mod app;
+pub mod keymap;
+pub mod view;
+
+use crate::worker::{self, Command, WorkerConfig};
+use app::{App, Msg};
+use crossterm::event::{self, DisableMouseCapture, EnableMouseCapture, Event as TermEvent};
+use crossterm::execute;
+use crossterm::terminal::{
+    EnterAlternateScreen, LeaveAlternateScreen, disable_raw_mode, enable_raw_mode,
+};
+use ratatui::Terminal;
+use ratatui::backend::CrosstermBackend;
+use std::io::Stdout;
+use std::time::{Duration, Instant};
+
+/// UI frames are drawn at most this often (30 per second).
+const FRAME: Duration = Duration::from_millis(33);
+
+fn restore_terminal() {
+    let _ = disable_raw_mode();
+    let _ = execute!(
+        std::io::stdout(),
+        DisableMouseCapture,
+        LeaveAlternateScreen,
+        crossterm::cursor::Show
+    );
+}
+
+/// Puts the terminal back on drop, so an early return or a panic unwinding through the loop
+/// never leaves it in raw mode.
+struct TerminalGuard;
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        restore_terminal();
+    }
+}
+
+fn setup(mouse: bool) -> anyhow::Result<(TerminalGuard, Terminal<CrosstermBackend<Stdout>>)> {
+    // Restore before the panic message prints, or it lands in the alternate screen.
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        restore_terminal();
+        previous(info);
+    }));
+    enable_raw_mode()?;
+    let guard = TerminalGuard;
+    let mut out = std::io::stdout();
+    execute!(out, EnterAlternateScreen)?;
+    if mouse {
+        execute!(out, EnableMouseCapture)?;
+    }
+    let terminal = Terminal::new(CrosstermBackend::new(out))?;
+    Ok((guard, terminal))
+}
+
+/// Runs the session until the user quits. An error the worker hit is returned after the
+/// terminal is restored.
+pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
+    let color = std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let mut app = App::new(w.policies_dir.clone(), mouse, color);
+    let handle = worker::spawn(w)?;
+    let (guard, mut terminal) = setup(mouse)?;
+    let size = terminal.size()?;
+    app.update(Msg::Resize(size.width, size.height));
+    let mut last_draw = Instant::now() - FRAME;
+    let mut dirty = true;
+    let mut fatal = None;
+    while !app.quit {
+        let timeout = FRAME.saturating_sub(last_draw.elapsed());
+        if event::poll(timeout)? {
+            let msg = match event::read()? {
+                TermEvent::Key(k) => Some(Msg::Key(k)),
+                TermEvent::Mouse(m) => Some(Msg::Mouse(m)),
+                TermEvent::Resize(w, h) => Some(Msg::Resize(w, h)),
+                _ => None,
+            };
+            if let Some(m) = msg {
+                for c in app.update(m) {
+                    // A closed channel means the worker is gone; its report says why.
+                    let _ = handle.commands.send(c);
+                }
+                dirty = true;
+            }
+        }
+        while let Ok(r) = handle.reports.try_recv() {
+            if let worker::Report::Fatal(m) = &r {
+                fatal = Some(m.clone());
+            }
+            app.update(Msg::Report(r));
+            dirty = true;
+        }
+        if let Some(s) = handle.slot.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            app.update(Msg::Snapshot(Box::new(s)));
+            dirty = true;
+        }
+        if dirty && last_draw.elapsed() >= FRAME {
+            terminal.draw(|f| view::render(f, &app))?;
+            last_draw = Instant::now();
+            dirty = false;
+        }
+    }
+    let _ = handle.commands.send(Command::Quit);
+    let _ = handle.thread.join();
+    drop(terminal);
+    drop(guard);
+    match fatal {
+        Some(m) => Err(anyhow::anyhow!("{m}")),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,498 @@
+//! The session's state and its update logic, free of any terminal: messages in, worker
+//! commands out. Rendering reads it (`view`), never changes it.
+
+use super::keymap::{Action, action_for};
+use crate::worker::{Command, Report, Snapshot, Speed, bundled_map};
+use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, MouseButton, MouseEvent, MouseEventKind};
+use ratatui::layout::Rect;
+use ratatui::symbols::Marker;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Overlay {
+    None,
+    Help,
+    /// Naming the policy to save.
+    Save {
+        input: String,
+    },
+    /// Choosing a policy to load.
+    Load {
+        items: Vec<String>,
+        selected: usize,
+    },
+}
+
+#[derive(Debug)]
+pub enum Msg {
+    Key(KeyEvent),
+    Mouse(MouseEvent),
+    Resize(u16, u16),
+    Snapshot(Box<Snapshot>),
+    Report(Report),
+}
+
+pub const MARKERS: [Marker; 3] = [Marker::Braille, Marker::HalfBlock, Marker::Block];
+
+pub fn marker_name(m: Marker) -> &'static str {
+    match m {
+        Marker::Braille => "Braille",
+        Marker::HalfBlock => "HalfBlock",
+        Marker::Block => "Block",
+        _ => "other",
+    }
+}
+
+#[derive(Debug)]
+pub struct App {
+    pub snapshot: Option<Snapshot>,
+    pub marker: Marker,
+    pub show_beams: bool,
+    pub show_trails: bool,
+    pub overlay: Overlay,
+    /// The last message and whether it is an error.
+    pub message: Option<(String, bool)>,
+    pub quit: bool,
+    /// The worker stopped: the message, shown until a key is pressed.
+    pub fatal: Option<String>,
+    pub mouse: bool,
+    pub color: bool,
+    pub size: (u16, u16),
+    pub policies_dir: PathBuf,
+    /// Local time label for default save names (injected so tests are stable).
+    pub clock: fn() -> String,
+}
+
+/// `YYYYmmdd-HHMM` in UTC, for default save names.
+pub fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}{m:02}{d:02}-{:02}{:02}", rem / 3600, rem % 3600 / 60)
+}
+
+impl App {
+    pub fn new(policies_dir: PathBuf, mouse: bool, color: bool) -> App {
+        App {
+            snapshot: None,
+            marker: Marker::Braille,
+            show_beams: true,
+            show_trails: true,
+            overlay: Overlay::None,
+            message: None,
+            quit: false,
+            fatal: None,
+            mouse,
+            color,
+            size: (0, 0),
+            policies_dir,
+            clock: utc_stamp,
+        }
+    }
+
+    fn default_save_name(&self) -> String {
+        let map = self.snapshot.as_ref().map_or("policy".to_string(), |s| {
+            s.map_name.to_lowercase().replace(['-', ' '], "")
+        });
+        format!("{map}-{}", (self.clock)())
+    }
+
+    /// Handles one message; returns the commands for the worker.
+    pub fn update(&mut self, msg: Msg) -> Vec<Command> {
+        match msg {
+            Msg::Snapshot(s) => {
+                self.snapshot = Some(*s);
+                vec![]
+            }
+            Msg::Resize(w, h) => {
+                self.size = (w, h);
+                vec![]
+            }
+            Msg::Report(r) => {
+                match r {
+                    Report::Info(m) => self.message = Some((m, false)),
+                    Report::Error(m) => self.message = Some((m, true)),
+                    Report::Saved(p) => {
+                        self.message = Some((format!("saved {}", p.display()), false))
+                    }
+                    Report::Loaded(n) => self.message = Some((format!("loaded {n}"), false)),
+                    Report::Fatal(m) => self.fatal = Some(m),
+                }
+                vec![]
+            }
+            Msg::Key(k) => self.key(k),
+            Msg::Mouse(m) => self.click(m),
+        }
+    }
+
+    fn key(&mut self, k: KeyEvent) -> Vec<Command> {
+        if k.kind != KeyEventKind::Press {
+            return vec![];
+        }
+        if self.fatal.is_some() {
+            self.quit = true;
+            return vec![Command::Quit];
+        }
+        match &mut self.overlay {
+            Overlay::Save { input } => {
+                match k.code {
+                    KeyCode::Enter => {
+                        let name = input.trim().to_string();
+                        self.overlay = Overlay::None;
+                        if name.is_empty() {
+                            self.message = Some(("save cancelled: empty name".into(), true));
+                            return vec![];
+                        }
+                        if name.contains('/') || name.contains('\\') || name.starts_with('.') {
+                            self.message = Some((format!("`{name}`: a name, not a path"), true));
+                            return vec![];
+                        }
+                        return vec![Command::Save(name)];
+                    }
+                    KeyCode::Esc => self.overlay = Overlay::None,
+                    KeyCode::Backspace => {
+                        input.pop();
+                    }
+                    KeyCode::Char(c) if !c.is_control() && input.len() < 64 => input.push(c),
+                    _ => {}
+                }
+                return vec![];
+            }
+            Overlay::Load { items, selected } => {
+                match k.code {
+                    KeyCode::Enter => {
+                        let chosen = items.get(*selected).cloned();
+                        self.overlay = Overlay::None;
+                        return chosen.map(Command::Load).into_iter().collect();
+                    }
+                    KeyCode::Esc | KeyCode::Char('q') => self.overlay = Overlay::None,
+                    KeyCode::Up | KeyCode::Char('k') => *selected = selected.saturating_sub(1),
+                    KeyCode::Down | KeyCode::Char('j') => {
+                        *selected = (*selected + 1).min(items.len().saturating_sub(1))
+                    }
+                    _ => {}
+                }
+                return vec![];
+            }
+            Overlay::Help => {
+                // Any key closes the help; `q` still quits.
+                self.overlay = Overlay::None;
+                if action_for(&k) != Some(Action::Quit) {
+                    return vec![];
+                }
+            }
+            Overlay::None => {}
+        }
+        let Some(action) = action_for(&k) else {
+            return vec![];
+        };
+        let speed = self.snapshot.as_ref().map_or(Speed::RealTime, |s| s.speed);
+        match action {
+            Action::Quit => {
+                self.quit = true;
+                vec![Command::Quit]
+            }
+            Action::Help => {
+                self.overlay = Overlay::Help;
+                vec![]
+            }
+            Action::Pause => vec![Command::TogglePause],
+            Action::Step => vec![Command::Step],
+            Action::NextEpisode => vec![Command::NextEpisode],
+            Action::Restart => vec![Command::RestartEpisode],
+            Action::Map(i) => bundled_map(i)
+                .map(|m| Command::SetMap(m.into()))
+                .into_iter()
+                .collect(),
+            Action::Marker => {
+                let i = MARKERS.iter().position(|m| *m == self.marker).unwrap_or(0);
+                self.marker = MARKERS[(i + 1) % MARKERS.len()];
+                vec![]
+            }
+            Action::Beams => {
+                self.show_beams = !self.show_beams;
+                vec![]
+            }
+            Action::Trails => {
+                self.show_trails = !self.show_trails;
+                vec![]
+            }
+            Action::Faster => vec![Command::SetSpeed(speed.faster())],
+            Action::Slower => vec![Command::SetSpeed(speed.slower())],
+            Action::Mode => vec![Command::ToggleMode],
+            Action::Save => {
+                self.overlay = Overlay::Save {
+                    input: self.default_save_name(),
+                };
+                vec![]
+            }
+            Action::Load => {
+                let items = crate::policy::list(&self.policies_dir);
+                if items.is_empty() {
+                    self.message = Some((
+                        format!("no policies in {}", self.policies_dir.display()),
+                        true,
+                    ));
+                } else {
+                    self.overlay = Overlay::Load { items, selected: 0 };
+                }
+                vec![]
+            }
+        }
+    }
+
+    /// Left click places the target, right click the start (with `--mouse`).
+    fn click(&mut self, m: MouseEvent) -> Vec<Command> {
+        if !self.mouse || self.overlay != Overlay::None {
+            return vec![];
+        }
+        let MouseEventKind::Down(button) = m.kind else {
+            return vec![];
+        };
+        let Some(s) = &self.snapshot else {
+            return vec![];
+        };
+        let area = super::view::layout(Rect::new(0, 0, self.size.0, self.size.1));
+        let Some(p) = super::view::cell_to_map(area.map_inner, s.map_size, m.column, m.row) else {
+            return vec![];
+        };
+        match button {
+            MouseButton::Left => vec![Command::PlaceTarget(p[0], p[1])],
+            MouseButton::Right => vec![Command::PlaceStart(p[0], p[1])],
+            MouseButton::Middle => vec![],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::worker::{Mode, Snapshot};
+    use crossterm::event::{KeyEventState, KeyModifiers, MouseButton};
+
+    pub fn snapshot() -> Snapshot {
+        Snapshot {
+            mode: Mode::Eval,
+            paused: false,
+            speed: Speed::RealTime,
+            map_name: "Env-1".into(),
+            map_size: [800.0, 800.0],
+            obstacles: vec![],
+            pose: [400.0, 400.0, 0.0],
+            agent_size: [20.0, 10.0],
+            start: [300.0, 300.0, 0.0],
+            target: [600.0, 600.0],
+            reach_radius: 20.0,
+            beams: vec![],
+            trail: vec![],
+            old_trails: vec![],
+            controller: "apf".into(),
+            episode: 0,
+            step: 0,
+            ret: 0.0,
+            last_outcomes: vec![],
+            ratios: [0.0; 3],
+            window: 0,
+            steps_per_second: 0.0,
+            train: None,
+            returns: vec![],
+            success_curve: vec![],
+        }
+    }
+
+    fn app() -> App {
+        let mut a = App::new(PathBuf::from("/nonexistent-navtui-policies"), true, false);
+        a.clock = || "20261212-0600".to_string();
+        a.update(Msg::Resize(120, 40));
+        a.update(Msg::Snapshot(Box::new(snapshot())));
+        a
+    }
+
+    fn press(a: &mut App, code: KeyCode) -> Vec<Command> {
+        a.update(Msg::Key(KeyEvent::new(code, KeyModifiers::NONE)))
+    }
+
+    #[test]
+    fn keys_become_worker_commands() {
+        let mut a = app();
+        assert_eq!(
+            press(&mut a, KeyCode::Char(' ')),
+            vec![Command::TogglePause]
+        );
+        assert_eq!(press(&mut a, KeyCode::Char('.')), vec![Command::Step]);
+        assert_eq!(
+            press(&mut a, KeyCode::Char('n')),
+            vec![Command::NextEpisode]
+        );
+        assert_eq!(
+            press(&mut a, KeyCode::Char('r')),
+            vec![Command::RestartEpisode]
+        );
+        assert_eq!(
+            press(&mut a, KeyCode::Char('2')),
+            vec![Command::SetMap("env2".into())]
+        );
+        assert_eq!(
+            press(&mut a, KeyCode::Char('5')),
+            vec![Command::SetMap("random20".into())]
+        );
+        assert_eq!(
+            press(&mut a, KeyCode::Char('+')),
+            vec![Command::SetSpeed(Speed::X2)]
+        );
+        assert_eq!(
+            press(&mut a, KeyCode::Char('-')),
+            vec![Command::SetSpeed(Speed::RealTime)]
+        );
+        assert_eq!(press(&mut a, KeyCode::Char('e')), vec![Command::ToggleMode]);
+        assert!(!a.quit);
+        assert_eq!(press(&mut a, KeyCode::Char('q')), vec![Command::Quit]);
+        assert!(a.quit);
+    }
+
+    #[test]
+    fn key_releases_are_ignored() {
+        let mut a = app();
+        let mut k = KeyEvent::new(KeyCode::Char(' '), KeyModifiers::NONE);
+        k.kind = KeyEventKind::Release;
+        k.state = KeyEventState::NONE;
+        assert!(a.update(Msg::Key(k)).is_empty());
+    }
+
+    #[test]
+    fn view_toggles_stay_in_the_ui() {
+        let mut a = app();
+        assert!(press(&mut a, KeyCode::Char('m')).is_empty());
+        assert_eq!(a.marker, Marker::HalfBlock);
+        press(&mut a, KeyCode::Char('m'));
+        press(&mut a, KeyCode::Char('m'));
+        assert_eq!(a.marker, Marker::Braille);
+        press(&mut a, KeyCode::Char('b'));
+        press(&mut a, KeyCode::Char('t'));
+        assert!(!a.show_beams && !a.show_trails);
+        press(&mut a, KeyCode::Char('?'));
+        assert_eq!(a.overlay, Overlay::Help);
+        // Any key closes the help without acting.
+        assert!(press(&mut a, KeyCode::Char(' ')).is_empty());
+        assert_eq!(a.overlay, Overlay::None);
+    }
+
+    #[test]
+    fn save_prompts_with_a_default_name() {
+        let mut a = app();
+        press(&mut a, KeyCode::Char('s'));
+        assert_eq!(
+            a.overlay,
+            Overlay::Save {
+                input: "env1-20261212-0600".into()
+            }
+        );
+        // Typing goes into the name, not to the keymap.
+        for _ in 0..13 {
+            press(&mut a, KeyCode::Backspace);
+        }
+        assert!(press(&mut a, KeyCode::Char('q')).is_empty());
+        assert!(!a.quit);
+        assert_eq!(
+            press(&mut a, KeyCode::Enter),
+            vec![Command::Save("env1-q".into())]
+        );
+        press(&mut a, KeyCode::Char('s'));
+        assert!(press(&mut a, KeyCode::Esc).is_empty());
+        assert_eq!(a.overlay, Overlay::None);
+        assert!(!a.quit);
+        // A path is refused in the UI.
+        a.overlay = Overlay::Save {
+            input: "../x".into(),
+        };
+        assert!(press(&mut a, KeyCode::Enter).is_empty());
+        assert!(a.message.as_ref().unwrap().1);
+    }
+
+    #[test]
+    fn load_lists_policies_or_says_there_are_none() {
+        let mut a = app();
+        press(&mut a, KeyCode::Char('l'));
+        assert_eq!(a.overlay, Overlay::None);
+        assert!(a.message.as_ref().unwrap().0.contains("no policies"));
+        a.overlay = Overlay::Load {
+            items: vec!["a".into(), "b".into()],
+            selected: 0,
+        };
+        press(&mut a, KeyCode::Down);
+        press(&mut a, KeyCode::Down);
+        assert_eq!(
+            press(&mut a, KeyCode::Enter),
+            vec![Command::Load("b".into())]
+        );
+    }
+
+    #[test]
+    fn clicks_place_target_and_start_on_the_map() {
+        let mut a = app();
+        let areas = super::super::view::layout(Rect::new(0, 0, 120, 40));
+        let inner = areas.map_inner;
+        let click = |button, col, row| MouseEvent {
+            kind: MouseEventKind::Down(button),
+            column: col,
+            row,
+            modifiers: KeyModifiers::NONE,
+        };
+        // The inner canvas's top-left cell is near the map's top-left corner.
+        let c = a.update(Msg::Mouse(click(MouseButton::Left, inner.x, inner.y)));
+        let [Command::PlaceTarget(x, y)] = c[..] else {
+            panic!("{c:?}")
+        };
+        assert!(x < 800.0 / f64::from(inner.width) && y > 800.0 - 800.0 / f64::from(inner.height));
+        let c = a.update(Msg::Mouse(click(
+            MouseButton::Right,
+            inner.x + inner.width / 2,
+            inner.y + inner.height / 2,
+        )));
+        let [Command::PlaceStart(x, y)] = c[..] else {
+            panic!("{c:?}")
+        };
+        assert!(
+            (x - 400.0).abs() < 20.0 && (y - 400.0).abs() < 30.0,
+            "{x} {y}"
+        );
+        // Outside the map, nothing.
+        assert!(
+            a.update(Msg::Mouse(click(MouseButton::Left, 119, 0)))
+                .is_empty()
+        );
+        // Without --mouse, nothing.
+        a.mouse = false;
+        assert!(
+            a.update(Msg::Mouse(click(MouseButton::Left, inner.x, inner.y)))
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn a_fatal_report_waits_for_a_key_then_quits() {
+        let mut a = app();
+        a.update(Msg::Report(Report::Fatal("boom".into())));
+        assert_eq!(a.fatal.as_deref(), Some("boom"));
+        assert_eq!(press(&mut a, KeyCode::Char('x')), vec![Command::Quit]);
+        assert!(a.quit);
+    }
+
+    #[test]
+    fn default_stamp_is_a_date() {
+        let s = utc_stamp();
+        assert_eq!(s.len(), 13);
+        assert!(s.starts_with("20"));
+    }
+}

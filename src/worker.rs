@@ -1,0 +1,719 @@
+//! The worker thread: owns the simulator, the agent and their RNGs, runs training or
+//! evaluation, obeys typed commands, and publishes the latest snapshot into a latest-wins
+//! slot. It never waits for the UI: at "max" speed it steps as fast as headless, publishing
+//! at most ~60 snapshots a second.
+
+use crate::config::Config;
+use crate::controller::{self, Controller};
+use crate::map::{self, Map, Obstacle};
+use crate::policy::{Policy, PolicyController};
+use crate::rl::train::Trainer;
+use crate::sim::{Drawer, Env, EpisodeSpec, Event, Pose, Vec2};
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Train,
+    Eval,
+}
+
+/// Simulation speed: real time is 10 steps a second (dt = 0.1 s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Speed {
+    RealTime,
+    X2,
+    X10,
+    X100,
+    Max,
+}
+
+impl Speed {
+    pub const ALL: [Speed; 5] = [
+        Speed::RealTime,
+        Speed::X2,
+        Speed::X10,
+        Speed::X100,
+        Speed::Max,
+    ];
+
+    pub fn steps_per_second(self) -> Option<f64> {
+        match self {
+            Speed::RealTime => Some(10.0),
+            Speed::X2 => Some(20.0),
+            Speed::X10 => Some(100.0),
+            Speed::X100 => Some(1000.0),
+            Speed::Max => None,
+        }
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Speed::RealTime => "1x",
+            Speed::X2 => "2x",
+            Speed::X10 => "10x",
+            Speed::X100 => "100x",
+            Speed::Max => "max",
+        }
+    }
+
+    pub fn faster(self) -> Speed {
+        let i = Speed::ALL.iter().position(|s| *s == self).unwrap_or(0);
+        Speed::ALL[(i + 1).min(Speed::ALL.len() - 1)]
+    }
+
+    pub fn slower(self) -> Speed {
+        let i = Speed::ALL.iter().position(|s| *s == self).unwrap_or(0);
+        Speed::ALL[i.saturating_sub(1)]
+    }
+}
+
+/// What the UI asks of the worker.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    TogglePause,
+    /// One step while paused.
+    Step,
+    NextEpisode,
+    RestartEpisode,
+    SetSpeed(Speed),
+    /// A map by name or path.
+    SetMap(String),
+    ToggleMode,
+    /// Save the running policy as `policies/NAME`.
+    Save(String),
+    /// Load `policies/NAME` (or a path) and evaluate it.
+    Load(String),
+    PlaceTarget(f64, f64),
+    PlaceStart(f64, f64),
+    Quit,
+}
+
+/// What the worker reports besides snapshots.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Report {
+    Info(String),
+    Error(String),
+    Saved(PathBuf),
+    Loaded(String),
+    /// The worker stopped on an error or a panic; the session should end.
+    Fatal(String),
+}
+
+/// Training numbers for the side panel.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct TrainView {
+    pub sigma: f64,
+    pub critic_loss: Option<f64>,
+    pub mean_q: Option<f64>,
+    pub max_q: Option<f64>,
+    pub replay_len: usize,
+    pub replay_capacity: usize,
+    pub updates: u64,
+}
+
+/// Everything the UI draws, as plain data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    pub mode: Mode,
+    pub paused: bool,
+    pub speed: Speed,
+    pub map_name: String,
+    pub map_size: [f64; 2],
+    pub obstacles: Vec<Obstacle>,
+    pub pose: [f64; 3],
+    pub agent_size: [f64; 2],
+    pub start: [f64; 3],
+    pub target: [f64; 2],
+    pub reach_radius: f64,
+    /// Laser hit points, in beam order.
+    pub beams: Vec<[f64; 2]>,
+    pub trail: Vec<[f64; 2]>,
+    /// Trails of the last few episodes, oldest first.
+    pub old_trails: Vec<Vec<[f64; 2]>>,
+    pub controller: String,
+    pub episode: u64,
+    pub step: u32,
+    pub ret: f64,
+    /// Newest last.
+    pub last_outcomes: Vec<Event>,
+    /// Success, collision and timeout ratios over the last `window` episodes.
+    pub ratios: [f64; 3],
+    pub window: usize,
+    pub steps_per_second: f64,
+    pub train: Option<TrainView>,
+    /// Returns and rolling success ratios of recent episodes, oldest first.
+    pub returns: Vec<f64>,
+    pub success_curve: Vec<f64>,
+}
+
+pub struct WorkerConfig {
+    pub cfg: Config,
+    pub seed: u64,
+    pub map: String,
+    pub mode: Mode,
+    pub policy: Option<String>,
+    pub controller: Option<String>,
+    pub policies_dir: PathBuf,
+    pub speed: Speed,
+    pub paused: bool,
+}
+
+pub struct WorkerHandle {
+    pub commands: Sender<Command>,
+    pub reports: Receiver<Report>,
+    pub slot: Arc<Mutex<Option<Snapshot>>>,
+    pub thread: JoinHandle<()>,
+}
+
+/// The policy or controller that evaluation runs, and the policy itself when it is one
+/// (so that it can be saved again).
+struct Driver {
+    ctrl: Box<dyn Controller>,
+    policy: Option<Box<Policy>>,
+}
+
+impl Driver {
+    fn of_policy(policy: Policy, name: String) -> Driver {
+        let ctrl = PolicyController::new(name, policy.net.clone(), policy.params.clone());
+        Driver {
+            ctrl: Box::new(ctrl),
+            policy: Some(Box::new(policy)),
+        }
+    }
+
+    fn name(&self) -> String {
+        self.ctrl.name()
+    }
+
+    fn controller(&mut self) -> &mut dyn Controller {
+        self.ctrl.as_mut()
+    }
+}
+
+struct Evaluator {
+    drawer: Drawer,
+    env: Env,
+    k: u64,
+    spec: EpisodeSpec,
+    ret: f64,
+}
+
+const TRAILS_KEPT: usize = 5;
+const WINDOW: usize = 100;
+
+struct Worker {
+    cfg: Config,
+    seed: u64,
+    policies_dir: PathBuf,
+    mode: Mode,
+    speed: Speed,
+    paused: bool,
+    map: Map,
+    driver: Driver,
+    evaluator: Evaluator,
+    trainer: Option<Trainer>,
+    last_stats: Option<(f64, f64, f64)>,
+    trail: Vec<[f64; 2]>,
+    old_trails: VecDeque<Vec<[f64; 2]>>,
+    outcomes: VecDeque<Event>,
+    returns: VecDeque<f64>,
+    success_curve: VecDeque<f64>,
+    episodes_seen: u64,
+    rate: (Instant, u64, f64),
+    total_steps: u64,
+    reports: Sender<Report>,
+    slot: Arc<Mutex<Option<Snapshot>>>,
+}
+
+fn driver_for(w: &WorkerConfig) -> anyhow::Result<Driver> {
+    if let Some(p) = &w.policy {
+        let policy = Policy::load(p, &w.cfg.sim)?;
+        return Ok(Driver::of_policy(policy, format!("policy:{p}")));
+    }
+    let name = w.controller.as_deref().unwrap_or("apf");
+    controller::classical(name, &w.cfg.sim)
+        .map(|ctrl| Driver { ctrl, policy: None })
+        .ok_or_else(|| anyhow::anyhow!("unknown controller `{name}`"))
+}
+
+impl Evaluator {
+    fn new(map: &Map, w: &Config) -> anyhow::Result<Evaluator> {
+        let mut drawer = Drawer::new(map, &w.sim)?;
+        let mut env = Env::new(map, &w.sim);
+        let spec = drawer.eval_episode(0, 0)?;
+        env.reset(&spec);
+        Ok(Evaluator {
+            drawer,
+            env,
+            k: 0,
+            spec,
+            ret: 0.0,
+        })
+    }
+
+    fn begin(&mut self, k: u64) -> anyhow::Result<()> {
+        self.k = k;
+        self.spec = self.drawer.eval_episode(0, k)?;
+        self.env.reset(&self.spec);
+        self.ret = 0.0;
+        Ok(())
+    }
+
+    fn restart(&mut self) {
+        self.env.reset(&self.spec);
+        self.ret = 0.0;
+    }
+}
+
+impl Worker {
+    fn env(&self) -> &Env {
+        match (&self.mode, &self.trainer) {
+            (Mode::Train, Some(t)) => t.env(),
+            _ => &self.evaluator.env,
+        }
+    }
+
+    fn trainer(&mut self) -> anyhow::Result<&mut Trainer> {
+        if self.trainer.is_none() {
+            let mut t = Trainer::new(self.cfg.clone(), self.seed)?;
+            t.set_map(self.map.clone())?;
+            self.trainer = Some(t);
+        }
+        Ok(self.trainer.as_mut().expect("just made"))
+    }
+
+    fn end_episode(&mut self, event: Event, ret: f64) {
+        self.episodes_seen += 1;
+        self.outcomes.push_back(event);
+        if self.outcomes.len() > WINDOW {
+            self.outcomes.pop_front();
+        }
+        self.returns.push_back(ret);
+        if self.returns.len() > WINDOW {
+            self.returns.pop_front();
+        }
+        let s = self.outcomes.iter().filter(|e| **e == Event::Reach).count() as f64
+            / self.outcomes.len() as f64;
+        self.success_curve.push_back(s);
+        if self.success_curve.len() > WINDOW {
+            self.success_curve.pop_front();
+        }
+        let trail = std::mem::take(&mut self.trail);
+        self.old_trails.push_back(trail);
+        if self.old_trails.len() > TRAILS_KEPT {
+            self.old_trails.pop_front();
+        }
+        self.trail.push(self.pos());
+    }
+
+    fn pos(&self) -> [f64; 2] {
+        let p = self.env().pose();
+        [p.pos.x, p.pos.y]
+    }
+
+    /// One simulation step in the current mode.
+    fn step(&mut self) -> anyhow::Result<()> {
+        self.total_steps += 1;
+        match self.mode {
+            Mode::Train => {
+                let t = self.trainer()?;
+                let summary = t.step()?;
+                if let Some(s) = summary {
+                    self.last_stats = s
+                        .critic_loss
+                        .zip(s.mean_q)
+                        .zip(s.max_q)
+                        .map(|((l, m), x)| (l, m, x));
+                    // The trail of the finished episode ends at its last pose.
+                    let p = self.trainer.as_ref().expect("training").env().pose();
+                    self.trail.push([p.pos.x, p.pos.y]);
+                    self.end_episode(s.event, s.ret);
+                    self.trail.clear();
+                } else {
+                    self.trail.push(self.pos());
+                }
+            }
+            Mode::Eval => {
+                let e = &mut self.evaluator;
+                if e.env.is_done() {
+                    let k = e.k + 1;
+                    e.begin(k)?;
+                    self.trail.clear();
+                }
+                let obs = self.evaluator.env.observation();
+                let a = self.driver.controller().act(obs);
+                let e = &mut self.evaluator;
+                let s = e
+                    .env
+                    .step(if a.is_nan() { 0.0 } else { a.clamp(-1.0, 1.0) });
+                e.ret += s.reward;
+                let ret = e.ret;
+                self.trail.push(self.pos());
+                if s.done() {
+                    self.end_episode(s.event, ret);
+                    self.trail.pop();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn report(&self, r: Report) {
+        let _ = self.reports.send(r);
+    }
+
+    fn set_map(&mut self, name: &str) -> anyhow::Result<()> {
+        let map = Map::resolve(name)?;
+        self.evaluator = Evaluator::new(&map, &self.cfg)?;
+        if let Some(t) = self.trainer.as_mut() {
+            t.set_map(map.clone())?;
+        }
+        self.map = map;
+        self.trail.clear();
+        self.old_trails.clear();
+        Ok(())
+    }
+
+    fn save(&mut self, name: &str) -> anyhow::Result<PathBuf> {
+        let path = self.policies_dir.join(format!("{name}.safetensors"));
+        let policy = match (self.mode, &self.trainer, &self.driver.policy) {
+            (Mode::Train, Some(t), _) => t.to_policy(t.agent.actor_p.clone(), 0.0, false),
+            (_, _, Some(p)) => (**p).clone(),
+            (_, Some(t), None) => t.to_policy(t.agent.actor_p.clone(), 0.0, false),
+            (_, None, None) => anyhow::bail!(
+                "`{}` is a classical controller, not a policy: nothing to save",
+                self.driver.name()
+            ),
+        };
+        policy.save(&path)?;
+        Ok(path)
+    }
+
+    fn load(&mut self, name: &str) -> anyhow::Result<()> {
+        let arg = if name.contains('/') || name.ends_with(".safetensors") {
+            name.to_string()
+        } else {
+            self.policies_dir
+                .join(format!("{name}.safetensors"))
+                .to_string_lossy()
+                .into_owned()
+        };
+        let policy = Policy::load(&arg, &self.cfg.sim)?;
+        self.driver = Driver::of_policy(policy, format!("policy:{name}"));
+        self.mode = Mode::Eval;
+        let k = self.evaluator.k;
+        self.evaluator.begin(k)?;
+        self.trail.clear();
+        Ok(())
+    }
+
+    fn place(&mut self, target: Option<Vec2>, start: Option<Vec2>) -> anyhow::Result<()> {
+        if self.mode != Mode::Eval {
+            anyhow::bail!("placing the target or start works in eval mode (press e)");
+        }
+        let e = &mut self.evaluator;
+        let p = target.or(start).expect("one of them");
+        if e.env.world().clearance_at(p) <= self.cfg.sim.clearance() {
+            anyhow::bail!("({:.0}, {:.0}) is not free space for the agent", p.x, p.y);
+        }
+        if let Some(t) = target {
+            e.spec.target = t;
+        }
+        if let Some(s) = start {
+            e.spec.start = Pose {
+                pos: s,
+                heading: e.spec.start.heading,
+            };
+        }
+        e.restart();
+        self.trail.clear();
+        Ok(())
+    }
+
+    /// Carries out one command; `Ok(false)` means quit.
+    fn obey(&mut self, c: Command) -> anyhow::Result<bool> {
+        let result: anyhow::Result<()> = match c {
+            Command::Quit => return Ok(false),
+            Command::TogglePause => {
+                self.paused = !self.paused;
+                Ok(())
+            }
+            Command::Step => {
+                self.paused = true;
+                self.step()
+            }
+            Command::NextEpisode => {
+                match self.mode {
+                    Mode::Train => {
+                        if let Some(t) = self.trainer.as_mut() {
+                            t.abandon_episode();
+                        }
+                    }
+                    Mode::Eval => {
+                        let k = self.evaluator.k + 1;
+                        self.evaluator.begin(k)?;
+                    }
+                }
+                self.trail.clear();
+                Ok(())
+            }
+            Command::RestartEpisode => {
+                if self.mode == Mode::Eval {
+                    self.evaluator.restart();
+                    self.trail.clear();
+                    Ok(())
+                } else {
+                    Err(anyhow::anyhow!(
+                        "restart works in eval mode; training episodes run once"
+                    ))
+                }
+            }
+            Command::SetSpeed(s) => {
+                self.speed = s;
+                Ok(())
+            }
+            Command::SetMap(name) => self.set_map(&name),
+            Command::ToggleMode => {
+                self.mode = match self.mode {
+                    Mode::Train => {
+                        // Evaluate what training has learned so far, noiselessly.
+                        if let Some(t) = &self.trainer {
+                            let policy = t.to_policy(t.agent.actor_p.clone(), 0.0, false);
+                            self.driver = Driver::of_policy(policy, "training actor".into());
+                        }
+                        let k = self.evaluator.k;
+                        self.evaluator.begin(k)?;
+                        Mode::Eval
+                    }
+                    Mode::Eval => {
+                        self.trainer()?;
+                        Mode::Train
+                    }
+                };
+                self.trail.clear();
+                Ok(())
+            }
+            Command::Save(name) => self.save(&name).map(|p| self.report(Report::Saved(p))),
+            Command::Load(name) => self.load(&name).map(|_| self.report(Report::Loaded(name))),
+            Command::PlaceTarget(x, y) => self.place(Some(Vec2::new(x, y)), None),
+            Command::PlaceStart(x, y) => self.place(None, Some(Vec2::new(x, y))),
+        };
+        if let Err(e) = result {
+            self.report(Report::Error(format!("{e:#}")));
+        }
+        Ok(true)
+    }
+
+    fn snapshot(&mut self) -> Snapshot {
+        let now = Instant::now();
+        let (t0, s0, rate) = self.rate;
+        let dt = now.duration_since(t0).as_secs_f64();
+        if dt >= 0.5 {
+            self.rate = (now, self.total_steps, (self.total_steps - s0) as f64 / dt);
+        }
+        let env = self.env();
+        let pose = env.pose();
+        let cfg = env.config();
+        let beams = env
+            .lidar()
+            .relative_angles()
+            .zip(env.ranges())
+            .map(|(a, r)| {
+                let h = pose.heading + a;
+                [pose.pos.x + r * h.cos(), pose.pos.y + r * h.sin()]
+            })
+            .collect();
+        let start = env.start();
+        let n = self.outcomes.len().max(1) as f64;
+        let ratio = |e: Event| self.outcomes.iter().filter(|o| **o == e).count() as f64 / n;
+        let (controller, train, episode, ret) = match (self.mode, &self.trainer) {
+            (Mode::Train, Some(t)) => {
+                let (ret, sigma) = t.episode_progress().unwrap_or((0.0, 0.0));
+                (
+                    format!("DDPG {} actor", t.cfg.train.actor),
+                    Some(TrainView {
+                        sigma,
+                        critic_loss: self.last_stats.map(|s| s.0),
+                        mean_q: self.last_stats.map(|s| s.1),
+                        max_q: self.last_stats.map(|s| s.2),
+                        replay_len: t.replay.len,
+                        replay_capacity: t.replay.capacity,
+                        updates: t.updates,
+                    }),
+                    t.episode,
+                    ret,
+                )
+            }
+            _ => (
+                self.driver.name(),
+                None,
+                self.evaluator.k,
+                self.evaluator.ret,
+            ),
+        };
+        let env = self.env();
+        Snapshot {
+            mode: self.mode,
+            paused: self.paused,
+            speed: self.speed,
+            map_name: self.map.name.clone(),
+            map_size: self.map.size,
+            obstacles: env.world().obstacles.clone(),
+            pose: [pose.pos.x, pose.pos.y, pose.heading],
+            agent_size: [cfg.agent_length, cfg.agent_width],
+            start: [start.pos.x, start.pos.y, start.heading],
+            target: [env.target().x, env.target().y],
+            reach_radius: cfg.reach_radius,
+            beams,
+            trail: self.trail.clone(),
+            old_trails: self.old_trails.iter().cloned().collect(),
+            controller,
+            episode,
+            step: env.steps(),
+            ret,
+            last_outcomes: self.outcomes.iter().rev().take(10).rev().copied().collect(),
+            ratios: [
+                ratio(Event::Reach),
+                ratio(Event::Collision),
+                ratio(Event::Timeout),
+            ],
+            window: self.outcomes.len(),
+            steps_per_second: rate,
+            train,
+            returns: self.returns.iter().copied().collect(),
+            success_curve: self.success_curve.iter().copied().collect(),
+        }
+    }
+
+    fn publish(&mut self) {
+        let s = self.snapshot();
+        *self.slot.lock().unwrap_or_else(|e| e.into_inner()) = Some(s);
+    }
+
+    fn run(&mut self, commands: &Receiver<Command>) -> anyhow::Result<()> {
+        const PUBLISH_EVERY: Duration = Duration::from_millis(16);
+        let mut last_publish = Instant::now() - PUBLISH_EVERY;
+        let mut next_step = Instant::now();
+        loop {
+            // Commands first; while paused, wait for one (briefly, to keep publishing).
+            let mut changed = false;
+            loop {
+                let c = if self.paused {
+                    match commands.recv_timeout(Duration::from_millis(50)) {
+                        Ok(c) => Some(c),
+                        Err(RecvTimeoutError::Timeout) => None,
+                        Err(RecvTimeoutError::Disconnected) => return Ok(()),
+                    }
+                } else {
+                    match commands.try_recv() {
+                        Ok(c) => Some(c),
+                        Err(std::sync::mpsc::TryRecvError::Empty) => None,
+                        Err(std::sync::mpsc::TryRecvError::Disconnected) => return Ok(()),
+                    }
+                };
+                let Some(c) = c else { break };
+                changed = true;
+                if !self.obey(c)? {
+                    return Ok(());
+                }
+                if !self.paused {
+                    break;
+                }
+            }
+            if !self.paused {
+                if let Some(rate) = self.speed.steps_per_second() {
+                    let now = Instant::now();
+                    if now < next_step {
+                        std::thread::sleep((next_step - now).min(Duration::from_millis(20)));
+                        if Instant::now() < next_step {
+                            continue;
+                        }
+                    }
+                    next_step = next_step.max(now - Duration::from_millis(200))
+                        + Duration::from_secs_f64(1.0 / rate);
+                }
+                self.step()?;
+                changed = true;
+            }
+            if changed && (self.paused || last_publish.elapsed() >= PUBLISH_EVERY) {
+                self.publish();
+                last_publish = Instant::now();
+            }
+        }
+    }
+}
+
+/// Starts the worker. It publishes a first snapshot before taking commands.
+pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
+    let map = Map::resolve(&w.map)?;
+    let driver = driver_for(&w)?;
+    let evaluator = Evaluator::new(&map, &w.cfg)?;
+    let (ctx, crx) = channel();
+    let (rtx, rrx) = channel();
+    let slot = Arc::new(Mutex::new(None));
+    let mut worker = Worker {
+        cfg: w.cfg,
+        seed: w.seed,
+        policies_dir: w.policies_dir,
+        mode: Mode::Eval,
+        speed: w.speed,
+        paused: w.paused,
+        map,
+        driver,
+        evaluator,
+        trainer: None,
+        last_stats: None,
+        trail: Vec::new(),
+        old_trails: VecDeque::new(),
+        outcomes: VecDeque::new(),
+        returns: VecDeque::new(),
+        success_curve: VecDeque::new(),
+        episodes_seen: 0,
+        rate: (Instant::now(), 0, 0.0),
+        total_steps: 0,
+        reports: rtx.clone(),
+        slot: Arc::clone(&slot),
+    };
+    if w.mode == Mode::Train {
+        worker.trainer()?;
+        worker.mode = Mode::Train;
+    }
+    worker.trail.push(worker.pos());
+    worker.publish();
+    let thread = std::thread::Builder::new()
+        .name("navtui-worker".into())
+        .spawn(move || {
+            let outcome =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| worker.run(&crx)));
+            match outcome {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    let _ = rtx.send(Report::Fatal(format!("{e:#}")));
+                }
+                Err(p) => {
+                    let msg = p
+                        .downcast_ref::<String>()
+                        .cloned()
+                        .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                        .unwrap_or_else(|| "unknown panic".into());
+                    let _ = rtx.send(Report::Fatal(format!("worker panicked: {msg}")));
+                }
+            }
+        })?;
+    Ok(WorkerHandle {
+        commands: ctx,
+        reports: rrx,
+        slot,
+        thread,
+    })
+}
+
+/// The names `1`–`5` switch to.
+pub fn bundled_map(i: usize) -> Option<&'static str> {
+    map::BUNDLED.get(i).map(|(n, _)| *n)
+}

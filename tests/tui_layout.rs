@@ -1,0 +1,135 @@
+//! Layout on ratatui's TestBackend: a full 120 x 40 screen (training on Env-2, with help and
+//! without), and the too-small message. Snapshots live in tests/snapshots/.
+
+use navtui::map::Map;
+use navtui::sim::Event;
+use navtui::ui::app::{App, Msg, Overlay};
+use navtui::ui::view;
+use navtui::worker::{Mode, Snapshot, Speed, TrainView};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use std::path::PathBuf;
+
+fn snapshot() -> Snapshot {
+    let map = Map::resolve("env2").unwrap();
+    let pose = [420.0, 230.0, 0.6];
+    let beams = (0..20)
+        .map(|i| {
+            let a =
+                pose[2] - std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * f64::from(i) / 19.0;
+            let r = 60.0 + 4.0 * f64::from(i);
+            [pose[0] + r * a.cos(), pose[1] + r * a.sin()]
+        })
+        .collect();
+    let trail = (0..30)
+        .map(|i| [300.0 + 4.0 * f64::from(i), 160.0 + 2.3 * f64::from(i)])
+        .collect();
+    Snapshot {
+        mode: Mode::Train,
+        paused: true,
+        speed: Speed::X10,
+        map_name: map.name.clone(),
+        map_size: map.size,
+        obstacles: map.obstacles.clone(),
+        pose,
+        agent_size: [20.0, 10.0],
+        start: [300.0, 160.0, 0.4],
+        target: [640.0, 420.0],
+        reach_radius: 20.0,
+        beams,
+        trail,
+        old_trails: vec![
+            (0..40)
+                .map(|i| [100.0 + 3.0 * f64::from(i), 700.0 - 5.0 * f64::from(i)])
+                .collect(),
+        ],
+        controller: "DDPG hierarchical actor".into(),
+        episode: 1234,
+        step: 31,
+        ret: 1.234,
+        last_outcomes: vec![
+            Event::Reach,
+            Event::Collision,
+            Event::Reach,
+            Event::Timeout,
+            Event::Reach,
+        ],
+        ratios: [0.62, 0.3, 0.08],
+        window: 100,
+        steps_per_second: 1480.0,
+        train: Some(TrainView {
+            sigma: 0.213,
+            critic_loss: Some(0.00412),
+            mean_q: Some(0.325),
+            max_q: Some(1.204),
+            replay_len: 7000,
+            replay_capacity: 7000,
+            updates: 187_654,
+        }),
+        returns: (0..100)
+            .map(|i| (f64::from(i) * 0.3).sin() * 3.0 + f64::from(i) * 0.05)
+            .collect(),
+        success_curve: (0..100).map(|i| f64::from(i) / 160.0).collect(),
+    }
+}
+
+fn app() -> App {
+    let mut a = App::new(PathBuf::from("policies"), false, false);
+    a.clock = || "20261212-0600".to_string();
+    a.update(Msg::Resize(120, 40));
+    a.update(Msg::Snapshot(Box::new(snapshot())));
+    a
+}
+
+fn draw(app: &App, w: u16, h: u16) -> Terminal<TestBackend> {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| view::render(f, app)).unwrap();
+    t
+}
+
+#[test]
+fn full_screen_120x40() {
+    let t = draw(&app(), 120, 40);
+    insta::assert_snapshot!(t.backend());
+}
+
+#[test]
+fn help_overlay_120x40() {
+    let mut a = app();
+    a.overlay = Overlay::Help;
+    insta::assert_snapshot!(draw(&a, 120, 40).backend());
+}
+
+#[test]
+fn too_small_says_so() {
+    let t = draw(&app(), 60, 15);
+    let text = format!("{}", t.backend());
+    assert!(text.contains("Enlarge the terminal"), "{text}");
+    insta::assert_snapshot!(t.backend());
+}
+
+#[test]
+fn screen_shows_the_numbers_of_the_snapshot() {
+    let text = format!("{}", draw(&app(), 120, 40).backend());
+    for want in [
+        "Env-2",
+        "train",
+        "paused",
+        "10x",
+        "1234",
+        "62%",
+        "0.213",
+        "7000/7000",
+        "RCRTR",
+        "T",
+        "S",
+    ] {
+        assert!(text.contains(want), "missing {want:?}");
+    }
+    // The map stays square (twice as many columns as rows) at any size.
+    for (w, h) in [(120u16, 40u16), (200, 40), (100, 60)] {
+        let a = view::layout(ratatui::layout::Rect::new(0, 0, w, h));
+        assert_eq!(a.map_inner.width, 2 * a.map_inner.height, "{w}x{h}");
+        assert!(a.panel.width >= 40, "{w}x{h}");
+    }
+}

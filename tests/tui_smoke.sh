@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# End-to-end check of the interactive session as a person would do it: the release binary
+# under tmux at 120 x 40; keys 2, space, ., ?, q; the pane captured after each and checked;
+# the process must exit with 0. Run by .ci/run after `cargo test --release`.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN="$PWD/target/release/navtui"
+[ -x "$BIN" ] || cargo build --release
+command -v tmux >/dev/null || { echo "tui smoke: tmux is not installed"; exit 1; }
+
+S="navtui-smoke-$$"
+OUT="$(mktemp -d)"
+cleanup() { tmux kill-session -t "$S" 2>/dev/null || true; rm -rf "$OUT"; }
+trap cleanup EXIT
+passed=0
+failed=0
+
+capture() { tmux capture-pane -p -t "$S" > "$OUT/pane" 2>/dev/null || true; }
+
+# wait_for LABEL PATTERN: waits up to 5 s for PATTERN (grep -E) on the pane.
+wait_for() {
+  for _ in $(seq 1 50); do
+    capture
+    if grep -Eq -- "$2" "$OUT/pane"; then
+      echo "ok: $1"
+      passed=$((passed + 1))
+      return 0
+    fi
+    sleep 0.1
+  done
+  echo "FAILED: $1 (no /$2/ on screen):"
+  cat "$OUT/pane"
+  failed=$((failed + 1))
+  return 1
+}
+
+tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && '$BIN' --controller apf; echo \$? > '$OUT/exit'; sleep 5"
+wait_for "session opens on Env-1" "map +Env-1"
+
+tmux send-keys -t "$S" 2
+wait_for "key 2 switches to Env-2" "map +Env-2"
+
+tmux send-keys -t "$S" Space
+wait_for "space pauses" "eval +paused"
+capture
+before=$(grep -Eo "step [0-9]+" "$OUT/pane" | head -1 | awk '{print $2}')
+tmux send-keys -t "$S" .
+wait_for "'.' advances one step" "step $((before + 1))\b"
+
+tmux send-keys -t "$S" '?'
+wait_for "? shows the help" "show or hide this help"
+
+tmux send-keys -t "$S" q
+for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
+code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+if [ "$code" = 0 ]; then
+  echo "ok: q quits with exit code 0"
+  passed=$((passed + 1))
+else
+  echo "FAILED: exit code $code"
+  failed=$((failed + 1))
+fi
+
+echo "tui smoke: $passed passed, $failed failed"
+[ "$failed" = 0 ]
