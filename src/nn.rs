@@ -17,13 +17,18 @@ pub use critic::{CriticCache, CriticNet};
 use serde::{Deserialize, Serialize};
 
 /// Hidden layer sizes (the output layers, 1 wide, are implied). Defaults are the paper's.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NetConfig {
     pub obstacle: Vec<usize>,
     pub goal: Vec<usize>,
     pub trunk: Vec<usize>,
     pub critic: Vec<usize>,
+    /// DDPG's output-layer initialisation (Lillicrap et al. 2016, §7): the actor's tanh layer
+    /// and the critic's Q layer uniform in ±this, so that the first actions sit near 0, far
+    /// from tanh's flat ends. 0 keeps PyTorch's default there too. The paper builds on that
+    /// DDPG and says nothing of its own.
+    pub output_init: f64,
 }
 
 impl Default for NetConfig {
@@ -33,6 +38,7 @@ impl Default for NetConfig {
             goal: vec![200, 150],
             trunk: vec![300, 400, 300, 200, 200],
             critic: vec![300, 400, 400, 400, 400, 300, 10],
+            output_init: 3e-3,
         }
     }
 }
@@ -50,6 +56,9 @@ impl NetConfig {
                     "train.net.{name} must be a non-empty list of positive sizes"
                 ));
             }
+        }
+        if !(self.output_init.is_finite() && self.output_init >= 0.0) {
+            return Err("train.net.output_init must be finite and >= 0".into());
         }
         Ok(())
     }
@@ -184,7 +193,7 @@ mod tests {
         let mut off = 0;
         let m = Mlp::new("m", 3, &[6, 5, 2], Act::Relu, Act::Tanh, &mut off);
         let mut p = vec![0.0; off];
-        m.init(&mut p, &mut r);
+        m.init(&mut p, &mut r, 0.0);
         let batch = 4;
         let x = random(12, &mut r);
         let w = random(8, &mut r);
@@ -218,6 +227,7 @@ mod tests {
             goal: vec![4, 5],
             trunk: vec![6, 4],
             critic: vec![8, 6, 3],
+            output_init: 0.0,
         }
     }
 
@@ -233,7 +243,7 @@ mod tests {
             let mut r = rng();
             let net = ActorNet::new(kind, 5, &small());
             let mut p = vec![0.0; net.n_params];
-            net.init(&mut p, &mut r);
+            net.init(&mut p, &mut r, 0.0);
             let batch = 6;
             let obs = observations(batch, &mut r);
             let w = random(batch, &mut r);
@@ -261,7 +271,7 @@ mod tests {
         let mut r = rng();
         let net = CriticNet::new(8, &small());
         let mut p = vec![0.0; net.n_params];
-        net.init(&mut p, &mut r);
+        net.init(&mut p, &mut r, 0.0);
         let batch = 6;
         let obs = observations(batch, &mut r);
         let act = random(batch, &mut r);

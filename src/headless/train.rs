@@ -205,7 +205,7 @@ pub fn run(
         ));
         if t.selection_due() {
             let (r, better) = t.select()?;
-            pb.println(format!(
+            let line = format!(
                 "episode {}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
                 t.episode,
                 r.map,
@@ -213,7 +213,13 @@ pub fn run(
                 r.seed,
                 100.0 * r.success,
                 if better { "  (best so far, saved)" } else { "" }
-            ));
+            );
+            // A hidden bar (stderr not a terminal) drops `println`; logs still want the line.
+            if pb.is_hidden() {
+                eprintln!("{line}");
+            } else {
+                pb.println(line);
+            }
             if better {
                 save_policies(t, out, seconds(t))?;
             }

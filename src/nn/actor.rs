@@ -106,12 +106,14 @@ impl ActorNet {
         }
     }
 
-    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
+    /// PyTorch's default initialisation; the tanh output layer uniform in ±`output_bound`
+    /// when it is positive (see `NetConfig::output_init`).
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng, output_bound: f32) {
         if let Some((o, g)) = &self.modules {
-            o.init(p, rng);
-            g.init(p, rng);
+            o.init(p, rng, 0.0);
+            g.init(p, rng, 0.0);
         }
-        self.trunk.init(p, rng);
+        self.trunk.init(p, rng, output_bound);
     }
 
     /// Actions in [-1, 1] (batch × 1) for `batch` observations (batch × obs_len, row-major).

@@ -48,8 +48,10 @@ impl CriticNet {
         }
     }
 
-    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
-        self.trunk.init(p, rng);
+    /// PyTorch's default initialisation; the Q output layer uniform in ±`output_bound` when
+    /// it is positive (see `NetConfig::output_init`).
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng, output_bound: f32) {
+        self.trunk.init(p, rng, output_bound);
     }
 
     /// Q values (batch × 1) of `batch` observations and actions.

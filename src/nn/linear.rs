@@ -56,7 +56,11 @@ impl Linear {
 
     /// PyTorch's default: weight and bias uniform in ±1/√fan_in.
     pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
-        let bound = 1.0 / (self.inp as f32).sqrt();
+        self.init_uniform(p, rng, 1.0 / (self.inp as f32).sqrt());
+    }
+
+    /// Weight and bias uniform in ±`bound`.
+    pub fn init_uniform(&self, p: &mut [f32], rng: &mut impl rand::Rng, bound: f32) {
         for x in &mut p[self.offset..self.offset + self.n_params()] {
             *x = rng.random_range(-bound..bound);
         }

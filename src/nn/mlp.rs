@@ -68,9 +68,16 @@ impl Mlp {
         self.layers.last().map_or(0, |l| l.out)
     }
 
-    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng) {
-        for l in &self.layers {
-            l.init(p, rng);
+    /// PyTorch's default initialisation, except the output layer when `output_bound > 0`:
+    /// uniform in ±`output_bound` then.
+    pub fn init(&self, p: &mut [f32], rng: &mut impl rand::Rng, output_bound: f32) {
+        let n = self.layers.len();
+        for (i, l) in self.layers.iter().enumerate() {
+            if i + 1 == n && output_bound > 0.0 {
+                l.init_uniform(p, rng, output_bound);
+            } else {
+                l.init(p, rng);
+            }
         }
     }
 

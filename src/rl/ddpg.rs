@@ -118,8 +118,8 @@ impl Ddpg {
         let critic = CriticNet::new(beams + 3, net);
         let mut actor_p = vec![0.0; actor.n_params];
         let mut critic_p = vec![0.0; critic.n_params];
-        actor.init(&mut actor_p, rng);
-        critic.init(&mut critic_p, rng);
+        actor.init(&mut actor_p, rng, net.output_init as f32);
+        critic.init(&mut critic_p, rng, net.output_init as f32);
         let n = cfg.batch;
         let buf = Buffers {
             actor_c: actor.cache(n),
@@ -265,6 +265,7 @@ mod tests {
             goal: vec![5, 6],
             trunk: vec![8, 6],
             critic: vec![10, 8],
+            output_init: 3e-3,
         }
     }
 

@@ -144,10 +144,13 @@ pub struct EpisodeSummary {
     pub mean_q: Option<f64>,
     pub max_q: Option<f64>,
     pub sigma: f64,
+    /// Share of the episode's steps whose noiseless action μ(s) was within 0.01 of ±1: a
+    /// DDPG actor stuck at tanh's flat ends spins in circles (the paper's failed runs).
+    pub saturated: f64,
 }
 
 pub const CSV_HEADER: &str =
-    "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise";
+    "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise,saturated";
 
 impl EpisodeSummary {
     pub fn csv_row(&self) -> String {
@@ -159,7 +162,7 @@ impl EpisodeSummary {
             Event::None => "none",
         };
         format!(
-            "{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             self.episode,
             self.stage,
             self.map,
@@ -169,7 +172,8 @@ impl EpisodeSummary {
             o(self.critic_loss),
             o(self.mean_q),
             o(self.max_q),
-            self.sigma
+            self.sigma,
+            self.saturated
         )
     }
 }
@@ -194,6 +198,7 @@ struct Current {
     loss: f64,
     q: f64,
     q_max: f64,
+    saturated: u32,
     obs: Vec<f32>,
 }
 
@@ -379,6 +384,7 @@ impl Trainer {
             loss: 0.0,
             q: 0.0,
             q_max: f64::NEG_INFINITY,
+            saturated: 0,
             obs: s.env.observation().to_vec(),
         });
         Ok(())
@@ -395,6 +401,7 @@ impl Trainer {
 
         // Act: μ(s) plus exploration noise, clipped to the action range.
         let mu = f64::from(self.agent.act(&cur.obs));
+        cur.saturated += u32::from(mu.abs() > 0.99);
         let noise = self
             .noise
             .sample(&self.cfg.train.noise, cur.sigma, &mut cur.noise_rng);
@@ -451,6 +458,8 @@ impl Trainer {
             mean_q: (cur.updates > 0).then(|| cur.q / n),
             max_q: (cur.updates > 0).then_some(cur.q_max),
             sigma: cur.sigma,
+            saturated: f64::from(cur.saturated)
+                / f64::from(self.stages[cur.stage].env.steps().max(1)),
         };
         self.episode += 1;
         Ok(Some(summary))
