@@ -48,4 +48,114 @@ impl Config {
     pub fn load_or_default(path: Option<&Path>) -> anyhow::Result<Config> {
         path.map_or_else(|| Ok(Config::default()), Config::load)
     }
+
+    /// The file (or the defaults), then each `KEY=VALUE` of `--set` in order.
+    pub fn load_with_overrides(path: Option<&Path>, sets: &[String]) -> anyhow::Result<Config> {
+        let base = Config::load_or_default(path)?;
+        if sets.is_empty() {
+            return Ok(base);
+        }
+        let mut table = toml::Table::try_from(&base).expect("the config serialises to a table");
+        for set in sets {
+            apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
+        }
+        let cfg: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| anyhow::anyhow!("--set: {}", e.message().trim()))?;
+        cfg.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
+        Ok(cfg)
+    }
+}
+
+/// Writes one dotted `KEY=VALUE` into the table. Only existing keys may be set, so a typo is
+/// an error rather than a silently ignored value.
+fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
+    let (key, value) = set
+        .split_once('=')
+        .ok_or_else(|| "expected KEY=VALUE".to_string())?;
+    let value = parse_value(value.trim());
+    let path: Vec<&str> = key.trim().split('.').collect();
+    let (last, parents) = path.split_last().expect("split yields one part");
+    let mut at = table;
+    for (i, part) in parents.iter().enumerate() {
+        at = match at.get_mut(*part) {
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(format!("{} is not a table", path[..=i].join("."))),
+            None => return Err(format!("unknown key {}", path[..=i].join("."))),
+        };
+    }
+    match at.get(*last) {
+        Some(old) if old.type_str() != value.type_str() && !numeric_pair(old, &value) => {
+            Err(format!(
+                "{key} takes a {}, not a {}",
+                old.type_str(),
+                value.type_str()
+            ))
+        }
+        Some(old) => {
+            let value = match (old, value) {
+                (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                (_, v) => v,
+            };
+            at.insert((*last).to_string(), value);
+            Ok(())
+        }
+        None => Err(format!("unknown key {key}")),
+    }
+}
+
+fn numeric_pair(old: &toml::Value, new: &toml::Value) -> bool {
+    matches!((old, new), (toml::Value::Float(_), toml::Value::Integer(_)))
+}
+
+fn parse_value(text: &str) -> toml::Value {
+    format!("v = {text}")
+        .parse::<toml::Table>()
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(text.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sets(s: &[&str]) -> Vec<String> {
+        s.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn set_overrides_nested_values() {
+        let cfg = Config::load_with_overrides(
+            None,
+            &sets(&[
+                "train.ddpg.actor_lr=3e-5",
+                "train.ddpg.batch=16",
+                "sim.max_steps=300",
+                "train.ddpg.gamma=1",
+            ]),
+        )
+        .unwrap();
+        assert_eq!(cfg.train.ddpg.actor_lr, 3e-5);
+        assert_eq!(cfg.train.ddpg.batch, 16);
+        assert_eq!(cfg.train.ddpg.gamma, 1.0);
+        assert_eq!(cfg.sim.max_steps, 300);
+    }
+
+    #[test]
+    fn set_rejects_unknown_keys_wrong_types_and_invalid_values() {
+        for (bad, why) in [
+            (
+                "train.ddpg.actor_rate=1e-4",
+                "unknown key train.ddpg.actor_rate",
+            ),
+            ("train.nope.x=1", "unknown key train.nope"),
+            ("train.ddpg.batch=big", "takes a integer, not a string"),
+            ("train.ddpg.actor_lr", "expected KEY=VALUE"),
+            ("train.ddpg.actor_lr=-1", "--set"),
+        ] {
+            let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
+            assert!(e.to_string().contains(why), "{bad}: {e}");
+        }
+    }
 }

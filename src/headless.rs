@@ -48,7 +48,7 @@ pub fn resolve_controller(
 }
 
 pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
-    let cfg = Config::load_or_default(session.config.as_deref())?;
+    let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
     let mut trace = match &args.trace {

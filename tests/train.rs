@@ -390,3 +390,50 @@ fn learns_to_reach_targets_on_an_empty_map() {
     assert!(best >= 0.6, "best noiseless actor reached only {best}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn set_flags_override_the_config_and_typos_are_refused() {
+    let dir = tmp("set");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(2).to_toml()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    let stem = dir.join("s");
+    let out = Command::new(bin)
+        .args(["train", "--no-ui", "--config"])
+        .arg(&cfg)
+        .args([
+            "--set",
+            "train.ddpg.actor_lr=3e-5",
+            "--set",
+            "train.noise.kind=ou",
+        ])
+        .arg("--out")
+        .arg(&stem)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let saved = Config::load(&dir.join("s.config.toml")).unwrap();
+    assert_eq!(saved.train.ddpg.actor_lr, 3e-5);
+    assert_eq!(saved.train.noise.kind, navtui::rl::noise::NoiseKind::Ou);
+    assert_eq!(
+        saved.train.net.trunk,
+        vec![16, 16],
+        "the file still applies"
+    );
+
+    let out = Command::new(bin)
+        .args(["train", "--no-ui", "--set", "train.ddpg.actor_rate=1e-4"])
+        .arg("--out")
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("unknown key train.ddpg.actor_rate"), "{err}");
+    assert!(!dir.join("bad.csv").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

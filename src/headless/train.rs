@@ -51,9 +51,13 @@ impl Outputs {
 /// The trainer a command line asks for: fresh from flags and config, or resumed.
 pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer, Outputs)> {
     if let Some(ckpt) = &args.resume {
-        if args.experiment.is_some() || args.episodes.is_some() || session.config.is_some() {
+        if args.experiment.is_some()
+            || args.episodes.is_some()
+            || session.config.is_some()
+            || !session.set.is_empty()
+        {
             bail!(
-                "--resume continues the checkpoint's own run: drop --experiment, --episodes and --config"
+                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --config and --set"
             );
         }
         let name = ckpt.to_string_lossy();
@@ -72,7 +76,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             },
         ));
     }
-    let mut cfg = Config::load_or_default(session.config.as_deref())?;
+    let mut cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
     if let Some(n) = args.experiment {
         cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
     }
