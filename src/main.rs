@@ -28,6 +28,11 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         if t.resume.is_some() || t.stop_after.is_some() {
             anyhow::bail!("--resume and --stop-after are for headless runs: add --no-ui");
         }
+        if t.out.is_some() {
+            anyhow::bail!(
+                "--out is for headless runs (add --no-ui); in the session `s` saves the policy to policies/"
+            );
+        }
         if let Some(n) = t.experiment {
             cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
         }

@@ -437,3 +437,21 @@ fn set_flags_override_the_config_and_typos_are_refused() {
     assert!(!dir.join("bad.csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn headless_only_flags_are_refused_by_the_session_before_it_opens() {
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    for (args, why) in [
+        (&["train", "--out", "x"][..], "--out is for headless runs"),
+        (&["train", "--stop-after", "3"][..], "are for headless runs"),
+        (
+            &["train", "--resume", "x.ckpt.safetensors"][..],
+            "are for headless runs",
+        ),
+    ] {
+        let out = Command::new(bin).args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "{args:?}: {err}");
+    }
+}
