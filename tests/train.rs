@@ -88,6 +88,32 @@ fn two_thread_updates_give_identical_training() {
 }
 
 #[test]
+fn selection_evaluations_do_not_perturb_training() {
+    // The selection runs the noiseless actor on its own episode set; the training RNGs,
+    // replay and weights must not notice, whatever `select_every` is.
+    let run = |select_every: u64| {
+        let mut cfg = small(8);
+        cfg.train.select_every = select_every;
+        let mut t = Trainer::new(cfg, 6).unwrap();
+        let mut rows = Vec::new();
+        while !t.finished() {
+            rows.push(t.run_episode().unwrap());
+            if t.selection_due() {
+                t.select().unwrap();
+            }
+        }
+        (t, rows)
+    };
+    let (a, ra) = run(0);
+    let (b, rb) = run(2);
+    assert!(b.best.is_some() && a.best.is_none());
+    assert_eq!(ra, rb);
+    assert_eq!(a.total_steps, b.total_steps);
+    assert!(a.agent.actor_p == b.agent.actor_p && a.agent.critic_p == b.agent.critic_p);
+    assert!(a.replay == b.replay);
+}
+
+#[test]
 fn resumed_run_equals_uninterrupted_run() {
     let dir = tmp("resume");
     // Curriculum of 12 episodes (6 on Env-1, 6 on Env-2), selection every 4, checkpoint
