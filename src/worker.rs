@@ -217,6 +217,8 @@ struct Worker {
     driver: Driver,
     evaluator: Evaluator,
     trainer: Option<Trainer>,
+    /// Seconds spent in training steps, for the wall time a saved policy reports.
+    train_seconds: f64,
     last_stats: Option<(f64, f64, f64)>,
     trail: Vec<[f64; 2]>,
     old_trails: VecDeque<Vec<[f64; 2]>>,
@@ -321,8 +323,10 @@ impl Worker {
         self.total_steps += 1;
         match self.mode {
             Mode::Train => {
+                let started = Instant::now();
                 let t = self.trainer()?;
                 let summary = t.step()?;
+                self.train_seconds += started.elapsed().as_secs_f64();
                 if let Some(s) = summary {
                     self.last_stats = s
                         .critic_loss
@@ -382,9 +386,10 @@ impl Worker {
     fn save(&mut self, name: &str) -> anyhow::Result<PathBuf> {
         let path = self.policies_dir.join(format!("{name}.safetensors"));
         let policy = match (self.mode, &self.trainer, &self.driver.policy) {
-            (Mode::Train, Some(t), _) => t.to_policy(t.agent.actor_p.clone(), 0.0, false),
+            (Mode::Train, Some(t), _) | (_, Some(t), None) => {
+                t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false)
+            }
             (_, _, Some(p)) => (**p).clone(),
-            (_, Some(t), None) => t.to_policy(t.agent.actor_p.clone(), 0.0, false),
             (_, None, None) => anyhow::bail!(
                 "`{}` is a classical controller, not a policy: nothing to save",
                 self.driver.name()
@@ -483,7 +488,8 @@ impl Worker {
                     Mode::Train => {
                         // Evaluate what training has learned so far, noiselessly.
                         if let Some(t) = &self.trainer {
-                            let policy = t.to_policy(t.agent.actor_p.clone(), 0.0, false);
+                            let policy =
+                                t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false);
                             self.driver = Driver::of_policy(policy, "training actor".into());
                         }
                         let k = self.evaluator.k;
@@ -667,6 +673,7 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         driver,
         evaluator,
         trainer: None,
+        train_seconds: 0.0,
         last_stats: None,
         trail: Vec::new(),
         old_trails: VecDeque::new(),

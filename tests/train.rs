@@ -99,7 +99,7 @@ fn selection_evaluations_do_not_perturb_training() {
         while !t.finished() {
             rows.push(t.run_episode().unwrap());
             if t.selection_due() {
-                t.select().unwrap();
+                t.select(0.0).unwrap();
             }
         }
         (t, rows)
@@ -389,7 +389,7 @@ fn learns_to_reach_targets_on_an_empty_map() {
     while !t.finished() {
         outcomes.push(t.run_episode().unwrap().event);
         if t.selection_due() {
-            t.select().unwrap();
+            t.select(0.0).unwrap();
         }
     }
     let first: usize = outcomes[..50]
@@ -480,4 +480,39 @@ fn headless_only_flags_are_refused_by_the_session_before_it_opens() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(why), "{args:?}: {err}");
     }
+}
+
+#[test]
+fn the_best_policy_file_reports_when_it_was_taken() {
+    // Selection every 2 episodes of 8; the best is almost surely not the last, and its file
+    // must carry the counters of its own episode, not the run's final ones.
+    let dir = tmp("bestmeta");
+    let mut cfg = small(8);
+    cfg.train.select_every = 2;
+    let mut t = Trainer::new(cfg, 9).unwrap();
+    let out = Outputs {
+        stem: dir.join("b"),
+    };
+    run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
+    let b = t.best.as_ref().expect("a best actor");
+    assert!(b.episode < 8, "this seed's best comes before the end");
+    let best = Policy::load(out.policy().to_str().unwrap(), &t.cfg.sim).unwrap();
+    let last = Policy::load(out.last().to_str().unwrap(), &t.cfg.sim).unwrap();
+    let eval = best.meta.evaluation.as_ref().expect("the selection result");
+    assert_eq!(best.meta.episodes_trained, eval.at_episode);
+    assert_eq!(best.meta.episodes_trained, b.episode);
+    assert_eq!(best.meta.steps_trained, b.steps);
+    assert_eq!(best.meta.updates, b.updates);
+    assert_eq!(last.meta.episodes_trained, 8);
+    assert_eq!(last.meta.steps_trained, t.total_steps);
+    assert!(best.meta.steps_trained <= last.meta.steps_trained);
+    assert!(best.meta.wall_time_s <= last.meta.wall_time_s);
+    // And a checkpoint keeps them.
+    let r = checkpoint::load(&out.checkpoint()).unwrap();
+    let rb = r.best.as_ref().unwrap();
+    assert_eq!(
+        (rb.episode, rb.steps, rb.updates, rb.wall_time_s),
+        (b.episode, b.steps, b.updates, b.wall_time_s)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -208,7 +208,7 @@ pub fn run(
             sps
         ));
         if t.selection_due() {
-            let (r, better) = t.select()?;
+            let (r, better) = t.select(seconds(t))?;
             let line = format!(
                 "episode {}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
                 t.episode,

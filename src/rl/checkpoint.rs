@@ -27,6 +27,12 @@ struct State {
     replay_pos: usize,
     best_episode: Option<u64>,
     best_report: Option<MapReport>,
+    #[serde(default)]
+    best_steps: u64,
+    #[serde(default)]
+    best_updates: u64,
+    #[serde(default)]
+    best_wall_time_s: f64,
     last_selection: Option<MapReport>,
     elapsed_s: f64,
 }
@@ -82,6 +88,9 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         replay_pos: r.pos,
         best_episode: t.best.as_ref().map(|b| b.episode),
         best_report: t.best.as_ref().map(|b| b.report.clone()),
+        best_steps: t.best.as_ref().map_or(0, |b| b.steps),
+        best_updates: t.best.as_ref().map_or(0, |b| b.updates),
+        best_wall_time_s: t.best.as_ref().map_or(0.0, |b| b.wall_time_s),
         last_selection: t.last_selection.clone(),
         elapsed_s,
     };
@@ -169,6 +178,9 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
         t.best = Some(Best {
             params,
             episode,
+            steps: state.best_steps,
+            updates: state.best_updates,
+            wall_time_s: state.best_wall_time_s,
             report,
         });
     }

@@ -206,7 +206,12 @@ struct Current {
 #[derive(Debug, Clone)]
 pub struct Best {
     pub params: Vec<f32>,
+    /// The run's counters when this actor was taken: its policy file reports these, not
+    /// the counters at the end of the run.
     pub episode: u64,
+    pub steps: u64,
+    pub updates: u64,
+    pub wall_time_s: f64,
     pub report: MapReport,
 }
 
@@ -484,20 +489,24 @@ impl Trainer {
 
     /// A policy of this run's actor with `params` (the current or the best ones), with the
     /// best actor's selection results when `best`.
+    /// The actor `params` as a policy file. With `best`, the metadata (counters, wall time,
+    /// evaluation) are those recorded when the best actor was taken.
     pub fn to_policy(&self, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
         let t = self;
-        let evaluation = best
-            .then_some(t.best.as_ref())
-            .flatten()
-            .map(|b| EvalSummary {
-                map: b.report.map.clone(),
-                episodes: b.report.episodes,
-                seed: b.report.seed,
-                success: b.report.success,
-                collision: b.report.collision,
-                timeout: b.report.timeout,
-                at_episode: b.episode,
+        let best = best.then_some(t.best.as_ref()).flatten();
+        let (episodes_trained, steps_trained, updates, wall_time_s) = best
+            .map_or((t.episode, t.total_steps, t.updates, seconds), |b| {
+                (b.episode, b.steps, b.updates, b.wall_time_s)
             });
+        let evaluation = best.map(|b| EvalSummary {
+            map: b.report.map.clone(),
+            episodes: b.report.episodes,
+            seed: b.report.seed,
+            success: b.report.success,
+            collision: b.report.collision,
+            timeout: b.report.timeout,
+            at_episode: b.episode,
+        });
         Policy {
             meta: PolicyMeta {
                 format_version: FORMAT_VERSION,
@@ -507,10 +516,10 @@ impl Trainer {
                 action_scale_deg: t.cfg.sim.max_turn_deg,
                 sizes: t.cfg.train.net.clone(),
                 seed: t.seed,
-                episodes_trained: t.episode,
-                steps_trained: t.total_steps,
-                updates: t.updates,
-                wall_time_s: seconds,
+                episodes_trained,
+                steps_trained,
+                updates,
+                wall_time_s,
                 evaluation,
                 config: t.cfg.clone(),
             },
@@ -527,7 +536,8 @@ impl Trainer {
 
     /// Evaluates the noiseless actor on the selection set; keeps it when it is the best so
     /// far. Returns the report and whether it became the best.
-    pub fn select(&mut self) -> anyhow::Result<(MapReport, bool)> {
+    /// `seconds` is the run's wall time so far, recorded with a new best.
+    pub fn select(&mut self, seconds: f64) -> anyhow::Result<(MapReport, bool)> {
         let t = &self.cfg.train;
         let ctrl = self.controller();
         let report = eval::evaluate(
@@ -546,6 +556,9 @@ impl Trainer {
             self.best = Some(Best {
                 params: self.agent.actor_p.clone(),
                 episode: self.episode,
+                steps: self.total_steps,
+                updates: self.updates,
+                wall_time_s: seconds,
                 report: report.clone(),
             });
         }
