@@ -51,11 +51,16 @@ impl Config {
 
     /// The file (or the defaults), then each `KEY=VALUE` of `--set` in order.
     pub fn load_with_overrides(path: Option<&Path>, sets: &[String]) -> anyhow::Result<Config> {
-        let base = Config::load_or_default(path)?;
+        Config::load_or_default(path)?.with_sets(sets)
+    }
+
+    /// This config with each `KEY=VALUE` of `--set` applied in order, validated. Commands
+    /// apply it last, after the file and the presets of their own flags, so `--set` wins.
+    pub fn with_sets(self, sets: &[String]) -> anyhow::Result<Config> {
         if sets.is_empty() {
-            return Ok(base);
+            return Ok(self);
         }
-        let mut table = toml::Table::try_from(&base).expect("the config serialises to a table");
+        let mut table = toml::Table::try_from(&self).expect("the config serialises to a table");
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
         }

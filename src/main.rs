@@ -22,7 +22,7 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
 /// Opens the interactive session: on Env-1 with the bundled default policy if there is
 /// one (else `apf`) unless the flags say otherwise.
 fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
-    let mut cfg = Config::load_with_overrides(s.config.as_deref(), &s.set)?;
+    let mut cfg = Config::load_or_default(s.config.as_deref())?;
     let mut seed = 0;
     if let Some(t) = train {
         if t.resume.is_some() || t.stop_after.is_some() {
@@ -42,6 +42,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         cfg.train.parallel_update |= t.threads2;
         seed = t.seed;
     }
+    let cfg = cfg.with_sets(&s.set)?;
     let default_policy =
         std::path::Path::new(navtui::policy::POLICY_DIR).join("default.safetensors");
     let policy = match (&s.policy, &s.controller) {

@@ -433,6 +433,7 @@ fn set_flags_override_the_config_and_typos_are_refused() {
             "--set",
             "train.noise.kind=ou",
         ])
+        .args(["--experiment", "2", "--set", "train.actor=flat"])
         .arg("--out")
         .arg(&stem)
         .output()
@@ -450,6 +451,12 @@ fn set_flags_override_the_config_and_typos_are_refused() {
         vec![16, 16],
         "the file still applies"
     );
+    assert_eq!(
+        saved.train.actor,
+        navtui::nn::ActorKind::Flat,
+        "--set wins over the preset"
+    );
+    assert_eq!(saved.train.schedule, navtui::rl::train::Schedule::Simple);
 
     let out = Command::new(bin)
         .args(["train", "--no-ui", "--set", "train.ddpg.actor_rate=1e-4"])

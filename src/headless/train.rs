@@ -76,7 +76,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             },
         ));
     }
-    let mut cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
+    let mut cfg = Config::load_or_default(session.config.as_deref())?;
     if let Some(n) = args.experiment {
         cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
     }
@@ -86,6 +86,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if args.threads2 {
         cfg.train.parallel_update = true;
     }
+    let cfg = cfg.with_sets(&session.set)?;
     cfg.validate().map_err(anyhow::Error::msg)?;
     let stem = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
