@@ -31,8 +31,8 @@ pub struct SessionArgs {
     /// A TOML config overriding [sim] and [train] defaults.
     #[arg(long, global = true)]
     pub config: Option<PathBuf>,
-    /// Override one config value, applied after the file and the other flags, e.g. `--set train.ddpg.actor_lr=3e-5`
-    /// (repeatable; the value is TOML, a bare word is a string).
+    /// Override one config value, applied after the file and the other flags, e.g.
+    /// `--set train.ddpg.actor_lr=3e-5` (repeatable; the value is TOML, a bare word a string).
     #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
     pub set: Vec<String>,
     /// Enable the mouse: left click places the target, right click the start.

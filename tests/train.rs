@@ -19,6 +19,17 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
+/// Runs a built command of the binary and insists that it succeeded, showing its stderr.
+fn succeeds(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// A small but real configuration: paper algorithm, small networks, short stages.
 fn small(episodes: u64) -> Config {
     let mut c = Config::default();
@@ -160,17 +171,7 @@ fn resume_from_the_command_line_is_byte_identical() {
     std::fs::write(&cfg, small(10).to_toml()).unwrap();
     let bin = env!("CARGO_BIN_EXE_navtui");
     let train = |extra: &[&str]| {
-        let out = Command::new(bin)
-            .arg("train")
-            .arg("--no-ui")
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        succeeds(Command::new(bin).arg("train").arg("--no-ui").args(extra));
     };
     let c = cfg.to_str().unwrap();
     let (a, b) = (dir.join("a"), dir.join("b"));
@@ -206,15 +207,10 @@ fn resume_from_the_command_line_is_byte_identical() {
         );
     }
     // And the result evaluates through the controller interface.
-    let out = Command::new(bin)
-        .args(["eval", "--no-ui", "--episodes", "5", "--json", "--policy"])
-        .arg(dir.join("a.safetensors"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = succeeds(
+        Command::new(bin)
+            .args(["eval", "--no-ui", "--episodes", "5", "--json", "--policy"])
+            .arg(dir.join("a.safetensors")),
     );
     let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(doc["controller"].as_str().unwrap().starts_with("policy:"));
@@ -424,24 +420,15 @@ fn set_flags_override_the_config_and_typos_are_refused() {
     std::fs::write(&cfg, small(2).to_toml()).unwrap();
     let bin = env!("CARGO_BIN_EXE_navtui");
     let stem = dir.join("s");
-    let out = Command::new(bin)
-        .args(["train", "--no-ui", "--config"])
-        .arg(&cfg)
-        .args([
-            "--set",
-            "train.ddpg.actor_lr=3e-5",
-            "--set",
-            "train.noise.kind=ou",
-        ])
-        .args(["--experiment", "2", "--set", "train.actor=flat"])
-        .arg("--out")
-        .arg(&stem)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    succeeds(
+        Command::new(bin)
+            .args(["train", "--no-ui", "--config"])
+            .arg(&cfg)
+            .args(["--set", "train.ddpg.actor_lr=3e-5"])
+            .args(["--set", "train.noise.kind=ou"])
+            .args(["--experiment", "2", "--set", "train.actor=flat"])
+            .arg("--out")
+            .arg(&stem),
     );
     let saved = Config::load(&dir.join("s.config.toml")).unwrap();
     assert_eq!(saved.train.ddpg.actor_lr, 3e-5);

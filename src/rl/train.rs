@@ -487,8 +487,6 @@ impl Trainer {
         )
     }
 
-    /// A policy of this run's actor with `params` (the current or the best ones), with the
-    /// best actor's selection results when `best`.
     /// The actor `params` as a policy file. With `best`, the metadata (counters, wall time,
     /// evaluation) are those recorded when the best actor was taken.
     pub fn to_policy(&self, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
