@@ -4,6 +4,8 @@
 
 pub mod actor;
 pub mod adam;
+pub mod amx;
+pub mod bf16;
 pub mod critic;
 pub mod gemm;
 pub mod io;
@@ -298,6 +300,95 @@ mod tests {
         );
         let pc = p.clone();
         check("critic action", &mut act.clone(), &da, 0..batch, &mut |a| {
+            loss(&pc, a)
+        });
+    }
+
+    /// The bf16 backward against central differences of the exact (f32) loss. Every
+    /// product's operands are rounded to bf16 (relative error ≤ 2⁻⁹ each), so a gradient
+    /// through L layers carries a relative error of order 2·L·2⁻⁹ ≈ 1–2 % for these nets;
+    /// compared as vectors (error norm / gradient norm ≤ 4 %), since one element can sit in
+    /// a cancellation where its own relative error means nothing.
+    fn check_bf16(label: &str, p: &mut [f32], grad: &[f32], loss: &mut dyn FnMut(&[f32]) -> f64) {
+        let h = 1e-3f32;
+        let (mut err, mut norm) = (0.0f64, 0.0f64);
+        for i in 0..grad.len() {
+            let orig = p[i];
+            p[i] = orig + h;
+            let up = loss(p);
+            p[i] = orig - h;
+            let down = loss(p);
+            p[i] = orig;
+            let num = (up - down) / (2.0 * f64::from(h));
+            err += (num - f64::from(grad[i])).powi(2);
+            norm += num * num;
+        }
+        let rel = (err / norm).sqrt();
+        assert!(norm > 0.0 && rel <= 0.04, "{label}: relative error {rel}");
+    }
+
+    fn amx_or_skip() -> bool {
+        match amx::support() {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("skipped: {e}");
+                false
+            }
+        }
+    }
+
+    #[test]
+    fn bf16_actor_and_critic_gradients() {
+        if !amx_or_skip() {
+            return;
+        }
+        for kind in [ActorKind::Hierarchical, ActorKind::Flat] {
+            let mut r = rng();
+            let net = ActorNet::new(kind, 5, &small());
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r, 0.0);
+            let batch = 6;
+            let obs = observations(batch, &mut r);
+            let w = random(batch, &mut r);
+            let mut c = net.cache_with(batch, Some(true));
+            let w16 = net.w16(&p, true);
+            net.forward_with(&p, Some(&w16), &obs, batch, &mut c);
+            let mut g = vec![0.0; net.n_params];
+            net.backward_with(&p, Some(&w16), &mut g, &w, batch, &mut c);
+            let mut loss = |p: &[f32]| {
+                let mut c = net.cache(batch);
+                let a = net.forward(p, &obs, batch, &mut c);
+                a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            check_bf16(&format!("{kind} actor (bf16)"), &mut p, &g, &mut loss);
+        }
+        let mut r = rng();
+        let net = CriticNet::new(8, &small());
+        let mut p = vec![0.0; net.n_params];
+        net.init(&mut p, &mut r, 0.0);
+        let batch = 6;
+        let obs = observations(batch, &mut r);
+        let act = random(batch, &mut r);
+        let w = random(batch, &mut r);
+        let w16 = net.w16(&p, true);
+        let mut c = net.cache_with(batch, Some(true));
+        net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
+        let mut g = vec![0.0; net.n_params];
+        net.backward_weights_with(&p, Some(&w16), &mut g, &w, batch, &mut c);
+        let mut da = vec![0.0; batch];
+        net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
+        net.backward_action_with(&p, Some(&w16), &w, batch, &mut c, &mut da);
+        let loss = |p: &[f32], act: &[f32]| {
+            let mut c = net.cache(batch);
+            let q = net.forward(p, &obs, act, batch, &mut c);
+            q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+        };
+        let acts = act.clone();
+        check_bf16("critic weights (bf16)", &mut p.clone(), &g, &mut |p| {
+            loss(p, &acts)
+        });
+        let pc = p.clone();
+        check_bf16("critic action (bf16)", &mut act.clone(), &da, &mut |a| {
             loss(&pc, a)
         });
     }

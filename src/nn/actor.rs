@@ -2,7 +2,8 @@
 //! module on [dx, dy, heading], their outputs concatenated into a shared trunk that ends in
 //! one tanh unit. Flat ("original network"): the whole observation straight into the trunk.
 
-use super::linear::Act;
+use super::bf16::{LayerW16, NetW16};
+use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
 use serde::{Deserialize, Serialize};
@@ -88,6 +89,16 @@ impl ActorNet {
     }
 
     pub fn cache(&self, max_batch: usize) -> ActorCache {
+        self.cache_with(max_batch, None)
+    }
+
+    /// A cache with bf16 operands too (`Some(weight_grads)`), for `forward_with` and
+    /// `backward_with` on bf16 weights.
+    pub fn cache_with(&self, max_batch: usize, bf16: Option<bool>) -> ActorCache {
+        let mlp_cache = |m: &Mlp| match bf16 {
+            None => MlpCache::new(m, max_batch),
+            Some(wg) => MlpCache::new_bf16(m, max_batch, wg),
+        };
         let (ob, gb, cb) = match &self.modules {
             Some((o, g)) => (o.inp(), g.inp(), o.out() + g.out()),
             None => (0, 0, 0),
@@ -101,9 +112,36 @@ impl ActorNet {
             modules: self
                 .modules
                 .as_ref()
-                .map(|(o, g)| (MlpCache::new(o, max_batch), MlpCache::new(g, max_batch))),
-            trunk: MlpCache::new(&self.trunk, max_batch),
+                .map(|(o, g)| (mlp_cache(o), mlp_cache(g))),
+            trunk: mlp_cache(&self.trunk),
         }
+    }
+
+    /// Every layer in parameter order (the order of `tensors` and of `NetW16`).
+    pub fn layers(&self) -> impl Iterator<Item = &Linear> {
+        let mods = self
+            .modules
+            .iter()
+            .flat_map(|(o, g)| o.layers.iter().chain(&g.layers));
+        mods.chain(&self.trunk.layers)
+    }
+
+    /// bf16 copies of the weights (`with_pi` when they will be backpropagated through).
+    pub fn w16(&self, p: &[f32], with_pi: bool) -> NetW16 {
+        let mut w = NetW16::new(self.layers(), with_pi);
+        w.pack_all(self.layers(), p);
+        w
+    }
+
+    /// The bf16 weights of (obstacle module, goal module, trunk).
+    fn split<'w>(&self, w: &'w NetW16) -> (&'w [LayerW16], &'w [LayerW16], &'w [LayerW16]) {
+        let (no, ng) = self
+            .modules
+            .as_ref()
+            .map_or((0, 0), |(o, g)| (o.layers.len(), g.layers.len()));
+        let (o, rest) = w.layers.split_at(no);
+        let (g, t) = rest.split_at(ng);
+        (o, g, t)
     }
 
     /// PyTorch's default initialisation; the tanh output layer uniform in ±`output_bound`
@@ -124,11 +162,32 @@ impl ActorNet {
         batch: usize,
         c: &'c mut ActorCache,
     ) -> &'c [f32] {
+        self.forward_with(p, None, obs, batch, c)
+    }
+
+    /// `forward`, on the matrix unit when `w16` holds the weights' bf16 copies.
+    pub fn forward_with<'c>(
+        &self,
+        p: &[f32],
+        w16: Option<&NetW16>,
+        obs: &[f32],
+        batch: usize,
+        c: &'c mut ActorCache,
+    ) -> &'c [f32] {
+        let (w_obst, w_goal, w_trunk) = match w16 {
+            Some(w) => {
+                let (o, g, t) = self.split(w);
+                (Some(o), Some(g), Some(t))
+            }
+            None => (None, None, None),
+        };
         let n = self.obs_len();
         let b = self.beams;
         c.input[..batch * n].copy_from_slice(&obs[..batch * n]);
         match &self.modules {
-            None => self.trunk.forward(p, &c.input, batch, &mut c.trunk),
+            None => self
+                .trunk
+                .forward_with(p, w_trunk, &c.input, batch, &mut c.trunk),
             Some((om, gm)) => {
                 let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
                 for (r, row) in c.input[..batch * n].chunks_exact(n).enumerate() {
@@ -137,8 +196,8 @@ impl ActorNet {
                     o[b] = row[b + 2];
                     c.goal_in[r * 3..r * 3 + 3].copy_from_slice(&row[b..b + 3]);
                 }
-                om.forward(p, &c.obstacle_in, batch, oc);
-                gm.forward(p, &c.goal_in, batch, gc);
+                om.forward_with(p, w_obst, &c.obstacle_in, batch, oc);
+                gm.forward_with(p, w_goal, &c.goal_in, batch, gc);
                 let (wo, wg) = (om.out(), gm.out());
                 let (yo, yg) = (om.output(oc, batch), gm.output(gc, batch));
                 for r in 0..batch {
@@ -146,7 +205,8 @@ impl ActorNet {
                     row[..wo].copy_from_slice(&yo[r * wo..(r + 1) * wo]);
                     row[wo..].copy_from_slice(&yg[r * wg..(r + 1) * wg]);
                 }
-                self.trunk.forward(p, &c.concat, batch, &mut c.trunk);
+                self.trunk
+                    .forward_with(p, w_trunk, &c.concat, batch, &mut c.trunk);
             }
         }
         self.trunk.output(&c.trunk, batch)
@@ -155,13 +215,42 @@ impl ActorNet {
     /// Weight gradients into `g` for the gradient `da` (batch × 1) of the last forward's
     /// actions. The observation's own gradient is never needed.
     pub fn backward(&self, p: &[f32], g: &mut [f32], da: &[f32], batch: usize, c: &mut ActorCache) {
+        self.backward_with(p, None, g, da, batch, c);
+    }
+
+    /// `backward`, on the matrix unit when `w16` holds the weights' bf16 copies (the last
+    /// forward must have used them too).
+    pub fn backward_with(
+        &self,
+        p: &[f32],
+        w16: Option<&NetW16>,
+        g: &mut [f32],
+        da: &[f32],
+        batch: usize,
+        c: &mut ActorCache,
+    ) {
+        let (w_obst, w_goal, w_trunk) = match w16 {
+            Some(w) => {
+                let (o, g, t) = self.split(w);
+                (Some(o), Some(g), Some(t))
+            }
+            None => (None, None, None),
+        };
         match &self.modules {
-            None => self
-                .trunk
-                .backward(p, Some(g), &c.input, da, batch, &mut c.trunk, None),
+            None => self.trunk.backward_with(
+                p,
+                w_trunk,
+                Some(g),
+                &c.input,
+                da,
+                batch,
+                &mut c.trunk,
+                None,
+            ),
             Some((om, gm)) => {
-                self.trunk.backward(
+                self.trunk.backward_with(
                     p,
+                    w_trunk,
                     Some(&mut *g),
                     &c.concat,
                     da,
@@ -178,19 +267,22 @@ impl ActorNet {
                     dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
                     dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
                 }
-                om.backward(p, Some(&mut *g), &c.obstacle_in, dobst, batch, oc, None);
-                gm.backward(p, Some(g), &c.goal_in, dgoal, batch, gc, None);
+                om.backward_with(
+                    p,
+                    w_obst,
+                    Some(&mut *g),
+                    &c.obstacle_in,
+                    dobst,
+                    batch,
+                    oc,
+                    None,
+                );
+                gm.backward_with(p, w_goal, Some(g), &c.goal_in, dgoal, batch, gc, None);
             }
         }
     }
 
     pub fn tensors(&self) -> Vec<Tensor> {
-        let mut layers = Vec::new();
-        if let Some((o, g)) = &self.modules {
-            layers.extend(o.layers.iter());
-            layers.extend(g.layers.iter());
-        }
-        layers.extend(self.trunk.layers.iter());
-        tensors_of(layers)
+        tensors_of(self.layers())
     }
 }

@@ -1,7 +1,8 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers to a linear Q value.
 
-use super::linear::Act;
+use super::bf16::NetW16;
+use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
 
@@ -40,12 +41,31 @@ impl CriticNet {
     }
 
     pub fn cache(&self, max_batch: usize) -> CriticCache {
+        self.cache_with(max_batch, None)
+    }
+
+    /// A cache with bf16 operands too (`Some(weight_grads)`).
+    pub fn cache_with(&self, max_batch: usize, bf16: Option<bool>) -> CriticCache {
         let w = self.obs_len + 2;
         CriticCache {
             input: vec![0.0; w * max_batch],
             dinput: vec![0.0; w * max_batch],
-            trunk: MlpCache::new(&self.trunk, max_batch),
+            trunk: match bf16 {
+                None => MlpCache::new(&self.trunk, max_batch),
+                Some(wg) => MlpCache::new_bf16(&self.trunk, max_batch, wg),
+            },
         }
+    }
+
+    pub fn layers(&self) -> impl Iterator<Item = &Linear> {
+        self.trunk.layers.iter()
+    }
+
+    /// bf16 copies of the weights (`with_pi` when they will be backpropagated through).
+    pub fn w16(&self, p: &[f32], with_pi: bool) -> NetW16 {
+        let mut w = NetW16::new(self.layers(), with_pi);
+        w.pack_all(self.layers(), p);
+        w
     }
 
     /// PyTorch's default initialisation; the Q output layer uniform in ±`output_bound` when
@@ -63,6 +83,19 @@ impl CriticNet {
         batch: usize,
         c: &'c mut CriticCache,
     ) -> &'c [f32] {
+        self.forward_with(p, None, obs, act, batch, c)
+    }
+
+    /// `forward`, on the matrix unit when `w16` holds the weights' bf16 copies.
+    pub fn forward_with<'c>(
+        &self,
+        p: &[f32],
+        w16: Option<&NetW16>,
+        obs: &[f32],
+        act: &[f32],
+        batch: usize,
+        c: &'c mut CriticCache,
+    ) -> &'c [f32] {
         let (n, w) = (self.obs_len, self.obs_len + 2);
         for r in 0..batch {
             let row = &mut c.input[r * w..(r + 1) * w];
@@ -70,7 +103,9 @@ impl CriticNet {
             row[n] = act[r];
             row[n + 1] = 1.0;
         }
-        self.trunk.forward(p, &c.input, batch, &mut c.trunk);
+        let w16 = w16.map(|w| &w.layers[..]);
+        self.trunk
+            .forward_with(p, w16, &c.input, batch, &mut c.trunk);
         self.trunk.output(&c.trunk, batch)
     }
 
@@ -83,8 +118,22 @@ impl CriticNet {
         batch: usize,
         c: &mut CriticCache,
     ) {
+        self.backward_weights_with(p, None, g, dq, batch, c);
+    }
+
+    /// `backward_weights` on the matrix unit when `w16` is given.
+    pub fn backward_weights_with(
+        &self,
+        p: &[f32],
+        w16: Option<&NetW16>,
+        g: &mut [f32],
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+    ) {
+        let w16 = w16.map(|w| &w.layers[..]);
         self.trunk
-            .backward(p, Some(g), &c.input, dq, batch, &mut c.trunk, None);
+            .backward_with(p, w16, Some(g), &c.input, dq, batch, &mut c.trunk, None);
     }
 
     /// dQ/da·dq into `da` (batch × 1) for the last forward, touching no weight gradient:
@@ -97,9 +146,23 @@ impl CriticNet {
         c: &mut CriticCache,
         da: &mut [f32],
     ) {
+        self.backward_action_with(p, None, dq, batch, c, da);
+    }
+
+    /// `backward_action` on the matrix unit when `w16` is given.
+    pub fn backward_action_with(
+        &self,
+        p: &[f32],
+        w16: Option<&NetW16>,
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+        da: &mut [f32],
+    ) {
         let w = self.obs_len + 2;
-        self.trunk.backward(
+        self.trunk.backward_with(
             p,
+            w16.map(|w| &w.layers[..]),
             None,
             &c.input,
             dq,

@@ -97,7 +97,7 @@ impl Linear {
         );
     }
 
-    fn bias_activation(&self, p: &[f32], y: &mut [f32]) {
+    pub(crate) fn bias_activation(&self, p: &[f32], y: &mut [f32]) {
         let b = self.bias(p);
         for row in y.chunks_exact_mut(self.out) {
             match self.act {

@@ -1,5 +1,6 @@
 //! A chain of dense layers and the activations a batch leaves behind for backward.
 
+use super::bf16::{self, Cache16, LayerW16};
 use super::linear::{Act, Linear};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -13,6 +14,8 @@ pub struct MlpCache {
     y: Vec<Vec<f32>>,
     d: Vec<Vec<f32>>,
     max_batch: usize,
+    /// The bf16 operands, for networks run on the matrix unit.
+    c16: Option<Cache16>,
 }
 
 impl MlpCache {
@@ -27,6 +30,16 @@ impl MlpCache {
             y: bufs(),
             d: bufs(),
             max_batch,
+            c16: None,
+        }
+    }
+
+    /// A cache that also holds the bf16 operands; `weight_grads` when backward will take
+    /// weight gradients (it needs the inputs in one more layout).
+    pub fn new_bf16(mlp: &Mlp, max_batch: usize, weight_grads: bool) -> MlpCache {
+        MlpCache {
+            c16: Some(Cache16::new(&mlp.layers, max_batch, weight_grads)),
+            ..MlpCache::new(mlp, max_batch)
         }
     }
 }
@@ -82,11 +95,36 @@ impl Mlp {
     }
 
     pub fn forward(&self, p: &[f32], x: &[f32], batch: usize, c: &mut MlpCache) {
+        self.forward_with(p, None, x, batch, c);
+    }
+
+    /// The forward pass, on the matrix unit in bf16 when `w16` (this chain's bf16 weights)
+    /// is given; the cache must then hold bf16 operands.
+    pub fn forward_with(
+        &self,
+        p: &[f32],
+        w16: Option<&[LayerW16]>,
+        x: &[f32],
+        batch: usize,
+        c: &mut MlpCache,
+    ) {
         assert!(
             batch <= c.max_batch,
             "batch {batch} > cache {}",
             c.max_batch
         );
+        if let Some(w16) = w16 {
+            let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
+            c16.set_input(0, x, batch, self.inp());
+            let n = self.layers.len();
+            for (i, l) in self.layers.iter().enumerate() {
+                bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i]);
+                if i + 1 < n {
+                    c16.set_input(i + 1, &c.y[i], batch, l.out);
+                }
+            }
+            return;
+        }
         for (i, l) in self.layers.iter().enumerate() {
             let (done, rest) = c.y.split_at_mut(i);
             let input = if i == 0 { x } else { &done[i - 1][..] };
@@ -105,6 +143,23 @@ impl Mlp {
     pub fn backward(
         &self,
         p: &[f32],
+        g: Option<&mut [f32]>,
+        x: &[f32],
+        dy: &[f32],
+        batch: usize,
+        c: &mut MlpCache,
+        dx: Option<&mut [f32]>,
+    ) {
+        self.backward_with(p, None, g, x, dy, batch, c, dx);
+    }
+
+    /// `backward` on the matrix unit in bf16 when `w16` is given (the input `x` is then
+    /// read from the cache's bf16 copy).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with(
+        &self,
+        p: &[f32],
+        w16: Option<&[LayerW16]>,
         mut g: Option<&mut [f32]>,
         x: &[f32],
         dy: &[f32],
@@ -126,7 +181,19 @@ impl Mlp {
             } else {
                 Some(&mut before[i - 1][..])
             };
-            l.backward(p, g.as_deref_mut(), input, &here[0][..len], batch, target);
+            match w16 {
+                None => l.backward(p, g.as_deref_mut(), input, &here[0][..len], batch, target),
+                Some(w16) => bf16::backward(
+                    l,
+                    &w16[i],
+                    g.as_deref_mut(),
+                    &here[0][..len],
+                    c.c16.as_mut().expect("a bf16 cache for bf16 weights"),
+                    i,
+                    batch,
+                    target,
+                ),
+            }
         }
     }
 }

@@ -1,0 +1,345 @@
+//! bf16 matrix products on the CPU's matrix unit (Intel AMX: AMX-TILE + AMX-BF16), f32
+//! accumulation. Stable Rust has no AMX intrinsics, so the six instructions go through
+//! `asm!`. Linux hands out the tile state only on request (`arch_prctl`), and the tile
+//! configuration is per thread: `support()` asks once per process, `matmul` loads the
+//! configuration once per thread. Nothing here runs a tile instruction before both.
+//!
+//! Operand layouts (all dimensions padded to multiples of 32 by the caller, padding zero
+//! where it is summed over):
+//! - A (M × K): bf16 row-major, `lda` elements per row.
+//! - B (K × N): bf16 "pair rows": row r holds, for every column n, the two values of k = 2r
+//!   and k = 2r + 1 side by side (what `tdpbf16ps` reads), `ldb` elements per pair row.
+//! - C (M × N): f32 row-major, `ldc` elements per row, overwritten.
+
+use std::sync::OnceLock;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+/// Products computed on the matrix unit so far, process-wide (the allocation test counts
+/// them beside matrixmultiply's).
+pub static PRODUCTS: AtomicU64 = AtomicU64::new(0);
+
+static READY: AtomicBool = AtomicBool::new(false);
+static SUPPORT: OnceLock<Result<(), String>> = OnceLock::new();
+
+/// Whether this CPU and kernel let the process use AMX-BF16; asks the kernel for the tile
+/// state the first time. The error says which part is missing.
+pub fn support() -> Result<(), String> {
+    SUPPORT
+        .get_or_init(|| {
+            let r = detect();
+            if r.is_ok() {
+                READY.store(true, Ordering::SeqCst);
+            }
+            r
+        })
+        .clone()
+}
+
+/// One line for `navtui info`.
+pub fn describe() -> String {
+    match support() {
+        Ok(()) => "AMX-BF16: available (train.precision = \"bf16\" runs on the matrix unit)".into(),
+        Err(e) => format!("AMX-BF16: not available ({e}); train.precision = \"bf16\" is refused"),
+    }
+}
+
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+fn detect() -> Result<(), String> {
+    use std::arch::x86_64::__cpuid_count;
+    #[allow(unused_unsafe)]
+    let (max, l1, l7) = unsafe {
+        (
+            __cpuid_count(0, 0).eax,
+            __cpuid_count(1, 0),
+            __cpuid_count(7, 0),
+        )
+    };
+    if max < 7 || (l7.edx >> 22) & 1 == 0 || (l7.edx >> 24) & 1 == 0 {
+        return Err("the CPU has no AMX-BF16/AMX-TILE (CPUID leaf 7, EDX bits 22 and 24)".into());
+    }
+    if (l1.ecx >> 27) & 1 == 0 {
+        return Err("the OS has not enabled XSAVE".into());
+    }
+    let (lo, _hi): (u32, u32);
+    // SAFETY: XGETBV with ECX = 0 is valid whenever OSXSAVE is set (checked above).
+    unsafe {
+        std::arch::asm!("xgetbv", in("ecx") 0u32, out("eax") lo, out("edx") _hi,
+            options(nomem, nostack, preserves_flags));
+    }
+    // XCR0 bits 17 (XTILECFG) and 18 (XTILEDATA): the OS saves the tile state.
+    if (lo >> 17) & 3 != 3 {
+        return Err("the OS does not save the tile state (XCR0 bits 17-18)".into());
+    }
+    const ARCH_REQ_XCOMP_PERM: usize = 0x1023;
+    const XFEATURE_XTILEDATA: usize = 18;
+    let ret: isize;
+    // SAFETY: arch_prctl (syscall 158) only changes this process's permission bits; the
+    // syscall clobbers rcx and r11 and nothing else.
+    unsafe {
+        std::arch::asm!("syscall",
+            inlateout("rax") 158isize => ret,
+            in("rdi") ARCH_REQ_XCOMP_PERM,
+            in("rsi") XFEATURE_XTILEDATA,
+            lateout("rcx") _, lateout("r11") _,
+            options(nostack));
+    }
+    if ret != 0 {
+        return Err(format!(
+            "the kernel refused the tile state (arch_prctl(ARCH_REQ_XCOMP_PERM) = {ret})"
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(not(all(target_arch = "x86_64", target_os = "linux")))]
+fn detect() -> Result<(), String> {
+    Err("AMX needs x86-64 Linux".into())
+}
+
+/// Rounds to bf16, to nearest even (NaN stays a quiet NaN).
+#[inline]
+pub fn bf16(x: f32) -> u16 {
+    let b = x.to_bits();
+    if x.is_nan() {
+        ((b >> 16) | 0x40) as u16
+    } else {
+        ((b + 0x7fff + ((b >> 16) & 1)) >> 16) as u16
+    }
+}
+
+/// The f32 a bf16 stands for.
+#[inline]
+pub fn f32_of(h: u16) -> f32 {
+    f32::from_bits(u32::from(h) << 16)
+}
+
+/// `n` rounded up to the tile granularity every dimension is padded to.
+pub const fn pad(n: usize) -> usize {
+    n.div_ceil(32) * 32
+}
+
+#[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+mod kernel {
+    use std::cell::Cell;
+
+    thread_local! {
+        static CONFIGURED: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// Palette 1, all eight tiles 16 rows × 64 bytes.
+    #[repr(C, align(64))]
+    struct TileConfig([u8; 64]);
+
+    fn config() -> TileConfig {
+        let mut c = [0u8; 64];
+        c[0] = 1;
+        for t in 0..8 {
+            c[16 + 2 * t..18 + 2 * t].copy_from_slice(&64u16.to_le_bytes());
+            c[48 + t] = 16;
+        }
+        TileConfig(c)
+    }
+
+    pub fn ensure_thread_config() {
+        CONFIGURED.with(|done| {
+            if !done.get() {
+                let cfg = config();
+                // SAFETY: only reached once `support()` succeeded (the caller asserts it);
+                // the configuration is a valid palette-1 layout.
+                unsafe {
+                    std::arch::asm!("ldtilecfg [{}]", in(reg) cfg.0.as_ptr(),
+                        options(nostack, readonly));
+                }
+                done.set(true);
+            }
+        });
+    }
+
+    /// One 32 × 32 block of C from `kt` steps of 32 along K.
+    ///
+    /// # Safety
+    /// The tile state is granted and configured on this thread; `a` addresses 32 rows of
+    /// `lda` bytes with 64·kt bytes each, `b` 16·kt pair rows of `ldb` bytes with 128 bytes
+    /// each, `c` 32 rows of `ldc` bytes with 128 bytes each.
+    #[inline]
+    pub unsafe fn block(
+        a: *const u16,
+        lda: usize,
+        b: *const u16,
+        ldb: usize,
+        kt: usize,
+        c: *mut f32,
+        ldc: usize,
+    ) {
+        unsafe {
+            std::arch::asm!(
+                "tilezero tmm0",
+                "tilezero tmm1",
+                "tilezero tmm2",
+                "tilezero tmm3",
+                "2:",
+                "tileloadd tmm4, [{a0} + {lda}*1]",
+                "tileloadd tmm5, [{a1} + {lda}*1]",
+                "tileloadd tmm6, [{b0} + {ldb}*1]",
+                "tileloadd tmm7, [{b1} + {ldb}*1]",
+                "tdpbf16ps tmm0, tmm4, tmm6",
+                "tdpbf16ps tmm1, tmm4, tmm7",
+                "tdpbf16ps tmm2, tmm5, tmm6",
+                "tdpbf16ps tmm3, tmm5, tmm7",
+                "add {a0}, 64",
+                "add {a1}, 64",
+                "add {b0}, {bstep}",
+                "add {b1}, {bstep}",
+                "dec {k}",
+                "jnz 2b",
+                "tilestored [{c} + {ldc}*1], tmm0",
+                "tilestored [{c} + {ldc}*1 + 64], tmm1",
+                "mov {a0}, {ldc}",
+                "shl {a0}, 4",
+                "add {c}, {a0}",
+                "tilestored [{c} + {ldc}*1], tmm2",
+                "tilestored [{c} + {ldc}*1 + 64], tmm3",
+                a0 = inout(reg) a => _,
+                a1 = inout(reg) a.byte_add(16 * lda) => _,
+                b0 = inout(reg) b => _,
+                b1 = inout(reg) b.byte_add(64) => _,
+                lda = in(reg) lda,
+                ldb = in(reg) ldb,
+                bstep = in(reg) 16 * ldb,
+                k = inout(reg) kt => _,
+                c = inout(reg) c => _,
+                ldc = in(reg) ldc,
+                options(nostack),
+            );
+        }
+    }
+}
+
+/// `C (m × n) = A (m × k) · B (k × n)` in bf16 with f32 accumulation, every dimension a
+/// multiple of 32 (see the module doc for the layouts). Strides are in elements.
+///
+/// Panics when `support()` has not succeeded (no tile instruction runs then) or when a
+/// view reaches past its slice: that is what makes the `asm!` sound.
+#[allow(clippy::too_many_arguments)]
+pub fn matmul(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[u16],
+    lda: usize,
+    b: &[u16],
+    ldb: usize,
+    c: &mut [f32],
+    ldc: usize,
+) {
+    assert!(
+        READY.load(Ordering::Relaxed),
+        "amx::matmul before amx::support() succeeded"
+    );
+    assert!(
+        m % 32 == 0 && n % 32 == 0 && k % 32 == 0 && k > 0,
+        "amx::matmul: dimensions {m}×{k}×{n} not multiples of 32"
+    );
+    assert!(lda >= k && ldb >= 2 * n && ldc >= n, "amx::matmul: strides");
+    if m == 0 || n == 0 {
+        return;
+    }
+    assert!(
+        (m - 1) * lda + k <= a.len(),
+        "amx::matmul: A view out of bounds"
+    );
+    assert!(
+        (k / 2 - 1) * ldb + 2 * n <= b.len(),
+        "amx::matmul: B view out of bounds"
+    );
+    assert!(
+        (m - 1) * ldc + n <= c.len(),
+        "amx::matmul: C view out of bounds"
+    );
+    PRODUCTS.fetch_add(1, Ordering::Relaxed);
+    #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+    {
+        kernel::ensure_thread_config();
+        for mb in 0..m / 32 {
+            for nb in 0..n / 32 {
+                // SAFETY: the asserts above bound every row and pair row the block reads
+                // and writes inside the slices; `c` is borrowed mutably.
+                unsafe {
+                    kernel::block(
+                        a.as_ptr().add(mb * 32 * lda),
+                        2 * lda,
+                        b.as_ptr().add(nb * 64),
+                        2 * ldb,
+                        k / 32,
+                        c.as_mut_ptr().add(mb * 32 * ldc + nb * 32),
+                        4 * ldc,
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Skips (with the reason printed) where the machine has no AMX.
+    pub(crate) fn amx_or_skip() -> bool {
+        match support() {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("skipped: {e}");
+                false
+            }
+        }
+    }
+
+    #[test]
+    fn rounding_is_to_nearest_even() {
+        assert_eq!(bf16(1.0), 0x3f80);
+        // 1 + 2^-8 lies halfway between 1 and 1 + 2^-7: ties go to the even mantissa (1.0).
+        assert_eq!(bf16(1.0 + 1.0 / 256.0), 0x3f80);
+        // 1 + 3·2^-8 is halfway between 1 + 2^-7 and 1 + 2^-6: even is 1 + 2^-6.
+        assert_eq!(f32_of(bf16(1.0 + 3.0 / 256.0)), 1.0 + 1.0 / 64.0);
+        assert_eq!(f32_of(bf16(1.0 + 1.1 / 256.0)), 1.0 + 1.0 / 128.0);
+        assert_eq!(f32_of(bf16(-2.5)), -2.5);
+        assert!(f32_of(bf16(f32::NAN)).is_nan());
+        assert_eq!(f32_of(bf16(f32::INFINITY)), f32::INFINITY);
+    }
+
+    #[test]
+    fn matmul_matches_f64_on_the_same_bf16_inputs() {
+        if !amx_or_skip() {
+            return;
+        }
+        for (m, k, n) in [(32, 32, 32), (64, 96, 32), (32, 416, 416), (96, 32, 160)] {
+            let (lda, ldb, ldc) = (k + 32, 2 * n + 64, n + 32);
+            let a: Vec<u16> = (0..m * lda)
+                .map(|i| bf16(((i * 37 % 101) as f32 - 50.0) / 31.0))
+                .collect();
+            let b: Vec<u16> = (0..k / 2 * ldb)
+                .map(|i| bf16(((i * 53 % 97) as f32 - 48.0) / 29.0))
+                .collect();
+            let mut c = vec![f32::NAN; m * ldc];
+            matmul(m, k, n, &a, lda, &b, ldb, &mut c, ldc);
+            for i in 0..m {
+                for j in 0..n {
+                    let (mut want, mut mag) = (0.0f64, 0.0f64);
+                    for p in 0..k {
+                        let x = f64::from(f32_of(a[i * lda + p]));
+                        let y = f64::from(f32_of(b[p / 2 * ldb + 2 * j + p % 2]));
+                        want += x * y;
+                        mag += (x * y).abs();
+                    }
+                    let got = f64::from(c[i * ldc + j]);
+                    assert!(
+                        // Products of two bf16 are exact in f32; only the k additions round: |err| <= k·u·Σ|xy|.
+                        (got - want).abs() <= k as f64 * 2f64.powi(-24) * mag + 1e-30,
+                        "{m}×{k}×{n} at ({i},{j}): {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+}

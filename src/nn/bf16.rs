@@ -1,0 +1,404 @@
+//! The bf16 side of a dense layer: weight copies in the two layouts the matrix unit reads,
+//! the per-batch activation buffers, and the layer's forward and backward on `amx::matmul`.
+//! The f32 parameters stay the masters (biases, activations' f32 values and every gradient
+//! are f32); only the operands of the three products are rounded to bf16.
+//!
+//! The three products of a layer with input X (batch × in), weight W (out × in):
+//! - forward  Yᵀ = W · Xᵀ   A = W (row-major `w`),       B = X paired along features (`xf`)
+//! - data     dX = dZ · W   A = dZ (row-major `dz`),     B = W paired along outputs (`wpi`)
+//! - weights  dW = dZᵀ · X  A = dZᵀ (row-major `dzt`),   B = X paired along the batch (`xb`)
+//!
+//! Forward is taken as Yᵀ so that W is an A operand in its own row-major layout: each
+//! weight then needs two copies, not three.
+
+use super::amx::{self, bf16, pad};
+use super::linear::Linear;
+
+/// A layer's weight in bf16: `w` (pad(out) rows × pad(in), row-major) and `wpi` (pad(out)/2
+/// pair rows × 2·pad(in): rows 2r and 2r + 1 of W interleaved). Padding stays zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayerW16 {
+    pub w: Vec<u16>,
+    /// Empty for networks that never backpropagate (the targets).
+    pub wpi: Vec<u16>,
+}
+
+impl LayerW16 {
+    pub fn new(l: &Linear, with_pi: bool) -> LayerW16 {
+        let (o, i) = (pad(l.out), pad(l.inp));
+        LayerW16 {
+            w: vec![0; o * i],
+            wpi: if with_pi { vec![0; o * i] } else { Vec::new() },
+        }
+    }
+
+    /// Rewrites rows `o0..o1` of the copies from the f32 weight in `p`; `o0` even, and
+    /// `o1 - o0` at most 2 unless `o1` is `l.out` (whole layers are packed pair by pair).
+    pub fn pack_rows(&mut self, l: &Linear, p: &[f32], o0: usize, o1: usize) {
+        debug_assert!(o0.is_multiple_of(2) && o1 <= l.out);
+        let (inp, ip) = (l.inp, pad(l.inp));
+        let wt = l.weight(p);
+        for o in o0..o1 {
+            let src = &wt[o * inp..(o + 1) * inp];
+            for (d, s) in self.w[o * ip..o * ip + inp].iter_mut().zip(src) {
+                *d = bf16(*s);
+            }
+        }
+        if self.wpi.is_empty() {
+            return;
+        }
+        let mut o = o0;
+        while o < o1 {
+            let row = &mut self.wpi[(o / 2) * 2 * ip..(o / 2) * 2 * ip + 2 * inp];
+            let even = &wt[o * inp..(o + 1) * inp];
+            if o + 1 < l.out {
+                let odd = &wt[(o + 1) * inp..(o + 2) * inp];
+                for ((d, e), od) in row.chunks_exact_mut(2).zip(even).zip(odd) {
+                    d[0] = bf16(*e);
+                    d[1] = bf16(*od);
+                }
+            } else {
+                for (d, e) in row.chunks_exact_mut(2).zip(even) {
+                    d[0] = bf16(*e);
+                    d[1] = 0;
+                }
+            }
+            o += 2;
+        }
+    }
+}
+
+/// bf16 copies of every layer of a network, in parameter order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetW16 {
+    pub layers: Vec<LayerW16>,
+}
+
+impl NetW16 {
+    pub fn new<'a>(layers: impl IntoIterator<Item = &'a Linear>, with_pi: bool) -> NetW16 {
+        NetW16 {
+            layers: layers
+                .into_iter()
+                .map(|l| LayerW16::new(l, with_pi))
+                .collect(),
+        }
+    }
+
+    /// Packs every layer from the f32 parameters (at start, after a load).
+    pub fn pack_all<'a>(&mut self, layers: impl IntoIterator<Item = &'a Linear>, p: &[f32]) {
+        for (w, l) in self.layers.iter_mut().zip(layers) {
+            w.pack_rows(l, p, 0, l.out);
+        }
+    }
+}
+
+/// One layer's bf16 activation buffers, sized for `bp` = pad(max batch) rows.
+#[derive(Debug, Clone)]
+pub struct LayerBufs {
+    /// The layer's input, paired along features (B of the forward): pad(in) · bp.
+    xf: Vec<u16>,
+    /// The layer's input, paired along the batch (B of the weight gradient): bp · pad(in).
+    /// Empty where no weight gradient is taken.
+    xb: Vec<u16>,
+    /// dZ row-major (A of the data gradient): bp · pad(out).
+    dz: Vec<u16>,
+    /// dZᵀ row-major (A of the weight gradient): pad(out) · bp.
+    dzt: Vec<u16>,
+}
+
+/// The bf16 buffers of a chain of layers.
+#[derive(Debug, Clone)]
+pub struct Cache16 {
+    bp: usize,
+    layers: Vec<LayerBufs>,
+    /// f32 product scratch, the largest C any of the layer's products writes.
+    c: Vec<f32>,
+}
+
+impl Cache16 {
+    pub fn new(layers: &[Linear], max_batch: usize, weight_grads: bool) -> Cache16 {
+        let bp = pad(max_batch.max(1));
+        let mut c = 0;
+        let layers = layers
+            .iter()
+            .map(|l| {
+                let (o, i) = (pad(l.out), pad(l.inp));
+                c = c
+                    .max(o * bp)
+                    .max(bp * i)
+                    .max(if weight_grads { o * i } else { 0 });
+                LayerBufs {
+                    xf: vec![0; i * bp],
+                    xb: if weight_grads {
+                        vec![0; bp * i]
+                    } else {
+                        Vec::new()
+                    },
+                    dz: vec![0; bp * o],
+                    dzt: if weight_grads {
+                        vec![0; o * bp]
+                    } else {
+                        Vec::new()
+                    },
+                }
+            })
+            .collect();
+        Cache16 {
+            bp,
+            layers,
+            c: vec![0.0; c],
+        }
+    }
+
+    /// Rounds a layer's input (batch × n, row-major f32) into its bf16 layouts.
+    pub fn set_input(&mut self, layer: usize, x: &[f32], batch: usize, n: usize) {
+        let bp = self.bp;
+        let np = pad(n);
+        let bufs = &mut self.layers[layer];
+        for b in 0..batch {
+            let row = &x[b * n..(b + 1) * n];
+            for (i, v) in row.iter().enumerate() {
+                bufs.xf[(i / 2) * 2 * bp + 2 * b + (i & 1)] = bf16(*v);
+            }
+        }
+        if bufs.xb.is_empty() {
+            return;
+        }
+        for b in 0..bp {
+            let dst = &mut bufs.xb[(b / 2) * 2 * np + (b & 1)..];
+            if b < batch {
+                for (i, v) in x[b * n..(b + 1) * n].iter().enumerate() {
+                    dst[2 * i] = bf16(*v);
+                }
+            } else {
+                // The batch is summed over in the weight gradient: its padding must be 0.
+                for i in 0..n {
+                    dst[2 * i] = 0;
+                }
+            }
+        }
+    }
+}
+
+/// `y = act(x · Wᵀ + b)` for `batch` rows, from the layer's bf16 input already in `c`.
+pub fn forward(
+    l: &Linear,
+    p: &[f32],
+    w: &LayerW16,
+    c: &mut Cache16,
+    layer: usize,
+    batch: usize,
+    y: &mut [f32],
+) {
+    let (bp, op, ip) = (c.bp, pad(l.out), pad(l.inp));
+    amx::matmul(
+        op,
+        ip,
+        bp,
+        &w.w,
+        ip,
+        &c.layers[layer].xf,
+        2 * bp,
+        &mut c.c,
+        bp,
+    );
+    let out = l.out;
+    let y = &mut y[..batch * out];
+    for o in 0..out {
+        let col = &c.c[o * bp..o * bp + batch];
+        for (b, v) in col.iter().enumerate() {
+            y[b * out + o] = *v;
+        }
+    }
+    l.bias_activation(p, y);
+}
+
+/// Given `dz` (gradient w.r.t. the pre-activation, batch × out, f32): the weight and bias
+/// gradients into `g` (when given) and `dx = dz · W` (when given), on the bf16 products.
+#[allow(clippy::too_many_arguments)]
+pub fn backward(
+    l: &Linear,
+    w: &LayerW16,
+    g: Option<&mut [f32]>,
+    dz: &[f32],
+    c: &mut Cache16,
+    layer: usize,
+    batch: usize,
+    dx: Option<&mut [f32]>,
+) {
+    let (bp, op, ip) = (c.bp, pad(l.out), pad(l.inp));
+    let (out, inp) = (l.out, l.inp);
+    let dz = &dz[..batch * out];
+    {
+        let bufs = &mut c.layers[layer];
+        for (b, row) in dz.chunks_exact(out).enumerate() {
+            for (d, v) in bufs.dz[b * op..b * op + out].iter_mut().zip(row) {
+                *d = bf16(*v);
+            }
+        }
+        if g.is_some() {
+            for o in 0..out {
+                let dst = &mut bufs.dzt[o * bp..(o + 1) * bp];
+                for (b, d) in dst.iter_mut().enumerate() {
+                    *d = if b < batch { bf16(dz[b * out + o]) } else { 0 };
+                }
+            }
+        }
+    }
+    if let Some(g) = g {
+        let (gw, gb) = g[l.offset..l.offset + l.n_params()].split_at_mut(out * inp);
+        let bufs = &c.layers[layer];
+        assert!(!bufs.xb.is_empty(), "cache built without weight gradients");
+        amx::matmul(op, bp, ip, &bufs.dzt, bp, &bufs.xb, 2 * ip, &mut c.c, ip);
+        for (o, row) in gw.chunks_exact_mut(inp).enumerate() {
+            row.copy_from_slice(&c.c[o * ip..o * ip + inp]);
+        }
+        gb.fill(0.0);
+        for row in dz.chunks_exact(out) {
+            gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
+        }
+    }
+    if let Some(dx) = dx {
+        assert!(!w.wpi.is_empty(), "weights packed without the data layout");
+        let bufs = &c.layers[layer];
+        amx::matmul(bp, op, ip, &bufs.dz, op, &w.wpi, 2 * ip, &mut c.c, ip);
+        for (b, row) in dx[..batch * inp].chunks_exact_mut(inp).enumerate() {
+            row.copy_from_slice(&c.c[b * ip..b * ip + inp]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::amx::f32_of;
+    use crate::nn::linear::Act;
+    use rand::{RngExt, SeedableRng};
+
+    fn amx_or_skip() -> bool {
+        match amx::support() {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("skipped: {e}");
+                false
+            }
+        }
+    }
+
+    fn r16(x: f32) -> f64 {
+        f64::from(f32_of(bf16(x)))
+    }
+
+    /// |got − Σ xy| within the f32 accumulation bound k·u·Σ|xy| (the bf16 products are
+    /// exact in f32, so only the additions round).
+    fn close(got: f32, terms: impl Iterator<Item = f64>, k: usize, what: &str) {
+        let (mut want, mut mag) = (0.0, 0.0);
+        for t in terms {
+            want += t;
+            mag += t.abs();
+        }
+        let tol = k as f64 * 2f64.powi(-24) * mag + 1e-30;
+        assert!(
+            (f64::from(got) - want).abs() <= tol,
+            "{what}: {got} vs {want} (tolerance {tol:e})"
+        );
+    }
+
+    /// Each of a layer's three bf16 products against f64 on the same bf16-rounded inputs,
+    /// over the paper's odd shapes (3 and 21 inputs, 1-wide outputs) and K, N, batch not
+    /// multiples of 16 or 32.
+    #[test]
+    fn the_three_products_match_f64_over_odd_shapes() {
+        if !amx_or_skip() {
+            return;
+        }
+        let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for (inp, out, batch) in [
+            (3, 200, 32),
+            (21, 300, 32),
+            (300, 1, 32),
+            (10, 1, 5),
+            (37, 5, 7),
+            (25, 300, 33),
+            (400, 400, 32),
+        ] {
+            let l = Linear {
+                name: "l".into(),
+                inp,
+                out,
+                offset: 0,
+                act: Act::Identity,
+            };
+            let mut p = vec![0.0; l.n_params()];
+            l.init(&mut p, &mut r);
+            let x: Vec<f32> = (0..batch * inp)
+                .map(|_| r.random_range(-1.0f32..1.0))
+                .collect();
+            let dz: Vec<f32> = (0..batch * out)
+                .map(|_| r.random_range(-1.0f32..1.0))
+                .collect();
+            let mut w = LayerW16::new(&l, true);
+            w.pack_rows(&l, &p, 0, out);
+            let mut c = Cache16::new(std::slice::from_ref(&l), batch, true);
+            c.set_input(0, &x, batch, inp);
+            let mut y = vec![0.0; batch * out];
+            forward(&l, &p, &w, &mut c, 0, batch, &mut y);
+            let wt = l.weight(&p);
+            let bias = l.bias(&p);
+            for b in 0..batch {
+                for o in 0..out {
+                    let terms = (0..inp)
+                        .map(|i| r16(x[b * inp + i]) * r16(wt[o * inp + i]))
+                        .chain([f64::from(bias[o])]);
+                    close(y[b * out + o], terms, inp + 1, "forward");
+                }
+            }
+            let mut g = vec![0.0; l.n_params()];
+            let mut dx = vec![0.0; batch * inp];
+            backward(&l, &w, Some(&mut g), &dz, &mut c, 0, batch, Some(&mut dx));
+            for b in 0..batch {
+                for i in 0..inp {
+                    let terms = (0..out).map(|o| r16(dz[b * out + o]) * r16(wt[o * inp + i]));
+                    close(dx[b * inp + i], terms, out, "data gradient");
+                }
+            }
+            for o in 0..out {
+                for i in 0..inp {
+                    let terms = (0..batch).map(|b| r16(dz[b * out + o]) * r16(x[b * inp + i]));
+                    close(g[o * inp + i], terms, batch, "weight gradient");
+                }
+                // The bias gradient stays f32.
+                let want: f32 = (0..batch).map(|b| dz[b * out + o]).sum();
+                assert!((g[out * inp + o] - want).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn a_smaller_batch_after_a_larger_one_sums_no_stale_rows() {
+        if !amx_or_skip() {
+            return;
+        }
+        let l = Linear {
+            name: "l".into(),
+            inp: 5,
+            out: 3,
+            offset: 0,
+            act: Act::Identity,
+        };
+        let p = vec![0.5; l.n_params()];
+        let mut w = LayerW16::new(&l, true);
+        w.pack_rows(&l, &p, 0, 3);
+        let mut c = Cache16::new(std::slice::from_ref(&l), 8, true);
+        let mut y = vec![0.0; 8 * 3];
+        let mut g = vec![0.0; l.n_params()];
+        c.set_input(0, &[1.0; 40], 8, 5);
+        forward(&l, &p, &w, &mut c, 0, 8, &mut y);
+        backward(&l, &w, Some(&mut g), &[1.0; 24], &mut c, 0, 8, None);
+        assert_eq!(g[0], 8.0);
+        c.set_input(0, &[1.0; 10], 2, 5);
+        forward(&l, &p, &w, &mut c, 0, 2, &mut y);
+        backward(&l, &w, Some(&mut g), &[1.0; 6], &mut c, 0, 2, None);
+        assert_eq!(g[0], 2.0);
+    }
+}
