@@ -1,11 +1,13 @@
 //! The DDPG update at the paper's sizes (batch 32), beside the same 85 GEMM shapes run alone
 //! into preallocated buffers: the ratio of the two is the update's overhead over its matrix
-//! arithmetic, on any machine.
+//! arithmetic, on any machine. Each f32 row has a bf16 (AMX) twin in the same invocation, so
+//! the speed-ups are ratios measured side by side (rows skipped where AMX is missing).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use navtui::nn::amx::{self, pad};
 use navtui::nn::gemm::{Strides, gemm, rm, tr};
 use navtui::nn::linear::Linear;
-use navtui::nn::{ActorKind, NetConfig};
+use navtui::nn::{ActorKind, NetConfig, Precision};
 use navtui::rl::ddpg::{Ddpg, DdpgConfig};
 use navtui::rl::replay::Batch;
 use rand::{RngExt, SeedableRng};
@@ -18,6 +20,9 @@ struct Shape {
     n: usize,
     sa: Strides,
     sb: Strides,
+    /// The (m, k, n) of the same product as the bf16 mode takes it (forward as Yᵀ = W·Xᵀ,
+    /// every dimension padded to 32).
+    amx: (usize, usize, usize),
 }
 
 fn fwd(l: &Linear, b: usize) -> Shape {
@@ -27,6 +32,7 @@ fn fwd(l: &Linear, b: usize) -> Shape {
         n: l.out,
         sa: rm(l.inp),
         sb: tr(l.inp),
+        amx: (pad(l.out), pad(l.inp), pad(b)),
     }
 }
 fn dw(l: &Linear, b: usize) -> Shape {
@@ -36,6 +42,7 @@ fn dw(l: &Linear, b: usize) -> Shape {
         n: l.inp,
         sa: tr(l.out),
         sb: rm(l.inp),
+        amx: (pad(l.out), pad(b), pad(l.inp)),
     }
 }
 fn dx(l: &Linear, b: usize) -> Shape {
@@ -45,6 +52,7 @@ fn dx(l: &Linear, b: usize) -> Shape {
         n: l.inp,
         sa: rm(l.out),
         sb: rm(l.inp),
+        amx: (pad(b), pad(l.out), pad(l.inp)),
     }
 }
 
@@ -127,16 +135,47 @@ fn bench(c: &mut Criterion) {
             black_box(bufs[0].2[0])
         })
     });
-    g.bench_function("update_1thread", |bench| {
-        bench.iter(|| black_box(d.update(&b, false)))
-    });
+    let amx_ok = amx::support()
+        .map_err(|e| eprintln!("bf16 rows skipped: {e}"))
+        .is_ok();
+    if amx_ok {
+        let mut bufs16: Vec<(Vec<u16>, Vec<u16>, Vec<f32>)> = shapes
+            .iter()
+            .map(|s| {
+                let (m, k, n) = s.amx;
+                (vec![0x3f00; m * k], vec![0x3e80; k * n], vec![0.0; m * n])
+            })
+            .collect();
+        g.bench_function("gemm_shapes_alone_bf16", |bench| {
+            bench.iter(|| {
+                for (s, (a, bb, cc)) in shapes.iter().zip(bufs16.iter_mut()) {
+                    let (m, k, n) = s.amx;
+                    amx::matmul(m, k, n, a, k, bb, 2 * n, cc, n);
+                }
+                black_box(bufs16[0].2[0])
+            })
+        });
+    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
         .build()
         .unwrap();
+    g.bench_function("update_1thread", |bench| {
+        bench.iter(|| black_box(d.update(&b, false)))
+    });
     g.bench_function("update_2threads", |bench| {
         bench.iter(|| pool.install(|| black_box(d.update(&b, true))))
     });
+    if amx_ok {
+        let mut d16 = paper_agent().0;
+        d16.set_precision(Precision::Bf16).unwrap();
+        g.bench_function("update_1thread_bf16", |bench| {
+            bench.iter(|| black_box(d16.update(&b, false)))
+        });
+        g.bench_function("update_2threads_bf16", |bench| {
+            bench.iter(|| pool.install(|| black_box(d16.update(&b, true))))
+        });
+    }
     let mut adam = navtui::nn::Adam::new(d.actor_p.len() + d.critic_p.len(), 3e-4);
     let mut p = vec![0.1f32; adam.m.len()];
     let gr = vec![0.01f32; adam.m.len()];
@@ -154,6 +193,18 @@ fn bench(c: &mut Criterion) {
     g.bench_function("train_step_1thread", |bench| {
         bench.iter(|| black_box(t.step().unwrap()))
     });
+    if amx_ok {
+        let mut cfg = navtui::config::Config::default();
+        cfg.train.schedule = navtui::rl::train::Schedule::Simple;
+        cfg.train.precision = Precision::Bf16;
+        let mut t = navtui::rl::train::Trainer::new(cfg, 0).unwrap();
+        while t.updates < 200 {
+            t.step().unwrap();
+        }
+        g.bench_function("train_step_1thread_bf16", |bench| {
+            bench.iter(|| black_box(t.step().unwrap()))
+        });
+    }
     let mut act_agent = paper_agent().0;
     let obs = vec![0.5f32; 23];
     g.bench_function("act_batch1", |bench| {

@@ -48,6 +48,8 @@ pub enum Command {
     Train(TrainArgs),
     /// List the bundled maps or draw one as text.
     Maps(MapsArgs),
+    /// What this build and machine offer (version, AMX-BF16 for `--precision bf16`).
+    Info,
 }
 
 #[derive(Debug, Args, Clone)]
@@ -90,6 +92,10 @@ pub struct TrainArgs {
     /// Use a second thread inside each DDPG update (same results, faster).
     #[arg(long)]
     pub threads2: bool,
+    /// The update's arithmetic: f32 (the paper's, the default) or bf16 (the CPU's AMX
+    /// matrix unit, f32 accumulation; see `navtui info`). Sets train.precision.
+    #[arg(long, value_parser = ["f32", "bf16"])]
+    pub precision: Option<String>,
     /// Stop (with a checkpoint) after this many episodes of this invocation; --resume goes on.
     #[arg(long)]
     pub stop_after: Option<u64>,

@@ -14,6 +14,11 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             }
         }
         Some(Command::Maps(args)) => headless::maps(args).map(|_| 0),
+        Some(Command::Info) => {
+            println!("navtui {}", env!("CARGO_PKG_VERSION"));
+            println!("{}", navtui::nn::amx::describe());
+            Ok(0)
+        }
         Some(Command::Train(args)) => session(&cli.session, Mode::Train, Some(args)),
         Some(Command::Eval(_)) | None => session(&cli.session, Mode::Eval, None),
     }
@@ -40,6 +45,9 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
             cfg.train.episodes = e;
         }
         cfg.train.parallel_update |= t.threads2;
+        if let Some(p) = &t.precision {
+            cfg.train.precision = headless::train::precision(p)?;
+        }
         seed = t.seed;
     }
     let cfg = cfg.with_sets(&s.set)?;

@@ -14,6 +14,7 @@ pub mod mlp;
 
 pub use actor::{ActorCache, ActorKind, ActorNet};
 pub use adam::{Adam, soft_update};
+pub use bf16::NetW16;
 pub use critic::{CriticCache, CriticNet};
 
 use serde::{Deserialize, Serialize};
@@ -63,6 +64,26 @@ impl NetConfig {
             return Err("train.net.output_init must be finite and >= 0".into());
         }
         Ok(())
+    }
+}
+
+/// The arithmetic of the training products. `F32` is the paper's and byte-identical on every
+/// x86-64 machine; `Bf16` multiplies on the CPU's matrix unit (AMX) with f32 accumulation,
+/// keeping master weights, gradients, Adam moments and targets in f32.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F32,
+    Bf16,
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        })
     }
 }
 

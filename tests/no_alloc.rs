@@ -1,9 +1,11 @@
 //! After warm-up, a training step (act, simulate, store, sample, update) allocates nothing of
 //! its own: the only allocations are matrixmultiply's packing buffers, one per matrix product
 //! (it takes no caller-provided buffer). A counting global allocator sees every allocation of
-//! this test binary; `nn::gemm::PRODUCTS` counts the products.
+//! this test binary; `nn::gemm::PRODUCTS` counts the products. In bf16 mode the products run
+//! on the matrix unit (`nn::amx::PRODUCTS`), which allocates nothing: a step allocates zero.
 
 use navtui::config::Config;
+use navtui::nn::amx::PRODUCTS as AMX_PRODUCTS;
 use navtui::nn::gemm::PRODUCTS;
 use navtui::rl::train::Trainer;
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -31,8 +33,19 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn training_steps_do_not_allocate() {
-    for parallel in [false, true] {
+    let bf16 = match navtui::nn::amx::support() {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("bf16 cases skipped: {e}");
+            false
+        }
+    };
+    let modes = [(false, false), (true, false), (false, true), (true, true)];
+    for (parallel, bf16) in modes.into_iter().filter(|m| bf16 || !m.1) {
         let mut cfg = Config::default();
+        if bf16 {
+            cfg.train.precision = navtui::nn::Precision::Bf16;
+        }
         cfg.train.episodes = 1000;
         cfg.train.parallel_update = parallel;
         cfg.train.net.trunk = vec![64, 64];
@@ -47,27 +60,39 @@ fn training_steps_do_not_allocate() {
         t.step().unwrap();
         // Count steps inside the episode; the step that ends it (its summary owns a String)
         // is left out.
-        let (mut steps, mut during, mut products) = (0u64, 0, 0);
+        let (mut steps, mut during, mut products, mut tiles) = (0u64, 0, 0, 0);
         while steps < 30 {
-            let (a0, p0) = (
+            let (a0, p0, t0) = (
                 ALLOCATIONS.load(Ordering::SeqCst),
                 PRODUCTS.load(Ordering::SeqCst),
+                AMX_PRODUCTS.load(Ordering::SeqCst),
             );
             if t.step().unwrap().is_some() {
                 break;
             }
             during += ALLOCATIONS.load(Ordering::SeqCst) - a0;
             products += PRODUCTS.load(Ordering::SeqCst) - p0;
+            tiles += AMX_PRODUCTS.load(Ordering::SeqCst) - t0;
             steps += 1;
         }
         assert!(steps >= 5, "episode too short to measure");
-        assert!(
-            products >= 40 * steps,
-            "{products} products in {steps} steps"
-        );
-        assert_eq!(
-            during, products,
-            "parallel {parallel}: {during} allocations for {products} products in {steps} steps"
-        );
+        let mode = format!("parallel {parallel}, bf16 {bf16}");
+        if bf16 {
+            assert!(
+                tiles >= 40 * steps,
+                "{mode}: {tiles} AMX products in {steps} steps"
+            );
+            assert_eq!(products, 0, "{mode}: no f32 GEMM in a bf16 update");
+            assert_eq!(during, 0, "{mode}: {during} allocations in {steps} steps");
+        } else {
+            assert!(
+                products >= 40 * steps,
+                "{mode}: {products} products in {steps} steps"
+            );
+            assert_eq!(
+                during, products,
+                "{mode}: {during} allocations for {products} products in {steps} steps"
+            );
+        }
     }
 }

@@ -510,3 +510,140 @@ fn the_best_policy_file_reports_when_it_was_taken() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Tests of the bf16 mode run where the machine has AMX-BF16 and say why they skip elsewhere.
+fn amx_or_skip() -> bool {
+    match navtui::nn::amx::support() {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("skipped (bf16 needs AMX-BF16): {e}");
+            false
+        }
+    }
+}
+
+fn small_bf16(episodes: u64) -> Config {
+    let mut c = small(episodes);
+    c.train.precision = navtui::nn::Precision::Bf16;
+    c
+}
+
+#[test]
+fn bf16_runs_repeat_byte_for_byte_on_one_or_two_threads() {
+    if !amx_or_skip() {
+        return;
+    }
+    let mut two = small_bf16(6);
+    two.train.parallel_update = true;
+    let (mut a, mut b) = (
+        Trainer::new(small_bf16(6), 3).unwrap(),
+        Trainer::new(small_bf16(6), 3).unwrap(),
+    );
+    let mut c = Trainer::new(two, 3).unwrap();
+    for _ in 0..6 {
+        let ra = a.run_episode().unwrap();
+        assert_eq!(ra, b.run_episode().unwrap());
+        assert_eq!(ra, c.run_episode().unwrap());
+    }
+    same_state(&a, &b);
+    same_state(&a, &c);
+    // And it is a different arithmetic from f32's.
+    let mut f = Trainer::new(small(6), 3).unwrap();
+    for _ in 0..6 {
+        f.run_episode().unwrap();
+    }
+    assert!(a.agent.critic_p != f.agent.critic_p);
+}
+
+#[test]
+fn bf16_resume_from_the_command_line_is_byte_identical_and_keeps_the_precision() {
+    if !amx_or_skip() {
+        return;
+    }
+    let dir = tmp("bf16");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(10).to_toml()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    let train = |extra: &[&str]| {
+        succeeds(Command::new(bin).arg("train").arg("--no-ui").args(extra));
+    };
+    let c = cfg.to_str().unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let base = [
+        "--experiment",
+        "4",
+        "--seed",
+        "2",
+        "--config",
+        c,
+        "--precision",
+        "bf16",
+    ];
+    train(&[&base[..], &["--out", a.to_str().unwrap()]].concat());
+    train(
+        &[
+            &base[..],
+            &["--out", b.to_str().unwrap(), "--stop-after", "4"],
+        ]
+        .concat(),
+    );
+    let ckpt = dir.join("b.ckpt.safetensors");
+    let refused = Command::new(bin)
+        .args(["train", "--no-ui", "--precision", "f32", "--resume"])
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert_eq!(refused.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--precision"));
+    train(&["--resume", ckpt.to_str().unwrap(), "--threads2"]);
+    for ext in [".safetensors", ".last.safetensors", ".csv"] {
+        let (x, y) = (dir.join(format!("a{ext}")), dir.join(format!("b{ext}")));
+        assert!(
+            std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
+            "{ext} differs"
+        );
+    }
+    let meta = std::fs::read_to_string(dir.join("a.toml")).unwrap();
+    assert!(meta.contains("precision = \"bf16\""), "{meta}");
+    // An f32 run of the same command differs: the flag took effect.
+    let f = dir.join("f");
+    train(&[&base[..6], &["--out", f.to_str().unwrap()]].concat());
+    assert!(std::fs::read(dir.join("f.csv")).unwrap() != std::fs::read(dir.join("a.csv")).unwrap());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bf16_is_refused_before_training_where_amx_is_missing() {
+    let dir = tmp("noamx");
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .env("NAVTUI_NO_AMX", "1")
+        .args([
+            "train",
+            "--no-ui",
+            "--precision",
+            "bf16",
+            "--episodes",
+            "2",
+            "--out",
+        ])
+        .arg(dir.join("x"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("train.precision = \"bf16\" needs AMX-BF16: disabled by NAVTUI_NO_AMX"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("x.csv").exists(),
+        "refused before anything was written"
+    );
+    let info = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .env("NAVTUI_NO_AMX", "1")
+        .arg("info")
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&info.stdout).contains("AMX-BF16: not available"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

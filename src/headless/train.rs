@@ -53,11 +53,12 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if let Some(ckpt) = &args.resume {
         if args.experiment.is_some()
             || args.episodes.is_some()
+            || args.precision.is_some()
             || session.config.is_some()
             || !session.set.is_empty()
         {
             bail!(
-                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --config and --set"
+                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --precision, --config and --set"
             );
         }
         let name = ckpt.to_string_lossy();
@@ -86,6 +87,9 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if args.threads2 {
         cfg.train.parallel_update = true;
     }
+    if let Some(p) = &args.precision {
+        cfg.train.precision = precision(p)?;
+    }
     let cfg = cfg.with_sets(&session.set)?;
     cfg.validate().map_err(anyhow::Error::msg)?;
     let stem = args.out.clone().unwrap_or_else(|| {
@@ -96,6 +100,15 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         ))
     });
     Ok((Trainer::new(cfg, args.seed)?, Outputs { stem }))
+}
+
+/// The `--precision` flag's value as the config's.
+pub fn precision(flag: &str) -> anyhow::Result<crate::nn::Precision> {
+    match flag {
+        "f32" => Ok(crate::nn::Precision::F32),
+        "bf16" => Ok(crate::nn::Precision::Bf16),
+        other => bail!("--precision must be f32 or bf16, not {other}"),
+    }
 }
 
 /// Saves the best actor (or the current one before any selection) as the policy, and the

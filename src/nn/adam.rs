@@ -51,12 +51,37 @@ impl Adam {
         tau: f32,
     ) {
         assert!(p.len() == g.len() && p.len() == self.m.len());
-        assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
+        let k = self.begin();
+        self.apply(&k, 0..p.len(), p, g, target, tau);
+    }
+
+    /// Starts a step (counts it) and returns its coefficients, for a step taken range by
+    /// range with `apply` (the bf16 mode packs each pair of weight rows right after its
+    /// update, while they are in L1). Every element gets the same arithmetic either way.
+    pub fn begin(&mut self) -> StepCoef {
         self.t += 1;
         let t = self.t as i32;
         let bc1 = 1.0 - self.beta1.powi(t);
-        let bc2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
-        let step_size = self.lr / bc1;
+        StepCoef {
+            bc2_sqrt: (1.0 - self.beta2.powi(t)).sqrt(),
+            step_size: self.lr / bc1,
+        }
+    }
+
+    /// The step `k` over the elements `r` of `p` (and of `target` when given, whose whole
+    /// buffer is indexed like `p`).
+    pub fn apply(
+        &mut self,
+        k: &StepCoef,
+        r: std::ops::Range<usize>,
+        p: &mut [f32],
+        g: &[f32],
+        target: Option<&mut [f32]>,
+        tau: f32,
+    ) {
+        assert!(p.len() == g.len() && p.len() == self.m.len());
+        assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
+        let (step_size, bc2_sqrt) = (k.step_size, k.bc2_sqrt);
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
         let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
             let mut mi = b1 * *m + (1.0 - b1) * g;
@@ -71,15 +96,26 @@ impl Adam {
             *v = vi;
             *p -= step_size * mi / (vi.sqrt() / bc2_sqrt + eps);
         };
-        let pgmv = p.iter_mut().zip(g).zip(&mut self.m).zip(&mut self.v);
+        let pgmv = p[r.clone()]
+            .iter_mut()
+            .zip(&g[r.clone()])
+            .zip(&mut self.m[r.clone()])
+            .zip(&mut self.v[r.clone()]);
         match target {
             None => pgmv.for_each(|(((p, g), m), v)| update(p, *g, m, v)),
-            Some(t) => pgmv.zip(t).for_each(|((((p, g), m), v), t)| {
+            Some(t) => pgmv.zip(&mut t[r]).for_each(|((((p, g), m), v), t)| {
                 update(p, *g, m, v);
                 *t = tau * *p + (1.0 - tau) * *t;
             }),
         }
     }
+}
+
+/// The per-step constants of one Adam step (see `Adam::begin`).
+#[derive(Debug, Clone, Copy)]
+pub struct StepCoef {
+    step_size: f32,
+    bc2_sqrt: f32,
 }
 
 /// θ' ← τ θ + (1 − τ) θ' (equations 4 and 5).

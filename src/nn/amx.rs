@@ -46,6 +46,10 @@ pub fn describe() -> String {
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 fn detect() -> Result<(), String> {
     use std::arch::x86_64::__cpuid_count;
+    // Lets a machine with AMX show (and test) what one without it does.
+    if std::env::var_os("NAVTUI_NO_AMX").is_some_and(|v| !v.is_empty()) {
+        return Err("disabled by NAVTUI_NO_AMX".into());
+    }
     #[allow(unused_unsafe)]
     let (max, l1, l7) = unsafe {
         (
@@ -56,6 +60,11 @@ fn detect() -> Result<(), String> {
     };
     if max < 7 || (l7.edx >> 22) & 1 == 0 || (l7.edx >> 24) & 1 == 0 {
         return Err("the CPU has no AMX-BF16/AMX-TILE (CPUID leaf 7, EDX bits 22 and 24)".into());
+    }
+    if !(std::arch::is_x86_feature_detected!("avx512bf16")
+        && std::arch::is_x86_feature_detected!("avx512bw"))
+    {
+        return Err("the CPU has AMX but not AVX512-BF16/AVX512-BW (used for rounding)".into());
     }
     if (l1.ecx >> 27) & 1 == 0 {
         return Err("the OS has not enabled XSAVE".into());
@@ -162,7 +171,7 @@ mod kernel {
     /// `lda` bytes with 64·kt bytes each, `b` 16·kt pair rows of `ldb` bytes with 128 bytes
     /// each, `c` 32 rows of `ldc` bytes with 128 bytes each.
     #[inline]
-    pub unsafe fn block(
+    unsafe fn block(
         a: *const u16,
         lda: usize,
         b: *const u16,
@@ -213,10 +222,44 @@ mod kernel {
             );
         }
     }
+
+    /// A block of C of `rows` × `cols` (each ≤ 32) at `c`, `ldc` elements per row: whole
+    /// blocks go straight to C, edge blocks through a scratch on the stack.
+    ///
+    /// # Safety
+    /// As `block` for `a` and `b`; `c` addresses `rows` rows of `ldc` elements with `cols`
+    /// each.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub unsafe fn block_to(
+        a: *const u16,
+        lda: usize,
+        b: *const u16,
+        ldb: usize,
+        kt: usize,
+        c: *mut f32,
+        ldc: usize,
+        rows: usize,
+        cols: usize,
+    ) {
+        unsafe {
+            if rows == 32 && cols == 32 {
+                block(a, lda, b, ldb, kt, c, 4 * ldc);
+            } else {
+                let mut s = [0.0f32; 32 * 32];
+                block(a, lda, b, ldb, kt, s.as_mut_ptr(), 128);
+                for r in 0..rows {
+                    std::ptr::copy_nonoverlapping(s.as_ptr().add(32 * r), c.add(r * ldc), cols);
+                }
+            }
+        }
+    }
 }
 
-/// `C (m × n) = A (m × k) · B (k × n)` in bf16 with f32 accumulation, every dimension a
-/// multiple of 32 (see the module doc for the layouts). Strides are in elements.
+/// `C (m × n) = A (m × k) · B (k × n)` in bf16 with f32 accumulation. C is written at its
+/// true size; `k` is a multiple of 32 (the caller pads it with zeros, since it is summed
+/// over), and A must hold pad(m) readable rows and B pad(n) readable columns (their values
+/// there reach no element of C). Strides are in elements; see the module doc for layouts.
 ///
 /// Panics when `support()` has not succeeded (no tile instruction runs then) or when a
 /// view reaches past its slice: that is what makes the `asm!` sound.
@@ -237,19 +280,23 @@ pub fn matmul(
         "amx::matmul before amx::support() succeeded"
     );
     assert!(
-        m % 32 == 0 && n % 32 == 0 && k % 32 == 0 && k > 0,
-        "amx::matmul: dimensions {m}×{k}×{n} not multiples of 32"
+        k % 32 == 0 && k > 0,
+        "amx::matmul: k = {k} is not a positive multiple of 32"
     );
-    assert!(lda >= k && ldb >= 2 * n && ldc >= n, "amx::matmul: strides");
+    let (mp, np) = (pad(m), pad(n));
+    assert!(
+        lda >= k && ldb >= 2 * np && ldc >= n,
+        "amx::matmul: strides"
+    );
     if m == 0 || n == 0 {
         return;
     }
     assert!(
-        (m - 1) * lda + k <= a.len(),
+        (mp - 1) * lda + k <= a.len(),
         "amx::matmul: A view out of bounds"
     );
     assert!(
-        (k / 2 - 1) * ldb + 2 * n <= b.len(),
+        (k / 2 - 1) * ldb + 2 * np <= b.len(),
         "amx::matmul: B view out of bounds"
     );
     assert!(
@@ -260,21 +307,101 @@ pub fn matmul(
     #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
     {
         kernel::ensure_thread_config();
-        for mb in 0..m / 32 {
-            for nb in 0..n / 32 {
+        for mb in 0..mp / 32 {
+            for nb in 0..np / 32 {
+                let (rows, cols) = ((m - mb * 32).min(32), (n - nb * 32).min(32));
                 // SAFETY: the asserts above bound every row and pair row the block reads
-                // and writes inside the slices; `c` is borrowed mutably.
+                // inside `a` and `b`, and the rows × cols it writes inside `c` (borrowed
+                // mutably, so aliasing neither).
                 unsafe {
-                    kernel::block(
+                    kernel::block_to(
                         a.as_ptr().add(mb * 32 * lda),
                         2 * lda,
                         b.as_ptr().add(nb * 64),
                         2 * ldb,
                         k / 32,
                         c.as_mut_ptr().add(mb * 32 * ldc + nb * 32),
-                        4 * ldc,
+                        ldc,
+                        rows,
+                        cols,
                     );
                 }
+            }
+        }
+    }
+}
+
+/// `dst[i] = bf16(src[i])`, 16 at a time on AVX512-BF16 (`vcvtneps2bf16`, nearest even).
+pub fn convert(src: &[f32], dst: &mut [u16]) {
+    assert!(
+        READY.load(Ordering::Relaxed),
+        "amx::convert before support()"
+    );
+    assert!(dst.len() >= src.len());
+    // SAFETY: `support()` verified AVX512-BF16 and AVX512-BW; bounds as asserted.
+    unsafe { simd::convert(src, dst) }
+}
+
+/// `dst[2i] = bf16(even[i])`, `dst[2i + 1] = bf16(odd[i])`: two rows as one pair row.
+pub fn interleave(even: &[f32], odd: &[f32], dst: &mut [u16]) {
+    assert!(
+        READY.load(Ordering::Relaxed),
+        "amx::interleave before support()"
+    );
+    assert!(odd.len() == even.len() && dst.len() >= 2 * even.len());
+    // SAFETY: as `convert`.
+    unsafe { simd::interleave(even, odd, dst) }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod simd {
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16,avx512vl")]
+    pub unsafe fn convert(src: &[f32], dst: &mut [u16]) {
+        let n = src.len();
+        let mut i = 0;
+        unsafe {
+            while i + 16 <= n {
+                let h = _mm512_cvtneps_pbh(_mm512_loadu_ps(src.as_ptr().add(i)));
+                _mm256_storeu_si256(dst.as_mut_ptr().add(i).cast(), std::mem::transmute(h));
+                i += 16;
+            }
+            if i < n {
+                let m: u16 = (1u32 << (n - i)).wrapping_sub(1) as u16;
+                let h = _mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, src.as_ptr().add(i)));
+                _mm256_mask_storeu_epi16(dst.as_mut_ptr().add(i).cast(), m, std::mem::transmute(h));
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16,avx512vl")]
+    pub unsafe fn interleave(even: &[f32], odd: &[f32], dst: &mut [u16]) {
+        let n = even.len();
+        let mut i = 0;
+        unsafe {
+            let pair =
+                |m: u16, i: usize| {
+                    let e: __m256i = std::mem::transmute(_mm512_cvtneps_pbh(
+                        _mm512_maskz_loadu_ps(m, even.as_ptr().add(i)),
+                    ));
+                    let o: __m256i = std::mem::transmute(_mm512_cvtneps_pbh(
+                        _mm512_maskz_loadu_ps(m, odd.as_ptr().add(i)),
+                    ));
+                    // Each 32-bit lane: the even row's value low, the odd row's high, which in
+                    // memory is [even, odd].
+                    _mm512_or_si512(
+                        _mm512_cvtepu16_epi32(e),
+                        _mm512_slli_epi32(_mm512_cvtepu16_epi32(o), 16),
+                    )
+                };
+            while i + 16 <= n {
+                _mm512_storeu_si512(dst.as_mut_ptr().add(2 * i).cast(), pair(0xffff, i));
+                i += 16;
+            }
+            if i < n {
+                let m: u16 = (1u32 << (n - i)).wrapping_sub(1) as u16;
+                _mm512_mask_storeu_epi32(dst.as_mut_ptr().add(2 * i).cast(), m, pair(m, i));
             }
         }
     }
@@ -309,13 +436,43 @@ mod tests {
     }
 
     #[test]
+    fn vector_rounding_matches_the_scalar_one() {
+        if !amx_or_skip() {
+            return;
+        }
+        for n in [0, 1, 15, 16, 17, 40] {
+            let src: Vec<f32> = (0..n)
+                .map(|i| (i as f32 * 0.731).sin() * 1e3 + 1.0 / 256.0)
+                .collect();
+            let odd: Vec<f32> = src.iter().map(|x| -x * 0.37).collect();
+            let mut d = vec![7u16; n + 1];
+            convert(&src, &mut d);
+            assert!(src.iter().zip(&d).all(|(x, h)| bf16(*x) == *h));
+            assert_eq!(d[n], 7, "nothing written past the end");
+            let mut pi = vec![7u16; 2 * n + 1];
+            interleave(&src, &odd, &mut pi);
+            for i in 0..n {
+                assert_eq!((pi[2 * i], pi[2 * i + 1]), (bf16(src[i]), bf16(odd[i])));
+            }
+            assert_eq!(pi[2 * n], 7);
+        }
+    }
+
+    #[test]
     fn matmul_matches_f64_on_the_same_bf16_inputs() {
         if !amx_or_skip() {
             return;
         }
-        for (m, k, n) in [(32, 32, 32), (64, 96, 32), (32, 416, 416), (96, 32, 160)] {
-            let (lda, ldb, ldc) = (k + 32, 2 * n + 64, n + 32);
-            let a: Vec<u16> = (0..m * lda)
+        for (m, k, n) in [
+            (32, 32, 32),
+            (64, 96, 32),
+            (32, 416, 416),
+            (96, 32, 160),
+            (7, 64, 45),
+            (300, 32, 1),
+        ] {
+            let (lda, ldb, ldc) = (k + 32, 2 * pad(n) + 64, n + 3);
+            let a: Vec<u16> = (0..pad(m) * lda)
                 .map(|i| bf16(((i * 37 % 101) as f32 - 50.0) / 31.0))
                 .collect();
             let b: Vec<u16> = (0..k / 2 * ldb)
@@ -324,6 +481,9 @@ mod tests {
             let mut c = vec![f32::NAN; m * ldc];
             matmul(m, k, n, &a, lda, &b, ldb, &mut c, ldc);
             for i in 0..m {
+                for j in n..ldc {
+                    assert!(c[i * ldc + j].is_nan(), "written outside C at ({i},{j})");
+                }
                 for j in 0..n {
                     let (mut want, mut mag) = (0.0f64, 0.0f64);
                     for p in 0..k {

@@ -11,7 +11,8 @@
 //! Forward is taken as Yᵀ so that W is an A operand in its own row-major layout: each
 //! weight then needs two copies, not three.
 
-use super::amx::{self, bf16, pad};
+use super::adam::Adam;
+use super::amx::{self, pad};
 use super::linear::Linear;
 
 /// A layer's weight in bf16: `w` (pad(out) rows × pad(in), row-major) and `wpi` (pad(out)/2
@@ -39,31 +40,24 @@ impl LayerW16 {
         let (inp, ip) = (l.inp, pad(l.inp));
         let wt = l.weight(p);
         for o in o0..o1 {
-            let src = &wt[o * inp..(o + 1) * inp];
-            for (d, s) in self.w[o * ip..o * ip + inp].iter_mut().zip(src) {
-                *d = bf16(*s);
-            }
+            amx::convert(
+                &wt[o * inp..(o + 1) * inp],
+                &mut self.w[o * ip..o * ip + inp],
+            );
         }
         if self.wpi.is_empty() {
             return;
         }
-        let mut o = o0;
-        while o < o1 {
+        for o in (o0..o1).step_by(2) {
             let row = &mut self.wpi[(o / 2) * 2 * ip..(o / 2) * 2 * ip + 2 * inp];
             let even = &wt[o * inp..(o + 1) * inp];
             if o + 1 < l.out {
-                let odd = &wt[(o + 1) * inp..(o + 2) * inp];
-                for ((d, e), od) in row.chunks_exact_mut(2).zip(even).zip(odd) {
-                    d[0] = bf16(*e);
-                    d[1] = bf16(*od);
-                }
+                amx::interleave(even, &wt[(o + 1) * inp..(o + 2) * inp], row);
             } else {
-                for (d, e) in row.chunks_exact_mut(2).zip(even) {
-                    d[0] = bf16(*e);
-                    d[1] = 0;
-                }
+                // The last row of an odd layer pairs with the zero padding.
+                amx::interleave(even, even, row);
+                row.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
             }
-            o += 2;
         }
     }
 }
@@ -92,6 +86,39 @@ impl NetW16 {
     }
 }
 
+/// One Adam step with the soft update, exactly `Adam::step_tracking`'s arithmetic, that also
+/// rewrites the bf16 copies of the online (`w16`) and target (`t16`) weights. It goes two
+/// weight rows at a time and packs them right after their update, while they are in L1: the
+/// step is memory-bound, and a separate packing sweep would read every weight again.
+#[allow(clippy::too_many_arguments)]
+pub fn adam_step_packed<'a>(
+    adam: &mut Adam,
+    layers: impl IntoIterator<Item = &'a Linear>,
+    p: &mut [f32],
+    g: &[f32],
+    target: &mut [f32],
+    tau: f32,
+    w16: &mut NetW16,
+    t16: &mut NetW16,
+) {
+    let k = adam.begin();
+    let mut covered = 0;
+    for ((l, w), t) in layers.into_iter().zip(&mut w16.layers).zip(&mut t16.layers) {
+        debug_assert_eq!(l.offset, covered, "layers tile the parameter buffer");
+        for o0 in (0..l.out).step_by(2) {
+            let o1 = (o0 + 2).min(l.out);
+            let rows = l.offset + o0 * l.inp..l.offset + o1 * l.inp;
+            adam.apply(&k, rows, p, g, Some(&mut *target), tau);
+            w.pack_rows(l, p, o0, o1);
+            t.pack_rows(l, target, o0, o1);
+        }
+        let bias = l.offset + l.out * l.inp..l.offset + l.n_params();
+        adam.apply(&k, bias, p, g, Some(&mut *target), tau);
+        covered = l.offset + l.n_params();
+    }
+    assert_eq!(covered, p.len(), "the layers cover every parameter");
+}
+
 /// One layer's bf16 activation buffers, sized for `bp` = pad(max batch) rows.
 #[derive(Debug, Clone)]
 pub struct LayerBufs {
@@ -111,35 +138,28 @@ pub struct LayerBufs {
 pub struct Cache16 {
     bp: usize,
     layers: Vec<LayerBufs>,
-    /// f32 product scratch, the largest C any of the layer's products writes.
+    /// The forward's Yᵀ (out × batch) before its transpose.
     c: Vec<f32>,
+    /// Rows rounded to bf16 before they are rearranged (bp · pad(widest input)).
+    tmp: Vec<u16>,
 }
 
 impl Cache16 {
     pub fn new(layers: &[Linear], max_batch: usize, weight_grads: bool) -> Cache16 {
         let bp = pad(max_batch.max(1));
-        let mut c = 0;
+        let (mut c, mut widest) = (0, 0);
         let layers = layers
             .iter()
             .map(|l| {
                 let (o, i) = (pad(l.out), pad(l.inp));
-                c = c
-                    .max(o * bp)
-                    .max(bp * i)
-                    .max(if weight_grads { o * i } else { 0 });
+                c = c.max(l.out * bp);
+                widest = widest.max(i);
+                let if_wg = |n: usize| if weight_grads { vec![0; n] } else { Vec::new() };
                 LayerBufs {
                     xf: vec![0; i * bp],
-                    xb: if weight_grads {
-                        vec![0; bp * i]
-                    } else {
-                        Vec::new()
-                    },
+                    xb: if_wg(bp * i),
                     dz: vec![0; bp * o],
-                    dzt: if weight_grads {
-                        vec![0; o * bp]
-                    } else {
-                        Vec::new()
-                    },
+                    dzt: if_wg(o * bp),
                 }
             })
             .collect();
@@ -147,34 +167,46 @@ impl Cache16 {
             bp,
             layers,
             c: vec![0.0; c],
+            tmp: vec![0; bp * widest],
         }
     }
 
     /// Rounds a layer's input (batch × n, row-major f32) into its bf16 layouts.
     pub fn set_input(&mut self, layer: usize, x: &[f32], batch: usize, n: usize) {
-        let bp = self.bp;
-        let np = pad(n);
+        let (bp, np) = (self.bp, pad(n));
         let bufs = &mut self.layers[layer];
-        for b in 0..batch {
-            let row = &x[b * n..(b + 1) * n];
-            for (i, v) in row.iter().enumerate() {
-                bufs.xf[(i / 2) * 2 * bp + 2 * b + (i & 1)] = bf16(*v);
+        let x = &x[..batch * n];
+        // xf: row b's pair (2r, 2r + 1) goes to pair row r, slot b: round the rows, then
+        // move the pairs as 32-bit units.
+        for (b, row) in x.chunks_exact(n).enumerate() {
+            let t = &mut self.tmp[b * np..(b + 1) * np];
+            amx::convert(row, t);
+            if n % 2 == 1 {
+                t[n] = 0; // an odd width pairs its last feature with 0 (np > n then)
+            }
+        }
+        for r in 0..n.div_ceil(2) {
+            let dst = &mut bufs.xf[r * 2 * bp..r * 2 * bp + 2 * batch];
+            for (b, d) in dst.chunks_exact_mut(2).enumerate() {
+                d.copy_from_slice(&self.tmp[b * np + 2 * r..b * np + 2 * r + 2]);
             }
         }
         if bufs.xb.is_empty() {
             return;
         }
-        for b in 0..bp {
-            let dst = &mut bufs.xb[(b / 2) * 2 * np + (b & 1)..];
-            if b < batch {
-                for (i, v) in x[b * n..(b + 1) * n].iter().enumerate() {
-                    dst[2 * i] = bf16(*v);
-                }
+        // xb: rows b and b + 1 interleaved; the batch is summed over in the weight
+        // gradient, so its padding must be 0.
+        for r in 0..bp / 2 {
+            let dst = &mut bufs.xb[r * 2 * np..r * 2 * np + 2 * n];
+            let b = 2 * r;
+            if b + 1 < batch {
+                amx::interleave(&x[b * n..(b + 1) * n], &x[(b + 1) * n..(b + 2) * n], dst);
+            } else if b < batch {
+                let row = &x[b * n..(b + 1) * n];
+                amx::interleave(row, row, dst);
+                dst.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
             } else {
-                // The batch is summed over in the weight gradient: its padding must be 0.
-                for i in 0..n {
-                    dst[2 * i] = 0;
-                }
+                dst.fill(0);
             }
         }
     }
@@ -190,22 +222,21 @@ pub fn forward(
     batch: usize,
     y: &mut [f32],
 ) {
-    let (bp, op, ip) = (c.bp, pad(l.out), pad(l.inp));
+    let (bp, ip, out) = (c.bp, pad(l.inp), l.out);
+    let yt = &mut c.c[..out * batch];
     amx::matmul(
-        op,
+        out,
         ip,
-        bp,
+        batch,
         &w.w,
         ip,
         &c.layers[layer].xf,
         2 * bp,
-        &mut c.c,
-        bp,
+        yt,
+        batch,
     );
-    let out = l.out;
     let y = &mut y[..batch * out];
-    for o in 0..out {
-        let col = &c.c[o * bp..o * bp + batch];
+    for (o, col) in yt.chunks_exact(batch).enumerate() {
         for (b, v) in col.iter().enumerate() {
             y[b * out + o] = *v;
         }
@@ -229,30 +260,22 @@ pub fn backward(
     let (bp, op, ip) = (c.bp, pad(l.out), pad(l.inp));
     let (out, inp) = (l.out, l.inp);
     let dz = &dz[..batch * out];
-    {
-        let bufs = &mut c.layers[layer];
-        for (b, row) in dz.chunks_exact(out).enumerate() {
-            for (d, v) in bufs.dz[b * op..b * op + out].iter_mut().zip(row) {
-                *d = bf16(*v);
-            }
-        }
-        if g.is_some() {
-            for o in 0..out {
-                let dst = &mut bufs.dzt[o * bp..(o + 1) * bp];
-                for (b, d) in dst.iter_mut().enumerate() {
-                    *d = if b < batch { bf16(dz[b * out + o]) } else { 0 };
-                }
-            }
-        }
+    let bufs = &mut c.layers[layer];
+    for (b, row) in dz.chunks_exact(out).enumerate() {
+        amx::convert(row, &mut bufs.dz[b * op..b * op + out]);
     }
     if let Some(g) = g {
-        let (gw, gb) = g[l.offset..l.offset + l.n_params()].split_at_mut(out * inp);
-        let bufs = &c.layers[layer];
         assert!(!bufs.xb.is_empty(), "cache built without weight gradients");
-        amx::matmul(op, bp, ip, &bufs.dzt, bp, &bufs.xb, 2 * ip, &mut c.c, ip);
-        for (o, row) in gw.chunks_exact_mut(inp).enumerate() {
-            row.copy_from_slice(&c.c[o * ip..o * ip + inp]);
+        // dZᵀ, with the batch padding (summed over) zero.
+        for o in 0..out {
+            let dst = &mut bufs.dzt[o * bp..(o + 1) * bp];
+            for (b, d) in dst[..batch].iter_mut().enumerate() {
+                *d = bufs.dz[b * op + o];
+            }
+            dst[batch..].fill(0);
         }
+        let (gw, gb) = g[l.offset..l.offset + l.n_params()].split_at_mut(out * inp);
+        amx::matmul(out, bp, inp, &bufs.dzt, bp, &bufs.xb, 2 * ip, gw, inp);
         gb.fill(0.0);
         for row in dz.chunks_exact(out) {
             gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
@@ -260,18 +283,24 @@ pub fn backward(
     }
     if let Some(dx) = dx {
         assert!(!w.wpi.is_empty(), "weights packed without the data layout");
-        let bufs = &c.layers[layer];
-        amx::matmul(bp, op, ip, &bufs.dz, op, &w.wpi, 2 * ip, &mut c.c, ip);
-        for (b, row) in dx[..batch * inp].chunks_exact_mut(inp).enumerate() {
-            row.copy_from_slice(&c.c[b * ip..b * ip + inp]);
-        }
+        amx::matmul(
+            batch,
+            op,
+            inp,
+            &bufs.dz,
+            op,
+            &w.wpi,
+            2 * ip,
+            &mut dx[..batch * inp],
+            inp,
+        );
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::amx::f32_of;
+    use crate::nn::amx::{bf16, f32_of};
     use crate::nn::linear::Act;
     use rand::{RngExt, SeedableRng};
 
@@ -321,6 +350,7 @@ mod tests {
             (37, 5, 7),
             (25, 300, 33),
             (400, 400, 32),
+            (32, 64, 32),
         ] {
             let l = Linear {
                 name: "l".into(),

@@ -151,6 +151,8 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .map_err(err)?;
         a.actor_adam.t = state.actor_adam_t;
         a.critic_adam.t = state.critic_adam_t;
+        // The bf16 copies follow the weights just read (bf16 runs only).
+        a.repack();
     }
     {
         let r = &mut t.replay;

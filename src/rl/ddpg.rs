@@ -5,7 +5,10 @@
 //! exactly the same numbers, so results do not depend on the mode.
 
 use super::replay::Batch;
-use crate::nn::{ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig};
+use crate::nn::bf16::adam_step_packed;
+use crate::nn::{
+    ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, NetW16, Precision,
+};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,6 +81,16 @@ struct Buffers {
     a_pi: Vec<f32>,
 }
 
+/// The bf16 copies of the four networks' weights (bf16 mode only). The targets only run
+/// forward, so they carry one layout.
+#[derive(Debug, Clone)]
+struct W16 {
+    actor: NetW16,
+    actor_t: NetW16,
+    critic: NetW16,
+    critic_t: NetW16,
+}
+
 #[derive(Debug, Clone)]
 pub struct Ddpg {
     pub cfg: DdpgConfig,
@@ -92,6 +105,8 @@ pub struct Ddpg {
     pub actor_adam: Adam,
     pub critic_adam: Adam,
     buf: Buffers,
+    precision: Precision,
+    w16: Option<Box<W16>>,
 }
 
 fn join<A: Send, B: Send>(
@@ -149,6 +164,48 @@ impl Ddpg {
             actor_p,
             critic_p,
             buf,
+            precision: Precision::F32,
+            w16: None,
+        }
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    /// Switches the update's products to `precision`. `Bf16` is refused (with the reason)
+    /// where the CPU or the kernel does not provide AMX-BF16, before any tile instruction.
+    pub fn set_precision(&mut self, precision: Precision) -> Result<(), String> {
+        if precision == Precision::Bf16 {
+            crate::nn::amx::support()
+                .map_err(|e| format!("train.precision = \"bf16\" needs AMX-BF16: {e}"))?;
+        }
+        let n = self.cfg.batch;
+        let (a, c) = (&self.actor, &self.critic);
+        let bf = (precision == Precision::Bf16).then_some(());
+        let b = &mut self.buf;
+        b.actor_c = a.cache_with(n, bf.map(|_| true));
+        b.actor_tc = a.cache_with(n, bf.map(|_| false));
+        b.critic_c = c.cache_with(n, bf.map(|_| true));
+        b.critic_ac = c.cache_with(n, bf.map(|_| false));
+        b.critic_tc = c.cache_with(n, bf.map(|_| false));
+        self.precision = precision;
+        self.w16 = None;
+        self.repack();
+        Ok(())
+    }
+
+    /// Rebuilds the bf16 weight copies from the f32 masters; needed after the parameters
+    /// were written from outside the update (a checkpoint load).
+    pub fn repack(&mut self) {
+        if self.precision == Precision::Bf16 {
+            let (a, c) = (&self.actor, &self.critic);
+            self.w16 = Some(Box::new(W16 {
+                actor: a.w16(&self.actor_p, true),
+                actor_t: a.w16(&self.actor_t, false),
+                critic: c.w16(&self.critic_p, true),
+                critic_t: c.w16(&self.critic_t, false),
+            }));
         }
     }
 
@@ -180,8 +237,19 @@ impl Ddpg {
             actor_adam,
             critic_adam,
             buf,
+            w16,
             ..
         } = self;
+        // bf16 mode: each network's weight copies, borrowed like its parameters.
+        let (wa, wat, wc, wct) = match w16.as_deref_mut() {
+            Some(W16 {
+                actor,
+                actor_t,
+                critic,
+                critic_t,
+            }) => (Some(actor), Some(actor_t), Some(critic), Some(critic_t)),
+            None => (None, None, None, None),
+        };
         let Buffers {
             actor_c,
             actor_tc,
@@ -205,21 +273,24 @@ impl Ddpg {
         // passes back without computing any weight gradient of its own.
         {
             let (critic_p, ascend) = (&*critic_p, &*ascend);
+            let (wa, wat, wc, wct) = (wa.as_deref(), wat.as_deref(), wc.as_deref(), wct.as_deref());
             join(
                 parallel,
                 || {
-                    a_next.copy_from_slice(actor.forward(actor_t, &b.next, n, actor_tc));
-                    let q_next = critic.forward(critic_t, &b.next, a_next, n, critic_tc);
+                    a_next.copy_from_slice(actor.forward_with(actor_t, wat, &b.next, n, actor_tc));
+                    let q_next = critic.forward_with(critic_t, wct, &b.next, a_next, n, critic_tc);
                     for i in 0..n {
                         y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
                     }
-                    q.copy_from_slice(critic.forward(critic_p, &b.obs, &b.act, n, critic_c));
+                    q.copy_from_slice(
+                        critic.forward_with(critic_p, wc, &b.obs, &b.act, n, critic_c),
+                    );
                 },
                 || {
-                    a_pi.copy_from_slice(actor.forward(actor_p, &b.obs, n, actor_c));
-                    critic.forward(critic_p, &b.obs, a_pi, n, critic_ac);
+                    a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
+                    critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
                     // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
-                    critic.backward_action(critic_p, ascend, n, critic_ac, da);
+                    critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
                 },
             );
         }
@@ -242,12 +313,33 @@ impl Ddpg {
         join(
             parallel,
             || {
-                critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
-                critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau);
+                critic.backward_weights_with(critic_p, wc.as_deref(), critic_g, dq, n, critic_c);
+                match (wc, wct) {
+                    (Some(w), Some(t)) => {
+                        let layers = critic.layers();
+                        adam_step_packed(
+                            critic_adam,
+                            layers,
+                            critic_p,
+                            critic_g,
+                            critic_t,
+                            tau,
+                            w,
+                            t,
+                        );
+                    }
+                    _ => critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau),
+                }
             },
             || {
-                actor.backward(actor_p, actor_g, da, n, actor_c);
-                actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau);
+                actor.backward_with(actor_p, wa.as_deref(), actor_g, da, n, actor_c);
+                match (wa, wat) {
+                    (Some(w), Some(t)) => {
+                        let layers = actor.layers();
+                        adam_step_packed(actor_adam, layers, actor_p, actor_g, actor_t, tau, w, t);
+                    }
+                    _ => actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau),
+                }
             },
         );
         stats
@@ -402,5 +494,74 @@ mod tests {
         assert_eq!(a.critic_p, c.critic_p);
         assert_eq!(a.actor_t, c.actor_t);
         assert_eq!(a.critic_t, c.critic_t);
+    }
+
+    fn amx_or_skip() -> bool {
+        match crate::nn::amx::support() {
+            Ok(()) => true,
+            Err(e) => {
+                eprintln!("skipped: {e}");
+                false
+            }
+        }
+    }
+
+    #[test]
+    fn bf16_update_tracks_the_f32_one_and_two_threads_change_nothing() {
+        if !amx_or_skip() {
+            return;
+        }
+        let b = batch(32, 8, 0.0);
+        let (mut f, mut one, mut two) = (agent(32), agent(32), agent(32));
+        one.set_precision(Precision::Bf16).unwrap();
+        two.set_precision(Precision::Bf16).unwrap();
+        for _ in 0..5 {
+            let (sf, s1, s2) = (
+                f.update(&b, false),
+                one.update(&b, false),
+                two.update(&b, true),
+            );
+            assert_eq!(s1, s2);
+            // bf16 operands: relative error of order 1 % in Q and the loss, not more.
+            assert!((s1.mean_q - sf.mean_q).abs() <= 0.02 * sf.mean_q.abs() + 1e-3);
+            assert!((s1.critic_loss - sf.critic_loss).abs() <= 0.05 * sf.critic_loss);
+        }
+        assert_eq!(one.actor_p, two.actor_p);
+        assert_eq!(one.critic_p, two.critic_p);
+        assert_eq!(one.actor_t, two.actor_t);
+        assert_eq!(one.critic_t, two.critic_t);
+        assert!(one.critic_p != f.critic_p, "bf16 took effect");
+        // Adam moves each weight by at most ~lr per step whatever the gradient's rounding, so
+        // after 5 steps the runs stay within a few lr of each other.
+        let lr = one.cfg.critic_lr as f32;
+        let worst = one
+            .critic_p
+            .iter()
+            .zip(&f.critic_p)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 10.0 * lr, "{worst}");
+    }
+
+    #[test]
+    fn repack_follows_weights_written_from_outside() {
+        if !amx_or_skip() {
+            return;
+        }
+        let b = batch(32, 8, 0.0);
+        let (mut x, mut y) = (agent(32), agent(32));
+        x.set_precision(Precision::Bf16).unwrap();
+        y.set_precision(Precision::Bf16).unwrap();
+        x.update(&b, false);
+        // y takes x's parameters as a checkpoint load would, then repacks.
+        y.actor_p.clone_from(&x.actor_p);
+        y.critic_p.clone_from(&x.critic_p);
+        y.actor_t.clone_from(&x.actor_t);
+        y.critic_t.clone_from(&x.critic_t);
+        y.actor_adam = x.actor_adam.clone();
+        y.critic_adam = x.critic_adam.clone();
+        y.repack();
+        assert_eq!(x.update(&b, false), y.update(&b, false));
+        assert_eq!(x.critic_p, y.critic_p);
     }
 }

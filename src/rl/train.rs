@@ -11,7 +11,7 @@ use super::replay::{Batch, Replay};
 use crate::config::Config;
 use crate::eval::{self, MapReport};
 use crate::map::Map;
-use crate::nn::{ActorKind, NetConfig};
+use crate::nn::{ActorKind, NetConfig, Precision};
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
 use crate::sim::OBS_LAYOUT_VERSION;
@@ -46,6 +46,9 @@ pub struct TrainConfig {
     pub stages: Vec<StageConfig>,
     /// Run the two halves of each update on two threads.
     pub parallel_update: bool,
+    /// The update's products: "f32" (the paper's; byte-identical on every x86-64) or
+    /// "bf16" (AMX with f32 accumulation; refused where the CPU lacks it).
+    pub precision: Precision,
     /// Evaluate the noiseless actor every this many episodes and keep the best (0: never).
     pub select_every: u64,
     pub select_episodes: u64,
@@ -67,6 +70,7 @@ impl Default for TrainConfig {
             episodes: 40_000,
             stages: Vec::new(),
             parallel_update: false,
+            precision: Precision::F32,
             select_every: 500,
             select_episodes: 100,
             select_map: "env2".into(),
@@ -259,7 +263,10 @@ impl Trainer {
         }
         let t = &cfg.train;
         let mut init = seed::rng(seed, Stream::Init, 0, 0);
-        let agent = Ddpg::new(t.actor, cfg.sim.beams, &t.net, &t.ddpg, &mut init);
+        let mut agent = Ddpg::new(t.actor, cfg.sim.beams, &t.net, &t.ddpg, &mut init);
+        agent
+            .set_precision(t.precision)
+            .map_err(anyhow::Error::msg)?;
         let obs_len = cfg.sim.obs_len();
         let pool = if t.parallel_update {
             Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
