@@ -81,34 +81,81 @@ impl Adam {
     ) {
         assert!(p.len() == g.len() && p.len() == self.m.len());
         assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
-        let (step_size, bc2_sqrt) = (k.step_size, k.bc2_sqrt);
-        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
-        let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
-            let mut mi = b1 * *m + (1.0 - b1) * g;
-            let mut vi = b2 * *v + (1.0 - b2) * g * g;
-            if mi.abs() < FLUSH {
-                mi = 0.0;
-            }
-            if vi < FLUSH {
-                vi = 0.0;
-            }
-            *m = mi;
-            *v = vi;
-            *p -= step_size * mi / (vi.sqrt() / bc2_sqrt + eps);
+        let c = Coef {
+            step_size: k.step_size,
+            bc2_sqrt: k.bc2_sqrt,
+            b1: self.beta1,
+            b2: self.beta2,
+            eps: self.eps,
+            tau,
         };
-        let pgmv = p[r.clone()]
-            .iter_mut()
-            .zip(&g[r.clone()])
-            .zip(&mut self.m[r.clone()])
-            .zip(&mut self.v[r.clone()]);
-        match target {
-            None => pgmv.for_each(|(((p, g), m), v)| update(p, *g, m, v)),
-            Some(t) => pgmv.zip(&mut t[r]).for_each(|((((p, g), m), v), t)| {
-                update(p, *g, m, v);
-                *t = tau * *p + (1.0 - tau) * *t;
-            }),
+        let (p, g, m, v) = (
+            &mut p[r.clone()],
+            &g[r.clone()],
+            &mut self.m[r.clone()],
+            &mut self.v[r.clone()],
+        );
+        let t = target.map(|t| &mut t[r]);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked just above).
+            unsafe { sweep_avx512(&c, p, g, m, v, t) };
+            return;
         }
+        sweep(&c, p, g, m, v, t);
     }
+}
+
+struct Coef {
+    step_size: f32,
+    bc2_sqrt: f32,
+    b1: f32,
+    b2: f32,
+    eps: f32,
+    tau: f32,
+}
+
+/// The fused Adam + soft-update loop. The same IEEE operations (no fused multiply-adds)
+/// in every instantiation, so the AVX-512 one gives the baseline's bits, 16 lanes at a time
+/// instead of 4: at SSE2 width the square root and division made the sweep compute-bound.
+#[inline(always)]
+fn sweep(c: &Coef, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], t: Option<&mut [f32]>) {
+    let (step_size, bc2_sqrt, b1, b2, eps, tau) =
+        (c.step_size, c.bc2_sqrt, c.b1, c.b2, c.eps, c.tau);
+    let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
+        let mut mi = b1 * *m + (1.0 - b1) * g;
+        let mut vi = b2 * *v + (1.0 - b2) * g * g;
+        if mi.abs() < FLUSH {
+            mi = 0.0;
+        }
+        if vi < FLUSH {
+            vi = 0.0;
+        }
+        *m = mi;
+        *v = vi;
+        *p -= step_size * mi / (vi.sqrt() / bc2_sqrt + eps);
+    };
+    let pgmv = p.iter_mut().zip(g).zip(m).zip(v);
+    match t {
+        None => pgmv.for_each(|(((p, g), m), v)| update(p, *g, m, v)),
+        Some(t) => pgmv.zip(t).for_each(|((((p, g), m), v), t)| {
+            update(p, *g, m, v);
+            *t = tau * *p + (1.0 - tau) * *t;
+        }),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn sweep_avx512(
+    c: &Coef,
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    t: Option<&mut [f32]>,
+) {
+    sweep(c, p, g, m, v, t)
 }
 
 /// The per-step constants of one Adam step (see `Adam::begin`).

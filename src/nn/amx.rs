@@ -353,9 +353,105 @@ pub fn interleave(even: &[f32], odd: &[f32], dst: &mut [u16]) {
     unsafe { simd::interleave(even, odd, dst) }
 }
 
+/// `dst[c · rows + r] = src[r · cols + c]` for a `rows` × `cols` f32 matrix (gathers).
+pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    assert!(
+        READY.load(Ordering::Relaxed),
+        "amx::transpose before support()"
+    );
+    assert!(src.len() >= rows * cols && dst.len() >= rows * cols);
+    assert!(rows * cols < i32::MAX as usize);
+    // SAFETY: as `convert`.
+    unsafe { simd::transpose(src, rows, cols, dst) }
+}
+
+/// Column `c` of the `rows` × `cols` f32 matrix `src`, rounded to bf16, into row `c` of
+/// `dst` (`ld` elements per row), the row's tail from `rows` to `ld` set to 0.
+pub fn convert_transposed(src: &[f32], rows: usize, cols: usize, dst: &mut [u16], ld: usize) {
+    assert!(
+        READY.load(Ordering::Relaxed),
+        "amx::convert_transposed before support()"
+    );
+    assert!(src.len() >= rows * cols && ld >= rows && dst.len() >= cols * ld);
+    assert!(rows * cols < i32::MAX as usize);
+    // SAFETY: as `convert`.
+    unsafe { simd::convert_transposed(src, rows, cols, dst, ld) }
+}
+
 #[cfg(target_arch = "x86_64")]
 mod simd {
     use std::arch::x86_64::*;
+
+    /// Offsets 0, s, 2s, … 15s.
+    #[target_feature(enable = "avx512f")]
+    fn lanes(s: usize) -> __m512i {
+        let s = s as i32;
+        _mm512_mullo_epi32(
+            _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15),
+            _mm512_set1_epi32(s),
+        )
+    }
+
+    fn mask(n: usize) -> u16 {
+        if n >= 16 {
+            0xffff
+        } else {
+            ((1u32 << n) - 1) as u16
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16,avx512vl")]
+    pub unsafe fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+        let idx = lanes(cols);
+        unsafe {
+            for c in 0..cols {
+                let mut r = 0;
+                while r < rows {
+                    let m = mask(rows - r);
+                    let v = _mm512_mask_i32gather_ps::<4>(
+                        _mm512_setzero_ps(),
+                        m,
+                        idx,
+                        src.as_ptr().add(r * cols + c),
+                    );
+                    _mm512_mask_storeu_ps(dst.as_mut_ptr().add(c * rows + r), m, v);
+                    r += 16;
+                }
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16,avx512vl")]
+    pub unsafe fn convert_transposed(
+        src: &[f32],
+        rows: usize,
+        cols: usize,
+        dst: &mut [u16],
+        ld: usize,
+    ) {
+        let idx = lanes(cols);
+        unsafe {
+            for c in 0..cols {
+                let mut r = 0;
+                while r < ld {
+                    let m = mask(rows.saturating_sub(r));
+                    let v = _mm512_mask_i32gather_ps::<4>(
+                        _mm512_setzero_ps(),
+                        m,
+                        idx,
+                        src.as_ptr().add((r * cols + c).min(rows * cols - 1)),
+                    );
+                    let h: __m256i = std::mem::transmute(_mm512_cvtneps_pbh(v));
+                    _mm256_mask_storeu_epi16(
+                        dst.as_mut_ptr().add(c * ld + r).cast(),
+                        mask(ld - r),
+                        h,
+                    );
+                    r += 16;
+                }
+            }
+        }
+    }
 
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16,avx512vl")]
     pub unsafe fn convert(src: &[f32], dst: &mut [u16]) {
@@ -455,6 +551,24 @@ mod tests {
                 assert_eq!((pi[2 * i], pi[2 * i + 1]), (bf16(src[i]), bf16(odd[i])));
             }
             assert_eq!(pi[2 * n], 7);
+        }
+        for (rows, cols) in [(32, 300), (5, 1), (17, 3), (1, 20)] {
+            let src: Vec<f32> = (0..rows * cols).map(|i| i as f32 * 0.5 - 3.0).collect();
+            let mut t = vec![f32::NAN; rows * cols + 1];
+            transpose(&src, rows, cols, &mut t);
+            let ld = pad(rows);
+            let mut h = vec![7u16; cols * ld + 1];
+            convert_transposed(&src, rows, cols, &mut h, ld);
+            for r in 0..rows {
+                for c in 0..cols {
+                    assert_eq!(t[c * rows + r], src[r * cols + c]);
+                    assert_eq!(h[c * ld + r], bf16(src[r * cols + c]));
+                }
+            }
+            for c in 0..cols {
+                assert!(h[c * ld + rows..(c + 1) * ld].iter().all(|&x| x == 0));
+            }
+            assert!(t[rows * cols].is_nan() && h[cols * ld] == 7);
         }
     }
 

@@ -236,11 +236,7 @@ pub fn forward(
         batch,
     );
     let y = &mut y[..batch * out];
-    for (o, col) in yt.chunks_exact(batch).enumerate() {
-        for (b, v) in col.iter().enumerate() {
-            y[b * out + o] = *v;
-        }
-    }
+    amx::transpose(yt, out, batch, y);
     l.bias_activation(p, y);
 }
 
@@ -267,13 +263,7 @@ pub fn backward(
     if let Some(g) = g {
         assert!(!bufs.xb.is_empty(), "cache built without weight gradients");
         // dZᵀ, with the batch padding (summed over) zero.
-        for o in 0..out {
-            let dst = &mut bufs.dzt[o * bp..(o + 1) * bp];
-            for (b, d) in dst[..batch].iter_mut().enumerate() {
-                *d = bufs.dz[b * op + o];
-            }
-            dst[batch..].fill(0);
-        }
+        amx::convert_transposed(dz, batch, out, &mut bufs.dzt, bp);
         let (gw, gb) = g[l.offset..l.offset + l.n_params()].split_at_mut(out * inp);
         amx::matmul(out, bp, inp, &bufs.dzt, bp, &bufs.xb, 2 * ip, gw, inp);
         gb.fill(0.0);
