@@ -282,6 +282,51 @@ impl ActorNet {
         }
     }
 
+    /// The bf16 backward with the optimiser step fused in, layer by layer (see
+    /// `Mlp::backward_step`); `step` gets each layer's index in parameter order.
+    pub fn backward_step(
+        &self,
+        w16: &mut NetW16,
+        da: &[f32],
+        batch: usize,
+        c: &mut ActorCache,
+        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+    ) {
+        let (no, ng) = self
+            .modules
+            .as_ref()
+            .map_or((0, 0), |(o, g)| (o.layers.len(), g.layers.len()));
+        let (w_obst, rest) = w16.layers.split_at_mut(no);
+        let (w_goal, w_trunk) = rest.split_at_mut(ng);
+        match &self.modules {
+            None => self
+                .trunk
+                .backward_step(w_trunk, 0, da, batch, &mut c.trunk, None, step),
+            Some((om, gm)) => {
+                let base = no + ng;
+                self.trunk.backward_step(
+                    w_trunk,
+                    base,
+                    da,
+                    batch,
+                    &mut c.trunk,
+                    Some(&mut c.dconcat),
+                    step,
+                );
+                let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
+                let (wo, wg) = (om.out(), gm.out());
+                let (dobst, dgoal) = c.concat[..batch * (wo + wg)].split_at_mut(batch * wo);
+                for r in 0..batch {
+                    let row = &c.dconcat[r * (wo + wg)..(r + 1) * (wo + wg)];
+                    dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
+                    dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
+                }
+                om.backward_step(w_obst, 0, dobst, batch, oc, None, step);
+                gm.backward_step(w_goal, no, dgoal, batch, gc, None, step);
+            }
+        }
+    }
+
     pub fn tensors(&self) -> Vec<Tensor> {
         tensors_of(self.layers())
     }

@@ -69,7 +69,7 @@ impl Adam {
     }
 
     /// The step `k` over the elements `r` of `p` (and of `target` when given, whose whole
-    /// buffer is indexed like `p`).
+    /// buffer is indexed like `p`); `g` holds the gradient of exactly those elements.
     pub fn apply(
         &mut self,
         k: &StepCoef,
@@ -79,7 +79,7 @@ impl Adam {
         target: Option<&mut [f32]>,
         tau: f32,
     ) {
-        assert!(p.len() == g.len() && p.len() == self.m.len());
+        assert!(p.len() == self.m.len() && g.len() == r.len() && r.end <= p.len());
         assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
         let c = Coef {
             step_size: k.step_size,
@@ -89,9 +89,8 @@ impl Adam {
             eps: self.eps,
             tau,
         };
-        let (p, g, m, v) = (
+        let (p, m, v) = (
             &mut p[r.clone()],
-            &g[r.clone()],
             &mut self.m[r.clone()],
             &mut self.v[r.clone()],
         );

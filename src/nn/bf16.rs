@@ -11,7 +11,7 @@
 //! Forward is taken as Yᵀ so that W is an A operand in its own row-major layout: each
 //! weight then needs two copies, not three.
 
-use super::adam::Adam;
+use super::adam::{Adam, StepCoef};
 use super::amx::{self, pad};
 use super::linear::Linear;
 
@@ -86,37 +86,34 @@ impl NetW16 {
     }
 }
 
-/// One Adam step with the soft update, exactly `Adam::step_tracking`'s arithmetic, that also
-/// rewrites the bf16 copies of the online (`w16`) and target (`t16`) weights. It goes two
-/// weight rows at a time and packs them right after their update, while they are in L1: the
-/// step is memory-bound, and a separate packing sweep would read every weight again.
+/// One layer's share of an Adam step `k` with the soft update (exactly
+/// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad` (weights then bias),
+/// rewriting the layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes
+/// two weight rows at a time and packs them right after their update, while they are in L1:
+/// the step is memory-bound, and a separate packing sweep would read every weight again.
 #[allow(clippy::too_many_arguments)]
-pub fn adam_step_packed<'a>(
+pub fn adam_layer_packed(
     adam: &mut Adam,
-    layers: impl IntoIterator<Item = &'a Linear>,
+    k: &StepCoef,
+    l: &Linear,
     p: &mut [f32],
-    g: &[f32],
+    grad: &[f32],
     target: &mut [f32],
     tau: f32,
-    w16: &mut NetW16,
-    t16: &mut NetW16,
+    w: &mut LayerW16,
+    t: &mut LayerW16,
 ) {
-    let k = adam.begin();
-    let mut covered = 0;
-    for ((l, w), t) in layers.into_iter().zip(&mut w16.layers).zip(&mut t16.layers) {
-        debug_assert_eq!(l.offset, covered, "layers tile the parameter buffer");
-        for o0 in (0..l.out).step_by(2) {
-            let o1 = (o0 + 2).min(l.out);
-            let rows = l.offset + o0 * l.inp..l.offset + o1 * l.inp;
-            adam.apply(&k, rows, p, g, Some(&mut *target), tau);
-            w.pack_rows(l, p, o0, o1);
-            t.pack_rows(l, target, o0, o1);
-        }
-        let bias = l.offset + l.out * l.inp..l.offset + l.n_params();
-        adam.apply(&k, bias, p, g, Some(&mut *target), tau);
-        covered = l.offset + l.n_params();
+    assert_eq!(grad.len(), l.n_params());
+    let (inp, at) = (l.inp, l.offset);
+    for o0 in (0..l.out).step_by(2) {
+        let o1 = (o0 + 2).min(l.out);
+        let rows = at + o0 * inp..at + o1 * inp;
+        adam.apply(k, rows, p, &grad[o0 * inp..o1 * inp], Some(&mut *target), tau);
+        w.pack_rows(l, p, o0, o1);
+        t.pack_rows(l, target, o0, o1);
     }
-    assert_eq!(covered, p.len(), "the layers cover every parameter");
+    let bias = at + l.out * inp..at + l.n_params();
+    adam.apply(k, bias, p, &grad[l.out * inp..], Some(target), tau);
 }
 
 /// One layer's bf16 activation buffers, sized for `bp` = pad(max batch) rows.
@@ -142,18 +139,31 @@ pub struct Cache16 {
     c: Vec<f32>,
     /// Rows rounded to bf16 before they are rearranged (bp · pad(widest input)).
     tmp: Vec<u16>,
+    /// One layer's gradient (weights, bias) for a fused backward-and-step: small enough to
+    /// stay in L2 from its product to its Adam step (empty without weight gradients).
+    g: Vec<f32>,
+}
+
+/// Where `backward` puts a layer's weight and bias gradient.
+pub enum GradOut<'a> {
+    None,
+    /// This layer's own `n_params` slice of a network gradient.
+    Layer(&'a mut [f32]),
+    /// The cache's scratch (`Cache16::grad`), for a step fused into the backward.
+    Scratch,
 }
 
 impl Cache16 {
     pub fn new(layers: &[Linear], max_batch: usize, weight_grads: bool) -> Cache16 {
         let bp = pad(max_batch.max(1));
-        let (mut c, mut widest) = (0, 0);
+        let (mut c, mut widest, mut params) = (0, 0, 0);
         let layers = layers
             .iter()
             .map(|l| {
                 let (o, i) = (pad(l.out), pad(l.inp));
                 c = c.max(l.out * bp);
                 widest = widest.max(i);
+                params = params.max(l.n_params());
                 let if_wg = |n: usize| if weight_grads { vec![0; n] } else { Vec::new() };
                 LayerBufs {
                     xf: vec![0; i * bp],
@@ -168,7 +178,13 @@ impl Cache16 {
             layers,
             c: vec![0.0; c],
             tmp: vec![0; bp * widest],
+            g: vec![0.0; if weight_grads { params } else { 0 }],
         }
+    }
+
+    /// The gradient the last `backward` with `GradOut::Scratch` wrote for layer `l`.
+    pub fn grad(&self, l: &Linear) -> &[f32] {
+        &self.g[..l.n_params()]
     }
 
     /// Rounds a layer's input (batch × n, row-major f32) into its bf16 layouts.
@@ -246,7 +262,7 @@ pub fn forward(
 pub fn backward(
     l: &Linear,
     w: &LayerW16,
-    g: Option<&mut [f32]>,
+    g: GradOut,
     dz: &[f32],
     c: &mut Cache16,
     layer: usize,
@@ -260,11 +276,16 @@ pub fn backward(
     for (b, row) in dz.chunks_exact(out).enumerate() {
         amx::convert(row, &mut bufs.dz[b * op..b * op + out]);
     }
+    let g = match g {
+        GradOut::None => None,
+        GradOut::Layer(g) => Some(g),
+        GradOut::Scratch => Some(&mut c.g[..l.n_params()]),
+    };
     if let Some(g) = g {
         assert!(!bufs.xb.is_empty(), "cache built without weight gradients");
         // dZᵀ, with the batch padding (summed over) zero.
         amx::convert_transposed(dz, batch, out, &mut bufs.dzt, bp);
-        let (gw, gb) = g[l.offset..l.offset + l.n_params()].split_at_mut(out * inp);
+        let (gw, gb) = g[..l.n_params()].split_at_mut(out * inp);
         amx::matmul(out, bp, inp, &bufs.dzt, bp, &bufs.xb, 2 * ip, gw, inp);
         gb.fill(0.0);
         for row in dz.chunks_exact(out) {
@@ -375,7 +396,7 @@ mod tests {
             }
             let mut g = vec![0.0; l.n_params()];
             let mut dx = vec![0.0; batch * inp];
-            backward(&l, &w, Some(&mut g), &dz, &mut c, 0, batch, Some(&mut dx));
+            backward(&l, &w, GradOut::Layer(&mut g), &dz, &mut c, 0, batch, Some(&mut dx));
             for b in 0..batch {
                 for i in 0..inp {
                     let terms = (0..out).map(|o| r16(dz[b * out + o]) * r16(wt[o * inp + i]));
@@ -414,11 +435,12 @@ mod tests {
         let mut g = vec![0.0; l.n_params()];
         c.set_input(0, &[1.0; 40], 8, 5);
         forward(&l, &p, &w, &mut c, 0, 8, &mut y);
-        backward(&l, &w, Some(&mut g), &[1.0; 24], &mut c, 0, 8, None);
+        backward(&l, &w, GradOut::Layer(&mut g), &[1.0; 24], &mut c, 0, 8, None);
         assert_eq!(g[0], 8.0);
         c.set_input(0, &[1.0; 10], 2, 5);
         forward(&l, &p, &w, &mut c, 0, 2, &mut y);
-        backward(&l, &w, Some(&mut g), &[1.0; 6], &mut c, 0, 2, None);
+        backward(&l, &w, GradOut::Scratch, &[1.0; 6], &mut c, 0, 2, None);
+        let g = c.grad(&l);
         assert_eq!(g[0], 2.0);
     }
 }

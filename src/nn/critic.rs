@@ -1,7 +1,7 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers to a linear Q value.
 
-use super::bf16::NetW16;
+use super::bf16::{LayerW16, NetW16};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -134,6 +134,20 @@ impl CriticNet {
         let w16 = w16.map(|w| &w.layers[..]);
         self.trunk
             .backward_with(p, w16, Some(g), &c.input, dq, batch, &mut c.trunk, None);
+    }
+
+    /// The bf16 weight backward with the optimiser step fused in, layer by layer (see
+    /// `Mlp::backward_step`).
+    pub fn backward_weights_step(
+        &self,
+        w16: &mut NetW16,
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+    ) {
+        self.trunk
+            .backward_step(&mut w16.layers, 0, dq, batch, &mut c.trunk, None, step);
     }
 
     /// dQ/da·dq into `da` (batch × 1) for the last forward, touching no weight gradient:

@@ -1,6 +1,6 @@
 //! A chain of dense layers and the activations a batch leaves behind for backward.
 
-use super::bf16::{self, Cache16, LayerW16};
+use super::bf16::{self, Cache16, GradOut, LayerW16};
 use super::linear::{Act, Linear};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -186,7 +186,10 @@ impl Mlp {
                 Some(w16) => bf16::backward(
                     l,
                     &w16[i],
-                    g.as_deref_mut(),
+                    match g.as_deref_mut() {
+                        Some(g) => GradOut::Layer(&mut g[l.offset..l.offset + l.n_params()]),
+                        None => GradOut::None,
+                    },
                     &here[0][..len],
                     c.c16.as_mut().expect("a bf16 cache for bf16 weights"),
                     i,
@@ -194,6 +197,41 @@ impl Mlp {
                     target,
                 ),
             }
+        }
+    }
+
+    /// The bf16 backward with each layer's optimiser step fused in: layer by layer from the
+    /// top, its input gradient first (from its weights as they are), then its weight
+    /// gradient into the cache's L2-sized scratch, then `step(base + i, layer, its bf16
+    /// weights, its gradient)`, which may update that layer's weights: no lower layer reads
+    /// them. The gradient never round-trips through memory.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_step(
+        &self,
+        w16: &mut [LayerW16],
+        base: usize,
+        dy: &[f32],
+        batch: usize,
+        c: &mut MlpCache,
+        mut dx: Option<&mut [f32]>,
+        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+    ) {
+        let n = self.layers.len();
+        c.d[n - 1][..batch * self.out()].copy_from_slice(&dy[..batch * self.out()]);
+        let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
+        for i in (0..n).rev() {
+            let l = &self.layers[i];
+            let len = batch * l.out;
+            l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+            let (before, here) = c.d.split_at_mut(i);
+            let target: Option<&mut [f32]> = if i == 0 {
+                dx.as_deref_mut()
+            } else {
+                Some(&mut before[i - 1][..])
+            };
+            let dz = &here[0][..len];
+            bf16::backward(l, &w16[i], GradOut::Scratch, dz, c16, i, batch, target);
+            step(base + i, l, &mut w16[i], c16.grad(l));
         }
     }
 }

@@ -5,7 +5,7 @@
 //! exactly the same numbers, so results do not depend on the mode.
 
 use super::replay::Batch;
-use crate::nn::bf16::adam_step_packed;
+use crate::nn::bf16::adam_layer_packed;
 use crate::nn::{
     ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, NetW16, Precision,
 };
@@ -312,33 +312,32 @@ impl Ddpg {
         // (eq. 3) with its soft update (eq. 5); each half owns the parameters it writes.
         join(
             parallel,
-            || {
-                critic.backward_weights_with(critic_p, wc.as_deref(), critic_g, dq, n, critic_c);
-                match (wc, wct) {
-                    (Some(w), Some(t)) => {
-                        let layers = critic.layers();
-                        adam_step_packed(
-                            critic_adam,
-                            layers,
-                            critic_p,
-                            critic_g,
-                            critic_t,
-                            tau,
-                            w,
-                            t,
-                        );
-                    }
-                    _ => critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau),
+            || match (wc, wct) {
+                // bf16: each layer's Adam step right after its gradient (in L2), with the
+                // repack of its bf16 copies; the flat gradient buffer is not used.
+                (Some(w), Some(t)) => {
+                    let k = critic_adam.begin();
+                    critic.backward_weights_step(w, dq, n, critic_c, &mut |i, l, w, g| {
+                        let t = &mut t.layers[i];
+                        adam_layer_packed(critic_adam, &k, l, critic_p, g, critic_t, tau, w, t);
+                    });
+                }
+                _ => {
+                    critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
+                    critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau);
                 }
             },
-            || {
-                actor.backward_with(actor_p, wa.as_deref(), actor_g, da, n, actor_c);
-                match (wa, wat) {
-                    (Some(w), Some(t)) => {
-                        let layers = actor.layers();
-                        adam_step_packed(actor_adam, layers, actor_p, actor_g, actor_t, tau, w, t);
-                    }
-                    _ => actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau),
+            || match (wa, wat) {
+                (Some(w), Some(t)) => {
+                    let k = actor_adam.begin();
+                    actor.backward_step(w, da, n, actor_c, &mut |i, l, w, g| {
+                        let t = &mut t.layers[i];
+                        adam_layer_packed(actor_adam, &k, l, actor_p, g, actor_t, tau, w, t);
+                    });
+                }
+                _ => {
+                    actor.backward(actor_p, actor_g, da, n, actor_c);
+                    actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau);
                 }
             },
         );
