@@ -371,7 +371,7 @@ mod tests {
             let batch = 6;
             let obs = observations(batch, &mut r);
             let w = random(batch, &mut r);
-            let mut c = net.cache_with(batch, Some(true));
+            let mut c = net.cache_with(batch, Some(bf16::Role::Train));
             let w16 = net.w16(&p, true);
             net.forward_with(&p, Some(&w16), &obs, batch, &mut c);
             let mut g = vec![0.0; net.n_params];
@@ -392,7 +392,7 @@ mod tests {
         let act = random(batch, &mut r);
         let w = random(batch, &mut r);
         let w16 = net.w16(&p, true);
-        let mut c = net.cache_with(batch, Some(true));
+        let mut c = net.cache_with(batch, Some(bf16::Role::Train));
         net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
         let mut g = vec![0.0; net.n_params];
         net.backward_weights_with(&p, Some(&w16), &mut g, &w, batch, &mut c);

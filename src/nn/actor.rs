@@ -2,7 +2,7 @@
 //! module on [dx, dy, heading], their outputs concatenated into a shared trunk that ends in
 //! one tanh unit. Flat ("original network"): the whole observation straight into the trunk.
 
-use super::bf16::{LayerW16, NetW16};
+use super::bf16::{LayerW16, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -92,12 +92,12 @@ impl ActorNet {
         self.cache_with(max_batch, None)
     }
 
-    /// A cache with bf16 operands too (`Some(weight_grads)`), for `forward_with` and
-    /// `backward_with` on bf16 weights.
-    pub fn cache_with(&self, max_batch: usize, bf16: Option<bool>) -> ActorCache {
+    /// A cache with bf16 operands too, for `forward_with` and `backward_with` on bf16
+    /// weights in the given role.
+    pub fn cache_with(&self, max_batch: usize, bf16: Option<Role>) -> ActorCache {
         let mlp_cache = |m: &Mlp| match bf16 {
             None => MlpCache::new(m, max_batch),
-            Some(wg) => MlpCache::new_bf16(m, max_batch, wg),
+            Some(role) => MlpCache::new_bf16(m, max_batch, role),
         };
         let (ob, gb, cb) = match &self.modules {
             Some((o, g)) => (o.inp(), g.inp(), o.out() + g.out()),

@@ -108,12 +108,30 @@ pub fn adam_layer_packed(
     for o0 in (0..l.out).step_by(2) {
         let o1 = (o0 + 2).min(l.out);
         let rows = at + o0 * inp..at + o1 * inp;
-        adam.apply(k, rows, p, &grad[o0 * inp..o1 * inp], Some(&mut *target), tau);
+        adam.apply(
+            k,
+            rows,
+            p,
+            &grad[o0 * inp..o1 * inp],
+            Some(&mut *target),
+            tau,
+        );
         w.pack_rows(l, p, o0, o1);
         t.pack_rows(l, target, o0, o1);
     }
     let bias = at + l.out * inp..at + l.n_params();
     adam.apply(k, bias, p, &grad[l.out * inp..], Some(target), tau);
+}
+
+/// What a network's bf16 cache serves, which decides what its forward keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Forward only (the target networks): hidden layers stay in bf16, transposed.
+    Forward,
+    /// Forward and input gradients (the critic under the actor's step).
+    Backward,
+    /// Forward and every gradient.
+    Train,
 }
 
 /// One layer's bf16 activation buffers, sized for `bp` = pad(max batch) rows.
@@ -134,6 +152,7 @@ pub struct LayerBufs {
 #[derive(Debug, Clone)]
 pub struct Cache16 {
     bp: usize,
+    role: Role,
     layers: Vec<LayerBufs>,
     /// The forward's Yᵀ (out × batch) before its transpose.
     c: Vec<f32>,
@@ -154,7 +173,8 @@ pub enum GradOut<'a> {
 }
 
 impl Cache16 {
-    pub fn new(layers: &[Linear], max_batch: usize, weight_grads: bool) -> Cache16 {
+    pub fn new(layers: &[Linear], max_batch: usize, role: Role) -> Cache16 {
+        let weight_grads = role == Role::Train;
         let bp = pad(max_batch.max(1));
         let (mut c, mut widest, mut params) = (0, 0, 0);
         let layers = layers
@@ -175,6 +195,7 @@ impl Cache16 {
             .collect();
         Cache16 {
             bp,
+            role,
             layers,
             c: vec![0.0; c],
             tmp: vec![0; bp * widest],
@@ -207,11 +228,17 @@ impl Cache16 {
                 d.copy_from_slice(&self.tmp[b * np + 2 * r..b * np + 2 * r + 2]);
             }
         }
+        self.set_xb(layer, x, batch, n);
+    }
+
+    /// xb of a layer from its input (batch × n, row-major f32): rows b and b + 1
+    /// interleaved; the batch is summed over in the weight gradient, so its padding is 0.
+    fn set_xb(&mut self, layer: usize, x: &[f32], batch: usize, n: usize) {
+        let (bp, np) = (self.bp, pad(n));
+        let bufs = &mut self.layers[layer];
         if bufs.xb.is_empty() {
             return;
         }
-        // xb: rows b and b + 1 interleaved; the batch is summed over in the weight
-        // gradient, so its padding must be 0.
         for r in 0..bp / 2 {
             let dst = &mut bufs.xb[r * 2 * np..r * 2 * np + 2 * n];
             let b = 2 * r;
@@ -228,7 +255,13 @@ impl Cache16 {
     }
 }
 
-/// `y = act(x · Wᵀ + b)` for `batch` rows, from the layer's bf16 input already in `c`.
+/// `y = act(x · Wᵀ + b)` for `batch` rows, from the layer's bf16 input already in `c`,
+/// and the next layer's bf16 input (unless `last`). The product gives Yᵀ; bias and
+/// activation are applied there (the same operations as `Linear::bias_activation`), the
+/// next input's feature pairs are two consecutive rows of Yᵀ interleaved, and the f32 `y`
+/// (a transpose) is written only where something reads it: the output, and the layers a
+/// backward pass will go through.
+#[allow(clippy::too_many_arguments)]
 pub fn forward(
     l: &Linear,
     p: &[f32],
@@ -237,6 +270,7 @@ pub fn forward(
     layer: usize,
     batch: usize,
     y: &mut [f32],
+    last: bool,
 ) {
     let (bp, ip, out) = (c.bp, pad(l.inp), l.out);
     let yt = &mut c.c[..out * batch];
@@ -251,9 +285,26 @@ pub fn forward(
         yt,
         batch,
     );
+    l.bias_activation_t(p, yt, batch);
     let y = &mut y[..batch * out];
-    amx::transpose(yt, out, batch, y);
-    l.bias_activation(p, y);
+    if last || c.role != Role::Forward {
+        amx::transpose(yt, out, batch, y);
+    }
+    if last {
+        return;
+    }
+    let xf = &mut c.layers[layer + 1].xf;
+    for r in 0..out.div_ceil(2) {
+        let dst = &mut xf[r * 2 * bp..r * 2 * bp + 2 * batch];
+        let even = &yt[2 * r * batch..(2 * r + 1) * batch];
+        if 2 * r + 1 < out {
+            amx::interleave(even, &yt[(2 * r + 1) * batch..(2 * r + 2) * batch], dst);
+        } else {
+            amx::interleave(even, even, dst);
+            dst.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
+        }
+    }
+    c.set_xb(layer + 1, y, batch, out);
 }
 
 /// Given `dz` (gradient w.r.t. the pre-activation, batch × out, f32): the weight and bias
@@ -380,10 +431,10 @@ mod tests {
                 .collect();
             let mut w = LayerW16::new(&l, true);
             w.pack_rows(&l, &p, 0, out);
-            let mut c = Cache16::new(std::slice::from_ref(&l), batch, true);
+            let mut c = Cache16::new(std::slice::from_ref(&l), batch, Role::Train);
             c.set_input(0, &x, batch, inp);
             let mut y = vec![0.0; batch * out];
-            forward(&l, &p, &w, &mut c, 0, batch, &mut y);
+            forward(&l, &p, &w, &mut c, 0, batch, &mut y, true);
             let wt = l.weight(&p);
             let bias = l.bias(&p);
             for b in 0..batch {
@@ -396,7 +447,16 @@ mod tests {
             }
             let mut g = vec![0.0; l.n_params()];
             let mut dx = vec![0.0; batch * inp];
-            backward(&l, &w, GradOut::Layer(&mut g), &dz, &mut c, 0, batch, Some(&mut dx));
+            backward(
+                &l,
+                &w,
+                GradOut::Layer(&mut g),
+                &dz,
+                &mut c,
+                0,
+                batch,
+                Some(&mut dx),
+            );
             for b in 0..batch {
                 for i in 0..inp {
                     let terms = (0..out).map(|o| r16(dz[b * out + o]) * r16(wt[o * inp + i]));
@@ -430,15 +490,24 @@ mod tests {
         let p = vec![0.5; l.n_params()];
         let mut w = LayerW16::new(&l, true);
         w.pack_rows(&l, &p, 0, 3);
-        let mut c = Cache16::new(std::slice::from_ref(&l), 8, true);
+        let mut c = Cache16::new(std::slice::from_ref(&l), 8, Role::Train);
         let mut y = vec![0.0; 8 * 3];
         let mut g = vec![0.0; l.n_params()];
         c.set_input(0, &[1.0; 40], 8, 5);
-        forward(&l, &p, &w, &mut c, 0, 8, &mut y);
-        backward(&l, &w, GradOut::Layer(&mut g), &[1.0; 24], &mut c, 0, 8, None);
+        forward(&l, &p, &w, &mut c, 0, 8, &mut y, true);
+        backward(
+            &l,
+            &w,
+            GradOut::Layer(&mut g),
+            &[1.0; 24],
+            &mut c,
+            0,
+            8,
+            None,
+        );
         assert_eq!(g[0], 8.0);
         c.set_input(0, &[1.0; 10], 2, 5);
-        forward(&l, &p, &w, &mut c, 0, 2, &mut y);
+        forward(&l, &p, &w, &mut c, 0, 2, &mut y, true);
         backward(&l, &w, GradOut::Scratch, &[1.0; 6], &mut c, 0, 2, None);
         let g = c.grad(&l);
         assert_eq!(g[0], 2.0);

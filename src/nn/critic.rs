@@ -1,7 +1,7 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers to a linear Q value.
 
-use super::bf16::{LayerW16, NetW16};
+use super::bf16::{LayerW16, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -44,15 +44,15 @@ impl CriticNet {
         self.cache_with(max_batch, None)
     }
 
-    /// A cache with bf16 operands too (`Some(weight_grads)`).
-    pub fn cache_with(&self, max_batch: usize, bf16: Option<bool>) -> CriticCache {
+    /// A cache with bf16 operands too, for the given role.
+    pub fn cache_with(&self, max_batch: usize, bf16: Option<Role>) -> CriticCache {
         let w = self.obs_len + 2;
         CriticCache {
             input: vec![0.0; w * max_batch],
             dinput: vec![0.0; w * max_batch],
             trunk: match bf16 {
                 None => MlpCache::new(&self.trunk, max_batch),
-                Some(wg) => MlpCache::new_bf16(&self.trunk, max_batch, wg),
+                Some(role) => MlpCache::new_bf16(&self.trunk, max_batch, role),
             },
         }
     }

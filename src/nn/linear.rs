@@ -114,6 +114,18 @@ impl Linear {
         }
     }
 
+    /// `bias_activation` on the transpose (out × batch): the same operation per element.
+    pub(crate) fn bias_activation_t(&self, p: &[f32], yt: &mut [f32], batch: usize) {
+        let b = self.bias(p);
+        for (row, b) in yt.chunks_exact_mut(batch).zip(b) {
+            match self.act {
+                Act::Relu => row.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
+                Act::Tanh => row.iter_mut().for_each(|v| *v = (*v + b).tanh()),
+                Act::Identity => row.iter_mut().for_each(|v| *v += b),
+            }
+        }
+    }
+
     /// Turns `d`, the gradient w.r.t. this layer's output `y`, into the gradient w.r.t. its
     /// pre-activation, in place.
     pub fn activation_backward(&self, y: &[f32], d: &mut [f32]) {

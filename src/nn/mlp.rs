@@ -1,6 +1,6 @@
 //! A chain of dense layers and the activations a batch leaves behind for backward.
 
-use super::bf16::{self, Cache16, GradOut, LayerW16};
+use super::bf16::{self, Cache16, GradOut, LayerW16, Role};
 use super::linear::{Act, Linear};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -34,11 +34,10 @@ impl MlpCache {
         }
     }
 
-    /// A cache that also holds the bf16 operands; `weight_grads` when backward will take
-    /// weight gradients (it needs the inputs in one more layout).
-    pub fn new_bf16(mlp: &Mlp, max_batch: usize, weight_grads: bool) -> MlpCache {
+    /// A cache that also holds the bf16 operands for the given role.
+    pub fn new_bf16(mlp: &Mlp, max_batch: usize, role: Role) -> MlpCache {
         MlpCache {
-            c16: Some(Cache16::new(&mlp.layers, max_batch, weight_grads)),
+            c16: Some(Cache16::new(&mlp.layers, max_batch, role)),
             ..MlpCache::new(mlp, max_batch)
         }
     }
@@ -118,10 +117,7 @@ impl Mlp {
             c16.set_input(0, x, batch, self.inp());
             let n = self.layers.len();
             for (i, l) in self.layers.iter().enumerate() {
-                bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i]);
-                if i + 1 < n {
-                    c16.set_input(i + 1, &c.y[i], batch, l.out);
-                }
+                bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i], i + 1 == n);
             }
             return;
         }

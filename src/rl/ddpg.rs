@@ -5,7 +5,7 @@
 //! exactly the same numbers, so results do not depend on the mode.
 
 use super::replay::Batch;
-use crate::nn::bf16::adam_layer_packed;
+use crate::nn::bf16::{Role, adam_layer_packed};
 use crate::nn::{
     ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, NetW16, Precision,
 };
@@ -182,13 +182,13 @@ impl Ddpg {
         }
         let n = self.cfg.batch;
         let (a, c) = (&self.actor, &self.critic);
-        let bf = (precision == Precision::Bf16).then_some(());
+        let bf = |role| (precision == Precision::Bf16).then_some(role);
         let b = &mut self.buf;
-        b.actor_c = a.cache_with(n, bf.map(|_| true));
-        b.actor_tc = a.cache_with(n, bf.map(|_| false));
-        b.critic_c = c.cache_with(n, bf.map(|_| true));
-        b.critic_ac = c.cache_with(n, bf.map(|_| false));
-        b.critic_tc = c.cache_with(n, bf.map(|_| false));
+        b.actor_c = a.cache_with(n, bf(Role::Train));
+        b.actor_tc = a.cache_with(n, bf(Role::Forward));
+        b.critic_c = c.cache_with(n, bf(Role::Train));
+        b.critic_ac = c.cache_with(n, bf(Role::Backward));
+        b.critic_tc = c.cache_with(n, bf(Role::Forward));
         self.precision = precision;
         self.w16 = None;
         self.repack();
