@@ -1,7 +1,7 @@
 //! The one configuration of a run: `[sim]` (the world) and `[train]` (learning), each with
 //! the paper's values as defaults. A TOML file overrides any of it; unknown keys are errors.
 
-use crate::rl::train::TrainConfig;
+use crate::rl::config::TrainConfig;
 use crate::sim::SimConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;

@@ -2,6 +2,7 @@
 //! its schedules, logs and checkpoints.
 
 pub mod checkpoint;
+pub mod config;
 pub mod ddpg;
 pub mod noise;
 pub mod replay;

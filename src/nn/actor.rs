@@ -2,7 +2,7 @@
 //! module on [dx, dy, heading], their outputs concatenated into a shared trunk that ends in
 //! one tanh unit. Flat ("original network"): the whole observation straight into the trunk.
 
-use super::bf16::{LayerW16, NetW16, Role};
+use super::bf16::{LayerStep, LayerW16, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -290,7 +290,7 @@ impl ActorNet {
         da: &[f32],
         batch: usize,
         c: &mut ActorCache,
-        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+        step: &mut LayerStep,
     ) {
         let (no, ng) = self
             .modules

@@ -280,7 +280,7 @@ pub fn matmul(
         "amx::matmul before amx::support() succeeded"
     );
     assert!(
-        k % 32 == 0 && k > 0,
+        k.is_multiple_of(32) && k > 0,
         "amx::matmul: k = {k} is not a positive multiple of 32"
     );
     let (mp, np) = (pad(m), pad(n));
@@ -460,13 +460,20 @@ mod simd {
         unsafe {
             while i + 16 <= n {
                 let h = _mm512_cvtneps_pbh(_mm512_loadu_ps(src.as_ptr().add(i)));
-                _mm256_storeu_si256(dst.as_mut_ptr().add(i).cast(), std::mem::transmute(h));
+                _mm256_storeu_si256(
+                    dst.as_mut_ptr().add(i).cast(),
+                    std::mem::transmute::<__m256bh, __m256i>(h),
+                );
                 i += 16;
             }
             if i < n {
                 let m: u16 = (1u32 << (n - i)).wrapping_sub(1) as u16;
                 let h = _mm512_cvtneps_pbh(_mm512_maskz_loadu_ps(m, src.as_ptr().add(i)));
-                _mm256_mask_storeu_epi16(dst.as_mut_ptr().add(i).cast(), m, std::mem::transmute(h));
+                _mm256_mask_storeu_epi16(
+                    dst.as_mut_ptr().add(i).cast(),
+                    m,
+                    std::mem::transmute::<__m256bh, __m256i>(h),
+                );
             }
         }
     }

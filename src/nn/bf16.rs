@@ -123,6 +123,10 @@ pub fn adam_layer_packed(
     adam.apply(k, bias, p, &grad[l.out * inp..], Some(target), tau);
 }
 
+/// The per-layer step a fused backward calls: (layer index in parameter order, the layer,
+/// its bf16 weights, its gradient: weights then bias).
+pub type LayerStep<'a> = dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]) + 'a;
+
 /// What a network's bf16 cache serves, which decides what its forward keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {

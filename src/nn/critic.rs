@@ -1,7 +1,7 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers to a linear Q value.
 
-use super::bf16::{LayerW16, NetW16, Role};
+use super::bf16::{LayerStep, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -144,7 +144,7 @@ impl CriticNet {
         dq: &[f32],
         batch: usize,
         c: &mut CriticCache,
-        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+        step: &mut LayerStep,
     ) {
         self.trunk
             .backward_step(&mut w16.layers, 0, dq, batch, &mut c.trunk, None, step);

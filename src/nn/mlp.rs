@@ -1,6 +1,6 @@
 //! A chain of dense layers and the activations a batch leaves behind for backward.
 
-use super::bf16::{self, Cache16, GradOut, LayerW16, Role};
+use super::bf16::{self, Cache16, GradOut, LayerStep, LayerW16, Role};
 use super::linear::{Act, Linear};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -210,7 +210,7 @@ impl Mlp {
         batch: usize,
         c: &mut MlpCache,
         mut dx: Option<&mut [f32]>,
-        step: &mut dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]),
+        step: &mut LayerStep,
     ) {
         let n = self.layers.len();
         c.d[n - 1][..batch * self.out()].copy_from_slice(&dy[..batch * self.out()]);

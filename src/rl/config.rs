@@ -1,0 +1,124 @@
+//! The training run's configuration (`[train]`): the actor, the schedule of maps, the
+//! selection and checkpoint cadence, the networks, DDPG and exploration, the precision.
+//! The paper's values are the defaults. Plain data: the trainer reads it, nothing here
+//! knows the trainer.
+
+use super::ddpg::DdpgConfig;
+use super::noise::NoiseConfig;
+use crate::nn::{ActorKind, NetConfig, Precision};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Schedule {
+    /// Env-2 only.
+    Simple,
+    /// Env-1 for the first half, then Env-2.
+    Curriculum,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    pub map: String,
+    pub episodes: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    pub actor: ActorKind,
+    pub schedule: Schedule,
+    /// Episodes over all stages (the paper: 40 000).
+    pub episodes: u64,
+    /// When non-empty, these stages replace the schedule (maps by name or path).
+    pub stages: Vec<StageConfig>,
+    /// Run the two halves of each update on two threads.
+    pub parallel_update: bool,
+    /// The update's products: "f32" (the paper's; byte-identical on every x86-64) or
+    /// "bf16" (AMX with f32 accumulation; refused where the CPU lacks it).
+    pub precision: Precision,
+    /// Evaluate the noiseless actor every this many episodes and keep the best (0: never).
+    pub select_every: u64,
+    pub select_episodes: u64,
+    pub select_map: String,
+    /// Seed of the selection episodes: not the seed-0 set the paper's table is reported on.
+    pub select_seed: u64,
+    /// Save a checkpoint every this many episodes (0: only at the end and on Ctrl-C).
+    pub checkpoint_every: u64,
+    pub net: NetConfig,
+    pub ddpg: DdpgConfig,
+    pub noise: NoiseConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            actor: ActorKind::Hierarchical,
+            schedule: Schedule::Curriculum,
+            episodes: 40_000,
+            stages: Vec::new(),
+            parallel_update: false,
+            precision: Precision::F32,
+            select_every: 500,
+            select_episodes: 100,
+            select_map: "env2".into(),
+            select_seed: 1000,
+            checkpoint_every: 250,
+            net: NetConfig::default(),
+            ddpg: DdpgConfig::default(),
+            noise: NoiseConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The paper's experiments (Table 2 is authoritative): 1 flat + simple, 2 hierarchical +
+    /// simple, 3 flat + curriculum, 4 hierarchical + curriculum.
+    pub fn apply_experiment(&mut self, n: u8) -> Result<(), String> {
+        let (actor, schedule) = match n {
+            1 => (ActorKind::Flat, Schedule::Simple),
+            2 => (ActorKind::Hierarchical, Schedule::Simple),
+            3 => (ActorKind::Flat, Schedule::Curriculum),
+            4 => (ActorKind::Hierarchical, Schedule::Curriculum),
+            _ => return Err(format!("--experiment must be 1, 2, 3 or 4, got {n}")),
+        };
+        self.actor = actor;
+        self.schedule = schedule;
+        Ok(())
+    }
+
+    /// The stages this run goes through.
+    pub fn stage_plan(&self) -> Vec<StageConfig> {
+        if !self.stages.is_empty() {
+            return self.stages.clone();
+        }
+        let e = self.episodes;
+        match self.schedule {
+            Schedule::Simple => vec![StageConfig {
+                map: "env2".into(),
+                episodes: e,
+            }],
+            Schedule::Curriculum => vec![
+                StageConfig {
+                    map: "env1".into(),
+                    episodes: e / 2,
+                },
+                StageConfig {
+                    map: "env2".into(),
+                    episodes: e - e / 2,
+                },
+            ],
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        self.net.validate()?;
+        self.ddpg.validate()?;
+        self.noise.validate()?;
+        if self.stage_plan().iter().map(|s| s.episodes).sum::<u64>() == 0 {
+            return Err("train: the schedule has no episodes".into());
+        }
+        Ok(())
+    }
+}
