@@ -326,10 +326,11 @@ mod tests {
     }
 
     /// The bf16 backward against central differences of the exact (f32) loss. Every
-    /// product's operands are rounded to bf16 (relative error ≤ 2⁻⁹ each), so a gradient
-    /// through L layers carries a relative error of order 2·L·2⁻⁹ ≈ 1–2 % for these nets;
-    /// compared as vectors (error norm / gradient norm ≤ 4 %), since one element can sit in
-    /// a cancellation where its own relative error means nothing.
+    /// product's operands are rounded to bf16 (relative error ≤ 2⁻⁹ each, random in sign),
+    /// so a gradient through L layers carries a relative error of order √(2L)·2⁻⁹ < 1 %
+    /// for these nets (measured: 0.02–0.43 %). Compared as vectors (error norm / gradient
+    /// norm ≤ 2 %), since one element can sit in a cancellation where its own relative
+    /// error means nothing; a wrong layout or a missing term is off by tens of percent.
     fn check_bf16(label: &str, p: &mut [f32], grad: &[f32], loss: &mut dyn FnMut(&[f32]) -> f64) {
         let h = 1e-3f32;
         let (mut err, mut norm) = (0.0f64, 0.0f64);
@@ -345,22 +346,13 @@ mod tests {
             norm += num * num;
         }
         let rel = (err / norm).sqrt();
-        assert!(norm > 0.0 && rel <= 0.04, "{label}: relative error {rel}");
-    }
-
-    fn amx_or_skip() -> bool {
-        match amx::support() {
-            Ok(()) => true,
-            Err(e) => {
-                eprintln!("skipped: {e}");
-                false
-            }
-        }
+        eprintln!("{label}: relative error {rel:.4}");
+        assert!(norm > 0.0 && rel <= 0.02, "{label}: relative error {rel}");
     }
 
     #[test]
     fn bf16_actor_and_critic_gradients() {
-        if !amx_or_skip() {
+        if !crate::nn::amx::available_for_tests() {
             return;
         }
         for kind in [ActorKind::Hierarchical, ActorKind::Flat] {

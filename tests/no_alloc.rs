@@ -33,13 +33,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn training_steps_do_not_allocate() {
-    let bf16 = match navtui::nn::amx::support() {
-        Ok(()) => true,
-        Err(e) => {
-            eprintln!("bf16 cases skipped: {e}");
-            false
-        }
-    };
+    let bf16 = navtui::nn::amx::available_for_tests();
     let modes = [(false, false), (true, false), (false, true), (true, true)];
     for (parallel, bf16) in modes.into_iter().filter(|m| bf16 || !m.1) {
         let mut cfg = Config::default();

@@ -511,17 +511,6 @@ fn the_best_policy_file_reports_when_it_was_taken() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// Tests of the bf16 mode run where the machine has AMX-BF16 and say why they skip elsewhere.
-fn amx_or_skip() -> bool {
-    match navtui::nn::amx::support() {
-        Ok(()) => true,
-        Err(e) => {
-            eprintln!("skipped (bf16 needs AMX-BF16): {e}");
-            false
-        }
-    }
-}
-
 fn small_bf16(episodes: u64) -> Config {
     let mut c = small(episodes);
     c.train.precision = navtui::nn::Precision::Bf16;
@@ -530,7 +519,7 @@ fn small_bf16(episodes: u64) -> Config {
 
 #[test]
 fn bf16_runs_repeat_byte_for_byte_on_one_or_two_threads() {
-    if !amx_or_skip() {
+    if !navtui::nn::amx::available_for_tests() {
         return;
     }
     let mut two = small_bf16(6);
@@ -557,7 +546,7 @@ fn bf16_runs_repeat_byte_for_byte_on_one_or_two_threads() {
 
 #[test]
 fn bf16_resume_from_the_command_line_is_byte_identical_and_keeps_the_precision() {
-    if !amx_or_skip() {
+    if !navtui::nn::amx::available_for_tests() {
         return;
     }
     let dir = tmp("bf16");

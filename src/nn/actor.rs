@@ -24,6 +24,26 @@ impl std::fmt::Display for ActorKind {
     }
 }
 
+/// Splits the trunk's input gradient `dconcat` (batch × (obstacle + goal outputs)) back
+/// into the two modules' output gradients, written into `buf` (the forward's `concat`,
+/// no longer needed).
+fn split_concat<'b>(
+    buf: &'b mut [f32],
+    dconcat: &[f32],
+    om: &Mlp,
+    gm: &Mlp,
+    batch: usize,
+) -> (&'b mut [f32], &'b mut [f32]) {
+    let (wo, wg) = (om.out(), gm.out());
+    let (dobst, dgoal) = buf[..batch * (wo + wg)].split_at_mut(batch * wo);
+    for r in 0..batch {
+        let row = &dconcat[r * (wo + wg)..(r + 1) * (wo + wg)];
+        dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
+        dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
+    }
+    (dobst, dgoal)
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ActorNet {
     pub kind: ActorKind,
@@ -259,14 +279,7 @@ impl ActorNet {
                     Some(&mut c.dconcat),
                 );
                 let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
-                let (wo, wg) = (om.out(), gm.out());
-                // Split the concatenated gradient back into the modules' (reusing `concat`).
-                let (dobst, dgoal) = c.concat[..batch * (wo + wg)].split_at_mut(batch * wo);
-                for r in 0..batch {
-                    let row = &c.dconcat[r * (wo + wg)..(r + 1) * (wo + wg)];
-                    dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
-                    dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
-                }
+                let (dobst, dgoal) = split_concat(&mut c.concat, &c.dconcat, om, gm, batch);
                 om.backward_with(
                     p,
                     w_obst,
@@ -314,13 +327,7 @@ impl ActorNet {
                     step,
                 );
                 let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
-                let (wo, wg) = (om.out(), gm.out());
-                let (dobst, dgoal) = c.concat[..batch * (wo + wg)].split_at_mut(batch * wo);
-                for r in 0..batch {
-                    let row = &c.dconcat[r * (wo + wg)..(r + 1) * (wo + wg)];
-                    dobst[r * wo..(r + 1) * wo].copy_from_slice(&row[..wo]);
-                    dgoal[r * wg..(r + 1) * wg].copy_from_slice(&row[wo..]);
-                }
+                let (dobst, dgoal) = split_concat(&mut c.concat, &c.dconcat, om, gm, batch);
                 om.backward_step(w_obst, 0, dobst, batch, oc, None, step);
                 gm.backward_step(w_goal, no, dgoal, batch, gc, None, step);
             }

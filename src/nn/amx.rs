@@ -35,6 +35,18 @@ pub fn support() -> Result<(), String> {
         .clone()
 }
 
+/// For tests of the bf16 mode: whether they can run here; prints why not (they then skip,
+/// and say so).
+pub fn available_for_tests() -> bool {
+    match support() {
+        Ok(()) => true,
+        Err(e) => {
+            eprintln!("skipped (bf16 needs AMX-BF16): {e}");
+            false
+        }
+    }
+}
+
 /// One line for `navtui info`.
 pub fn describe() -> String {
     match support() {
@@ -514,17 +526,6 @@ mod simd {
 mod tests {
     use super::*;
 
-    /// Skips (with the reason printed) where the machine has no AMX.
-    pub(crate) fn amx_or_skip() -> bool {
-        match support() {
-            Ok(()) => true,
-            Err(e) => {
-                eprintln!("skipped: {e}");
-                false
-            }
-        }
-    }
-
     #[test]
     fn rounding_is_to_nearest_even() {
         assert_eq!(bf16(1.0), 0x3f80);
@@ -540,7 +541,7 @@ mod tests {
 
     #[test]
     fn vector_rounding_matches_the_scalar_one() {
-        if !amx_or_skip() {
+        if !available_for_tests() {
             return;
         }
         for n in [0, 1, 15, 16, 17, 40] {
@@ -581,7 +582,7 @@ mod tests {
 
     #[test]
     fn matmul_matches_f64_on_the_same_bf16_inputs() {
-        if !amx_or_skip() {
+        if !available_for_tests() {
             return;
         }
         for (m, k, n) in [

@@ -370,16 +370,6 @@ mod tests {
     use crate::nn::linear::Act;
     use rand::{RngExt, SeedableRng};
 
-    fn amx_or_skip() -> bool {
-        match amx::support() {
-            Ok(()) => true,
-            Err(e) => {
-                eprintln!("skipped: {e}");
-                false
-            }
-        }
-    }
-
     fn r16(x: f32) -> f64 {
         f64::from(f32_of(bf16(x)))
     }
@@ -404,7 +394,7 @@ mod tests {
     /// multiples of 16 or 32.
     #[test]
     fn the_three_products_match_f64_over_odd_shapes() {
-        if !amx_or_skip() {
+        if !crate::nn::amx::available_for_tests() {
             return;
         }
         let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -481,7 +471,7 @@ mod tests {
 
     #[test]
     fn a_smaller_batch_after_a_larger_one_sums_no_stale_rows() {
-        if !amx_or_skip() {
+        if !crate::nn::amx::available_for_tests() {
             return;
         }
         let l = Linear {

@@ -495,19 +495,9 @@ mod tests {
         assert_eq!(a.critic_t, c.critic_t);
     }
 
-    fn amx_or_skip() -> bool {
-        match crate::nn::amx::support() {
-            Ok(()) => true,
-            Err(e) => {
-                eprintln!("skipped: {e}");
-                false
-            }
-        }
-    }
-
     #[test]
     fn bf16_update_tracks_the_f32_one_and_two_threads_change_nothing() {
-        if !amx_or_skip() {
+        if !crate::nn::amx::available_for_tests() {
             return;
         }
         let b = batch(32, 8, 0.0);
@@ -544,7 +534,7 @@ mod tests {
 
     #[test]
     fn repack_follows_weights_written_from_outside() {
-        if !amx_or_skip() {
+        if !crate::nn::amx::available_for_tests() {
             return;
         }
         let b = batch(32, 8, 0.0);
