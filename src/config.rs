@@ -61,6 +61,11 @@ impl Config {
             return Ok(self);
         }
         let mut table = toml::Table::try_from(&self).expect("the config serialises to a table");
+        // Keys not written at their default value must still take a --set.
+        if let Some(toml::Value::Table(t)) = table.get_mut("train") {
+            t.entry("precision")
+                .or_insert_with(|| self.train.precision.to_string().into());
+        }
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
         }
@@ -145,6 +150,22 @@ mod tests {
         assert_eq!(cfg.train.ddpg.batch, 16);
         assert_eq!(cfg.train.ddpg.gamma, 1.0);
         assert_eq!(cfg.sim.max_steps, 300);
+    }
+
+    #[test]
+    fn precision_is_set_by_name_and_written_only_when_not_f32() {
+        use crate::nn::Precision;
+        let f32_cfg = Config::default();
+        assert!(
+            !f32_cfg.to_toml().contains("precision"),
+            "f32 files unchanged"
+        );
+        let cfg = Config::load_with_overrides(None, &sets(&["train.precision=bf16"])).unwrap();
+        assert_eq!(cfg.train.precision, Precision::Bf16);
+        assert!(cfg.to_toml().contains("precision = \"bf16\""));
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        let e = Config::load_with_overrides(None, &sets(&["train.precision=f16"])).unwrap_err();
+        assert!(e.to_string().contains("expected `f32` or `bf16`"), "{e}");
     }
 
     #[test]

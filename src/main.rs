@@ -51,6 +51,11 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         seed = t.seed;
     }
     let cfg = cfg.with_sets(&s.set)?;
+    if mode == Mode::Train && cfg.train.precision == navtui::nn::Precision::Bf16 {
+        // Refused here, before the terminal is taken over, not later in the worker.
+        navtui::nn::amx::support()
+            .map_err(|e| anyhow::anyhow!("train.precision = \"bf16\" needs AMX-BF16: {e}"))?;
+    }
     let default_policy =
         std::path::Path::new(navtui::policy::POLICY_DIR).join("default.safetensors");
     let policy = match (&s.policy, &s.controller) {

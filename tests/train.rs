@@ -634,5 +634,20 @@ fn bf16_is_refused_before_training_where_amx_is_missing() {
         .output()
         .unwrap();
     assert!(String::from_utf8_lossy(&info.stdout).contains("AMX-BF16: not available"));
+    // The session refuses it too, before it takes over the terminal.
+    let session = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .env("NAVTUI_NO_AMX", "1")
+        .args(["train", "--precision", "bf16"])
+        .output()
+        .unwrap();
+    assert_eq!(session.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&session.stderr).contains("needs AMX-BF16"));
+    if navtui::nn::amx::available_for_tests() {
+        let info = Command::new(env!("CARGO_BIN_EXE_navtui"))
+            .arg("info")
+            .output()
+            .unwrap();
+        assert!(String::from_utf8_lossy(&info.stdout).contains("AMX-BF16: available"));
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -59,7 +59,7 @@ pub fn describe() -> String {
 fn detect() -> Result<(), String> {
     use std::arch::x86_64::__cpuid_count;
     // Lets a machine with AMX show (and test) what one without it does.
-    if std::env::var_os("NAVTUI_NO_AMX").is_some_and(|v| !v.is_empty()) {
+    if std::env::var_os("NAVTUI_NO_AMX").is_some_and(|v| !v.is_empty() && v != "0") {
         return Err("disabled by NAVTUI_NO_AMX".into());
     }
     #[allow(unused_unsafe)]
@@ -73,10 +73,15 @@ fn detect() -> Result<(), String> {
     if max < 7 || (l7.edx >> 22) & 1 == 0 || (l7.edx >> 24) & 1 == 0 {
         return Err("the CPU has no AMX-BF16/AMX-TILE (CPUID leaf 7, EDX bits 22 and 24)".into());
     }
-    if !(std::arch::is_x86_feature_detected!("avx512bf16")
-        && std::arch::is_x86_feature_detected!("avx512bw"))
+    // The rounding and rearranging helpers are compiled for these (`simd` below).
+    if !(std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512bf16"))
     {
-        return Err("the CPU has AMX but not AVX512-BF16/AVX512-BW (used for rounding)".into());
+        return Err(
+            "the CPU has AMX but not AVX512-F/VL/BW/BF16 (used for rounding to bf16)".into(),
+        );
     }
     if (l1.ecx >> 27) & 1 == 0 {
         return Err("the OS has not enabled XSAVE".into());
@@ -161,7 +166,9 @@ mod kernel {
         TileConfig(c)
     }
 
-    pub fn ensure_thread_config() {
+    /// # Safety
+    /// `support()` has succeeded (the process holds the tile state).
+    pub unsafe fn ensure_thread_config() {
         CONFIGURED.with(|done| {
             if !done.get() {
                 let cfg = config();
@@ -295,30 +302,30 @@ pub fn matmul(
         k.is_multiple_of(32) && k > 0,
         "amx::matmul: k = {k} is not a positive multiple of 32"
     );
-    let (mp, np) = (pad(m), pad(n));
-    assert!(
-        lda >= k && ldb >= 2 * np && ldc >= n,
-        "amx::matmul: strides"
-    );
     if m == 0 || n == 0 {
         return;
     }
+    // Every extent in checked arithmetic: a wrapped product would let a bound pass.
+    let fits = |x: Option<usize>, len: usize| x.is_some_and(|x| x <= len);
+    let (mp, np) = (pad(m), pad(n));
+    let byte_stride = |s: usize| s.checked_mul(32).is_some_and(|b| b <= isize::MAX as usize);
     assert!(
-        (mp - 1) * lda + k <= a.len(),
-        "amx::matmul: A view out of bounds"
+        lda >= k && ldb >= 2 * np && ldc >= n && byte_stride(lda) && byte_stride(ldb),
+        "amx::matmul: strides"
     );
-    assert!(
-        (k / 2 - 1) * ldb + 2 * np <= b.len(),
-        "amx::matmul: B view out of bounds"
-    );
-    assert!(
-        (m - 1) * ldc + n <= c.len(),
-        "amx::matmul: C view out of bounds"
-    );
+    let a_end = (mp - 1).checked_mul(lda).and_then(|x| x.checked_add(k));
+    let b_end = (k / 2 - 1)
+        .checked_mul(ldb)
+        .and_then(|x| x.checked_add(2 * np));
+    let c_end = (m - 1).checked_mul(ldc).and_then(|x| x.checked_add(n));
+    assert!(fits(a_end, a.len()), "amx::matmul: A view out of bounds");
+    assert!(fits(b_end, b.len()), "amx::matmul: B view out of bounds");
+    assert!(fits(c_end, c.len()), "amx::matmul: C view out of bounds");
     PRODUCTS.fetch_add(1, Ordering::Relaxed);
     #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
     {
-        kernel::ensure_thread_config();
+        // SAFETY: READY (asserted above) is set only once `support()` succeeded.
+        unsafe { kernel::ensure_thread_config() };
         for mb in 0..mp / 32 {
             for nb in 0..np / 32 {
                 let (rows, cols) = ((m - mb * 32).min(32), (n - nb * 32).min(32));
@@ -344,6 +351,8 @@ pub fn matmul(
 }
 
 /// `dst[i] = bf16(src[i])`, 16 at a time on AVX512-BF16 (`vcvtneps2bf16`, nearest even).
+/// Unlike the scalar `bf16`, the instruction flushes subnormal inputs to zero: every bf16
+/// operand of training goes through here, so the mode is consistent with itself.
 pub fn convert(src: &[f32], dst: &mut [u16]) {
     assert!(
         READY.load(Ordering::Relaxed),
@@ -371,9 +380,11 @@ pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
         READY.load(Ordering::Relaxed),
         "amx::transpose before support()"
     );
-    assert!(src.len() >= rows * cols && dst.len() >= rows * cols);
-    assert!(rows * cols < i32::MAX as usize);
-    // SAFETY: as `convert`.
+    let len = rows
+        .checked_mul(cols)
+        .expect("amx::transpose: size overflows");
+    assert!(src.len() >= len && dst.len() >= len && len < i32::MAX as usize);
+    // SAFETY: as `convert`; every gathered offset r·cols + c < len fits in an i32.
     unsafe { simd::transpose(src, rows, cols, dst) }
 }
 
@@ -384,9 +395,19 @@ pub fn convert_transposed(src: &[f32], rows: usize, cols: usize, dst: &mut [u16]
         READY.load(Ordering::Relaxed),
         "amx::convert_transposed before support()"
     );
-    assert!(src.len() >= rows * cols && ld >= rows && dst.len() >= cols * ld);
-    assert!(rows * cols < i32::MAX as usize);
-    // SAFETY: as `convert`.
+    let len = rows
+        .checked_mul(cols)
+        .expect("amx::convert_transposed: size overflows");
+    let out = cols
+        .checked_mul(ld)
+        .expect("amx::convert_transposed: size overflows");
+    assert!(src.len() >= len && ld >= rows && dst.len() >= out && len < i32::MAX as usize);
+    if rows == 0 {
+        dst[..out].fill(0);
+        return;
+    }
+    // SAFETY: as `convert`; every gathered offset r·cols + c < len fits in an i32, and
+    // rows > 0 keeps the clamped base pointer inside `src`.
     unsafe { simd::convert_transposed(src, rows, cols, dst, ld) }
 }
 

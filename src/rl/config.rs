@@ -37,6 +37,8 @@ pub struct TrainConfig {
     pub parallel_update: bool,
     /// The update's products: "f32" (the paper's; byte-identical on every x86-64) or
     /// "bf16" (AMX with f32 accumulation; refused where the CPU lacks it).
+    /// Not written when f32, so that f32 runs write the files they always did.
+    #[serde(skip_serializing_if = "Precision::is_f32")]
     pub precision: Precision,
     /// Evaluate the noiseless actor every this many episodes and keep the best (0: never).
     pub select_every: u64,
