@@ -99,6 +99,9 @@ pub struct TrainArgs {
     /// Stop (with a checkpoint) after this many episodes of this invocation; --resume goes on.
     #[arg(long)]
     pub stop_after: Option<u64>,
+    /// Replace an existing run with the same --out stem (without it, that is refused).
+    #[arg(long)]
+    pub force: bool,
 }
 
 #[derive(Debug, Args, Clone)]

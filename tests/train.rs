@@ -651,3 +651,51 @@ fn bf16_is_refused_before_training_where_amx_is_missing() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_existing_run_is_not_replaced_unless_forced() {
+    let dir = tmp("overwrite");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(2).to_toml()).unwrap();
+    let stem = dir.join("run");
+    let train = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_navtui"))
+            .args(["train", "--no-ui", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&stem)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    assert!(train(&[]).status.success());
+    let csv = std::fs::read(dir.join("run.csv")).unwrap();
+    let again = train(&["--seed", "9"]);
+    assert_eq!(again.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(
+        err.contains("a run with this stem exists")
+            && err.contains("--resume")
+            && err.contains("--force"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(dir.join("run.csv")).unwrap(),
+        csv,
+        "left as it was"
+    );
+    // Any one file of a run is enough to refuse.
+    std::fs::remove_file(dir.join("run.csv")).unwrap();
+    assert_eq!(train(&["--seed", "9"]).status.code(), Some(1));
+    let forced = train(&["--seed", "9", "--force"]);
+    assert!(
+        forced.status.success(),
+        "{}",
+        String::from_utf8_lossy(&forced.stderr)
+    );
+    assert!(
+        std::fs::read(dir.join("run.csv")).unwrap() != csv,
+        "replaced by the seed-9 run"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -46,6 +46,20 @@ impl Outputs {
     pub fn config(&self) -> PathBuf {
         with_suffix(&self.stem, ".config.toml")
     }
+
+    /// Every file a run writes.
+    pub fn all(&self) -> Vec<PathBuf> {
+        let meta = |p: PathBuf| p.with_extension("toml");
+        vec![
+            self.csv(),
+            self.checkpoint(),
+            self.policy(),
+            meta(self.policy()),
+            self.last(),
+            meta(self.last()),
+            self.config(),
+        ]
+    }
 }
 
 /// The trainer a command line asks for: fresh from flags and config, or resumed.
@@ -54,11 +68,12 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         if args.experiment.is_some()
             || args.episodes.is_some()
             || args.precision.is_some()
+            || args.force
             || session.config.is_some()
             || !session.set.is_empty()
         {
             bail!(
-                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --precision, --config and --set"
+                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --precision, --force, --config and --set"
             );
         }
         let name = ckpt.to_string_lossy();
@@ -99,7 +114,23 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             args.seed
         ))
     });
-    Ok((Trainer::new(cfg, args.seed)?, Outputs { stem }))
+    let out = Outputs { stem };
+    let existing: Vec<String> = out
+        .all()
+        .into_iter()
+        .filter(|p| p.exists())
+        .map(|p| p.display().to_string())
+        .collect();
+    if !existing.is_empty() && !args.force {
+        // A run can hold hours of training: never replace one unasked.
+        bail!(
+            "{}: a run with this stem exists ({}); continue it with --resume {} or replace it with --force",
+            out.stem.display(),
+            existing.join(", "),
+            out.checkpoint().display()
+        );
+    }
+    Ok((Trainer::new(cfg, args.seed)?, out))
 }
 
 /// The `--precision` flag's value as the config's.
