@@ -15,7 +15,7 @@ pub struct Config {
 
 impl Config {
     pub fn load(path: &Path) -> anyhow::Result<Config> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "a config")
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
         Config::parse(&text, &path.display().to_string())
     }

@@ -161,7 +161,8 @@ pub fn evaluate(
     let drawer = Drawer::new(map, cfg)?;
     let env = Env::new(map, cfg);
     let tracing = trace.is_some();
-    let mut results = Vec::with_capacity(episodes as usize);
+    // Grown as episodes finish, never reserved up front from a number given from outside.
+    let mut results = Vec::with_capacity(episodes.min(CHUNK) as usize);
     let mut start = 0;
     while start < episodes {
         let end = (start + CHUNK).min(episodes);

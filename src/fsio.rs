@@ -1,7 +1,8 @@
 //! Writing files so that a reader never sees half of one: write a temp file in the same
-//! directory, sync it, then rename it over the target.
+//! directory, sync it, then rename it over the target. Reading files from outside with a
+//! bound: a regular file of at most so many bytes, never a device or a pipe that never ends.
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
@@ -25,6 +26,54 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Size limits of the files navtui reads (README, "Limits").
+pub const MAP_LIMIT: u64 = 16 << 20;
+pub const CONFIG_LIMIT: u64 = 1 << 20;
+pub const POLICY_META_LIMIT: u64 = 1 << 20;
+pub const POLICY_LIMIT: u64 = 1 << 30;
+pub const CHECKPOINT_LIMIT: u64 = 4 << 30;
+pub const LOG_LIMIT: u64 = 1 << 30;
+
+/// The whole of `path`, which must be a regular file of at most `limit` bytes; `what` names
+/// the kind of file in the error (`"a map"`). The read itself stops at the limit too, so a
+/// file that grows while it is read cannot run away with memory.
+pub fn read_limited(path: &Path, limit: u64, what: &str) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind};
+    let meta = std::fs::metadata(path)?;
+    if meta.is_dir() {
+        return Err(Error::new(ErrorKind::InvalidInput, "is a directory"));
+    }
+    if !meta.is_file() {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            "not a regular file (a device, pipe or socket)",
+        ));
+    }
+    let too_big = |n: u64| {
+        Error::new(
+            ErrorKind::InvalidData,
+            format!("{n} bytes, over the {limit}-byte limit for {what}"),
+        )
+    };
+    if meta.len() > limit {
+        return Err(too_big(meta.len()));
+    }
+    let mut buf = Vec::with_capacity(meta.len() as usize);
+    std::fs::File::open(path)?
+        .take(limit + 1)
+        .read_to_end(&mut buf)?;
+    if buf.len() as u64 > limit {
+        return Err(too_big(buf.len() as u64));
+    }
+    Ok(buf)
+}
+
+/// `read_limited` as UTF-8 text.
+pub fn read_text_limited(path: &Path, limit: u64, what: &str) -> std::io::Result<String> {
+    String::from_utf8(read_limited(path, limit, what)?)
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text"))
 }
 
 /// `stem` with `suffix` appended to its file name (`policies/a` + `.csv` → `policies/a.csv`),
@@ -56,5 +105,28 @@ mod tests {
             with_suffix(Path::new("p/a.b"), ".csv"),
             PathBuf::from("p/a.b.csv")
         );
+    }
+
+    #[test]
+    fn bounded_reads_refuse_directories_devices_and_oversized_files() {
+        let dir = std::env::temp_dir().join(format!("navtui-fsio-lim-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("f");
+        std::fs::write(&p, b"12345").unwrap();
+        assert_eq!(read_limited(&p, 5, "x").unwrap(), b"12345");
+        let e = read_limited(&p, 4, "a map").unwrap_err().to_string();
+        assert_eq!(e, "5 bytes, over the 4-byte limit for a map");
+        assert_eq!(
+            read_limited(&dir, 9, "x").unwrap_err().to_string(),
+            "is a directory"
+        );
+        let e = read_limited(Path::new("/dev/zero"), 9, "x").unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        std::fs::write(&p, [0xff, 0xfe]).unwrap();
+        assert_eq!(
+            read_text_limited(&p, 9, "x").unwrap_err().to_string(),
+            "not UTF-8 text"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

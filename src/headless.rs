@@ -47,7 +47,16 @@ pub fn resolve_controller(
     }
 }
 
+/// Episodes per map an evaluation takes at most: each keeps a small result for the report
+/// (tens of bytes), so this bounds its memory to a few hundred MB.
+pub const MAX_EVAL_EPISODES: u64 = 10_000_000;
+
 pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.episodes
+        && !(1..=MAX_EVAL_EPISODES).contains(&n)
+    {
+        anyhow::bail!("--episodes must be between 1 and {MAX_EVAL_EPISODES} per map, not {n}");
+    }
     let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;

@@ -72,13 +72,22 @@ pub struct Map {
 }
 
 /// What is wrong with a map file, and where.
+/// Shown as `path:line:col: what`, or `path: what` when the trouble has no position.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{path}:{line}:{col}: {what}")]
+#[error("{}", shown(self))]
 pub struct MapError {
     pub path: String,
     pub line: usize,
     pub col: usize,
     pub what: String,
+}
+
+fn shown(e: &MapError) -> String {
+    if e.line == 0 {
+        format!("{}: {}", e.path, e.what)
+    } else {
+        format!("{}:{}:{}: {}", e.path, e.line, e.col, e.what)
+    }
 }
 
 #[derive(Deserialize)]
@@ -129,19 +138,22 @@ impl Map {
 
     pub fn load(path: &Path) -> Result<Map, MapError> {
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MapError {
-            path: shown.clone(),
-            line: 0,
-            col: 0,
-            what: if path.extension().is_none() && !path.exists() {
-                format!(
-                    "no such map file, and not a bundled map name (bundled: {})",
-                    BUNDLED.map(|(n, _)| n).join(", ")
-                )
-            } else {
-                format!("cannot read: {e}")
-            },
-        })?;
+        let text =
+            crate::fsio::read_text_limited(path, crate::fsio::MAP_LIMIT, "a map").map_err(|e| {
+                MapError {
+                    path: shown.clone(),
+                    line: 0,
+                    col: 0,
+                    what: if path.extension().is_none() && !path.exists() {
+                        format!(
+                            "no such map file, and not a bundled map name (bundled: {})",
+                            BUNDLED.map(|(n, _)| n).join(", ")
+                        )
+                    } else {
+                        format!("cannot read: {e}")
+                    },
+                }
+            })?;
         Map::parse(&text, &shown)
     }
 

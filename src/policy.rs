@@ -18,11 +18,9 @@ pub const POLICY_DIR: &str = "policies";
 
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {
-    #[error("{path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    /// Not the error's `source`: its text is part of this message, said once.
+    #[error("{path}: {err}")]
+    Io { path: String, err: std::io::Error },
     #[error("{path}: {what}")]
     Invalid { path: String, what: String },
 }
@@ -96,7 +94,7 @@ impl Policy {
     pub fn save(&self, weights: &Path) -> Result<(), PolicyError> {
         let io = |e| PolicyError::Io {
             path: weights.display().to_string(),
-            source: e,
+            err: e,
         };
         let mut md = BTreeMap::new();
         md.insert("format".to_string(), "navtui-policy".to_string());
@@ -114,9 +112,14 @@ impl Policy {
         let weights = resolve_path(name_or_path);
         let mpath = meta_path(&weights);
         let read = |p: &Path| {
-            std::fs::read(p).map_err(|e| PolicyError::Io {
+            let (limit, what) = if p == mpath {
+                (crate::fsio::POLICY_META_LIMIT, "a policy's metadata")
+            } else {
+                (crate::fsio::POLICY_LIMIT, "a policy")
+            };
+            crate::fsio::read_limited(p, limit, what).map_err(|e| PolicyError::Io {
                 path: p.display().to_string(),
-                source: e,
+                err: e,
             })
         };
         let text = String::from_utf8(read(&mpath)?).map_err(|_| invalid(&mpath, "not UTF-8"))?;

@@ -64,6 +64,22 @@ impl Outputs {
 
 /// The trainer a command line asks for: fresh from flags and config, or resumed.
 pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer, Outputs)> {
+    if args.stop_after == Some(0) {
+        bail!("--stop-after must be at least 1 episode");
+    }
+    if let Some(out) = &args.out
+        && (out.as_os_str().is_empty()
+            || out.file_name().is_none()
+            || out
+                .as_os_str()
+                .to_string_lossy()
+                .ends_with(std::path::MAIN_SEPARATOR))
+    {
+        bail!(
+            "--out {}: give a file stem (e.g. runs/exp4), not a directory",
+            out.display()
+        );
+    }
     if let Some(ckpt) = &args.resume {
         if args.experiment.is_some()
             || args.episodes.is_some()
@@ -165,7 +181,7 @@ fn open_csv(
     let mut outcomes = Vec::new();
     let mut text = format!("{CSV_HEADER}\n");
     if keep > 0 {
-        let old = std::fs::read_to_string(path)
+        let old = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, "a training log")
             .with_context(|| format!("{}: the run's log is needed to resume", path.display()))?;
         let rows: Vec<&str> = old.lines().skip(1).take(keep as usize).collect();
         if rows.len() as u64 != keep {

@@ -107,7 +107,8 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
 /// Rebuilds a trainer from a checkpoint.
 pub fn load(path: &Path) -> anyhow::Result<Trainer> {
     let shown = path.display().to_string();
-    let bytes = std::fs::read(path).with_context(|| format!("{shown}: cannot read"))?;
+    let bytes = crate::fsio::read_limited(path, crate::fsio::CHECKPOINT_LIMIT, "a checkpoint")
+        .map_err(|e| anyhow!("{shown}: cannot read: {e}"))?;
     let file = Loaded::parse(&bytes).map_err(|e| anyhow!("{shown}: {e}"))?;
     let md = &file.metadata;
     if md.get("format").map(String::as_str) != Some("navtui-checkpoint") {

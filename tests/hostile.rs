@@ -1,0 +1,96 @@
+//! Careless and hostile input through the binary: each case exits 1 with a message that
+//! names the file or flag and what is wrong, quickly, and writes nothing it should not.
+//! (The map-file cases live in `tests/invalid_maps`.)
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn navtui(args: &[&str]) -> (i32, String) {
+    let started = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "{args:?} took {:?}",
+        started.elapsed()
+    );
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn refused(args: &[&str], want: &str) {
+    let (code, err) = navtui(args);
+    assert_eq!(code, 1, "{args:?}: {err}");
+    assert!(err.contains(want), "{args:?}: expected {want:?} in: {err}");
+    assert!(
+        !err.contains(":0:0:"),
+        "{args:?}: a position that is not one: {err}"
+    );
+}
+
+#[test]
+fn devices_directories_and_endless_files_are_refused_at_once() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let d = dir.to_str().unwrap();
+    refused(
+        &["eval", "--no-ui", "--map", "/dev/zero"],
+        "/dev/zero: cannot read: not a regular file",
+    );
+    refused(
+        &["eval", "--no-ui", "--config", "/dev/zero"],
+        "/dev/zero: cannot read: not a regular file",
+    );
+    refused(
+        &["eval", "--no-ui", "--map", d],
+        "cannot read: is a directory",
+    );
+    refused(
+        &["eval", "--no-ui", "--config", d],
+        "cannot read: is a directory",
+    );
+    let big = dir.join("big.toml");
+    std::fs::write(&big, vec![b'#'; (16 << 20) + 1]).unwrap();
+    refused(
+        &["eval", "--no-ui", "--map", big.to_str().unwrap()],
+        "over the 16777216-byte limit for a map",
+    );
+    refused(
+        &["eval", "--no-ui", "--config", big.to_str().unwrap()],
+        "over the 1048576-byte limit for a config",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn counts_outside_their_range_are_refused_not_crashed_on() {
+    for n in ["0", "18446744073709551615", "1000000000"] {
+        refused(
+            &["eval", "--no-ui", "--episodes", n],
+            "--episodes must be between 1 and 10000000",
+        );
+    }
+    refused(
+        &["train", "--no-ui", "--stop-after", "0"],
+        "--stop-after must be at least 1",
+    );
+    refused(
+        &["train", "--no-ui", "--out", "some/dir/"],
+        "give a file stem (e.g. runs/exp4), not a directory",
+    );
+}
+
+#[test]
+fn a_missing_policy_says_what_is_wrong_once() {
+    let (code, err) = navtui(&["eval", "--no-ui", "--policy", "/nonexistent/p.safetensors"]);
+    assert_eq!(code, 1);
+    assert_eq!(
+        err.matches("No such file or directory").count(),
+        1,
+        "said once: {err}"
+    );
+}
