@@ -179,6 +179,26 @@ mod tests {
             ("train.ddpg.batch=big", "takes a integer, not a string"),
             ("train.ddpg.actor_lr", "expected KEY=VALUE"),
             ("train.ddpg.actor_lr=-1", "--set"),
+            (
+                "train.ddpg.actor_lr=inf",
+                "learning rates must be in (0, 1]",
+            ),
+            (
+                "train.ddpg.critic_lr=1e300",
+                "learning rates must be in (0, 1]",
+            ),
+            (
+                "sim.reward.r_reach=nan",
+                "sim.reward.r_reach must be finite",
+            ),
+            (
+                "sim.reward.lambda_grow=-inf",
+                "sim.reward.lambda_grow must be finite",
+            ),
+            (
+                "sim.min_start_target_distance=-5",
+                "sim.min_start_target_distance must be finite and >= 0",
+            ),
         ] {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");

@@ -43,8 +43,13 @@ impl DdpgConfig {
         if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.tau) {
             return Err("train.ddpg.gamma and tau must be in [0, 1]".into());
         }
-        if !(self.actor_lr > 0.0 && self.critic_lr > 0.0) {
-            return Err("train.ddpg learning rates must be positive".into());
+        // An infinite rate passes `> 0` and turns every weight into NaN in one step.
+        let rate = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;
+        if !(rate(self.actor_lr) && rate(self.critic_lr)) {
+            return Err(format!(
+                "train.ddpg learning rates must be in (0, 1], got actor_lr {} and critic_lr {}",
+                self.actor_lr, self.critic_lr
+            ));
         }
         if self.batch == 0 || self.replay_capacity < self.batch || self.warmup < self.batch {
             return Err(

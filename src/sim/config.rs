@@ -114,6 +114,28 @@ impl SimConfig {
                 return Err(format!("sim.{name} must be finite and positive, got {v}"));
             }
         }
+        // NaN or a negative distance would make every draw fail (or none), silently.
+        let d = self.min_start_target_distance;
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(format!(
+                "sim.min_start_target_distance must be finite and >= 0, got {d}"
+            ));
+        }
+        let r = &self.reward;
+        for (name, v) in [
+            ("r_reach", r.r_reach),
+            ("r_collision", r.r_collision),
+            ("r_penalty", r.r_penalty),
+            ("lambda_grow", r.lambda_grow),
+            ("lambda_shrink", r.lambda_shrink),
+        ] {
+            // Rewards are summed into returns and targets: one inf or NaN poisons a run.
+            if !(v.is_finite() && v.abs() <= 1e6) {
+                return Err(format!(
+                    "sim.reward.{name} must be finite and within ±1e6, got {v}"
+                ));
+            }
+        }
         if self.beams < 2 {
             return Err(format!("sim.beams must be at least 2, got {}", self.beams));
         }
