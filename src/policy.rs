@@ -181,6 +181,17 @@ impl Policy {
                 format!("unexpected tensor `{extra}` for a {} actor", meta.network),
             ));
         }
+        // A NaN or inf weight would load quietly and drive into walls.
+        if let Some(t) = layout.iter().find(|t| {
+            !params[t.offset..t.offset + t.len]
+                .iter()
+                .all(|x| x.is_finite())
+        }) {
+            return Err(invalid(
+                &weights,
+                format!("tensor `{}` holds a non-finite value (NaN or inf)", t.name),
+            ));
+        }
         Ok(Policy { meta, net, params })
     }
 }

@@ -699,3 +699,29 @@ fn an_existing_run_is_not_replaced_unless_forced() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn non_finite_weights_are_refused_and_divergence_stops_training() {
+    let dir = tmp("nonfinite");
+    let (path, mut policy) = saved_policy(&dir);
+    let sim = navtui::sim::SimConfig::default();
+    Policy::load(path.to_str().unwrap(), &sim).unwrap();
+    policy.params[3] = f32::NAN;
+    let bad = dir.join("bad.safetensors");
+    policy.save(&bad).unwrap();
+    let e = Policy::load(bad.to_str().unwrap(), &sim)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("holds a non-finite value"), "{e}");
+
+    // A critic weight gone NaN (what an overflowing update leaves): the next update's loss
+    // is NaN, and training stops there with an error instead of saving NaN networks.
+    let mut t = Trainer::new(small(50), 1).unwrap();
+    while t.updates < 5 {
+        t.step().unwrap();
+    }
+    *t.agent.critic_p.last_mut().unwrap() = f32::NAN; // the Q layer's bias
+    let err = t.step().unwrap_err().to_string();
+    assert!(err.contains("training diverged at episode"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

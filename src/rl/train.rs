@@ -331,6 +331,16 @@ impl Trainer {
                 }
                 None => self.agent.update(&self.batch, false),
             };
+            if !(critic_loss.is_finite() && mean_q.is_finite()) {
+                // Diverged: stop before a poisoned network reaches a checkpoint or a policy
+                // file (the last checkpoint on disk stays as it was).
+                anyhow::bail!(
+                    "training diverged at episode {}, update {}: critic loss {critic_loss}, mean Q {mean_q}; \
+                     the last checkpoint is kept (try smaller learning rates or rewards)",
+                    self.episode,
+                    self.updates + 1
+                );
+            }
             self.updates += 1;
             cur.updates += 1;
             cur.loss += critic_loss;
