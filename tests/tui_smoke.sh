@@ -4,8 +4,13 @@
 # the process must exit with 0. Run by .ci/run after `cargo test --release`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-BIN="$PWD/target/release/navtui"
-[ -x "$BIN" ] || cargo build --release
+# The binary `cargo test --release` built, wherever CARGO_TARGET_DIR puts it (relative to
+# the workspace, as cargo reads it); built only if that run has not.
+TARGET="${CARGO_TARGET_DIR:-target}"
+case "$TARGET" in /*) ;; *) TARGET="$PWD/$TARGET" ;; esac
+BIN="$TARGET/release/navtui"
+[ -x "$BIN" ] || cargo build --release --bin navtui
+[ -x "$BIN" ] || { echo "tui smoke: no binary at $BIN"; exit 1; }
 command -v tmux >/dev/null || { echo "tui smoke: tmux is not installed"; exit 1; }
 
 S="navtui-smoke-$$"
