@@ -22,7 +22,7 @@ pub struct SessionArgs {
     /// Map: env1..env4, random20, or a TOML file.
     #[arg(long, global = true)]
     pub map: Option<String>,
-    /// A policy in policies/ by name, or a path to its .safetensors file.
+    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file.
     #[arg(long, global = true)]
     pub policy: Option<String>,
     /// A classical controller: straight or apf.

@@ -74,15 +74,44 @@ pub struct Policy {
     pub params: Vec<f32>,
 }
 
-/// `NAME` → `policies/NAME.safetensors`; anything with a path separator or the extension is
-/// a path.
-pub fn resolve_path(name_or_path: &str) -> PathBuf {
+/// Where `--policy X` may point, in order: a `.safetensors` path as given; a run's stem (what
+/// `train --out` was given: `runs/exp4` → `runs/exp4.safetensors`); a bare name in `policies/`
+/// first, then as a stem in the working directory.
+fn candidates(name_or_path: &str) -> Vec<PathBuf> {
     let p = Path::new(name_or_path);
-    if name_or_path.ends_with(".safetensors") || p.components().count() > 1 {
-        p.to_path_buf()
+    let stem = crate::fsio::with_suffix(p, ".safetensors");
+    if name_or_path.ends_with(".safetensors") {
+        vec![p.to_path_buf()]
+    } else if p.components().count() > 1 {
+        vec![stem]
     } else {
-        Path::new(POLICY_DIR).join(format!("{name_or_path}.safetensors"))
+        vec![
+            Path::new(POLICY_DIR).join(format!("{name_or_path}.safetensors")),
+            stem,
+        ]
     }
+}
+
+/// The weights file `--policy X` names: the first candidate that exists (else the first).
+pub fn resolve_path(name_or_path: &str) -> PathBuf {
+    let c = candidates(name_or_path);
+    c.iter().find(|p| p.exists()).unwrap_or(&c[0]).clone()
+}
+
+/// The policy names in `policies/`, sorted, for messages.
+pub fn available() -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(POLICY_DIR)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            let stem = n.strip_suffix(".safetensors")?;
+            (!stem.ends_with(".last") && !stem.ends_with(".ckpt")).then(|| stem.to_string())
+        })
+        .collect();
+    names.sort();
+    names
 }
 
 fn meta_path(weights: &Path) -> PathBuf {
@@ -110,6 +139,25 @@ impl Policy {
     /// Loads a policy by name (from `policies/`) or path, checking it against `sim`.
     pub fn load(name_or_path: &str, sim: &SimConfig) -> Result<Policy, PolicyError> {
         let weights = resolve_path(name_or_path);
+        if !weights.exists() {
+            let tried: Vec<String> = candidates(name_or_path)
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect();
+            let names = available();
+            return Err(PolicyError::Invalid {
+                path: name_or_path.to_string(),
+                what: format!(
+                    "no such policy (tried {}); in {POLICY_DIR}/: {}",
+                    tried.join(", "),
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
+                ),
+            });
+        }
         let mpath = meta_path(&weights);
         let read = |p: &Path| {
             let (limit, what) = if p == mpath {

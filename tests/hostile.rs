@@ -88,9 +88,33 @@ fn counts_outside_their_range_are_refused_not_crashed_on() {
 fn a_missing_policy_says_what_is_wrong_once() {
     let (code, err) = navtui(&["eval", "--no-ui", "--policy", "/nonexistent/p.safetensors"]);
     assert_eq!(code, 1);
-    assert_eq!(
-        err.matches("No such file or directory").count(),
-        1,
-        "said once: {err}"
+    assert_eq!(err.matches("no such policy").count(), 1, "said once: {err}");
+    assert!(!err.contains("os error"), "{err}");
+}
+
+#[test]
+fn a_policy_is_found_by_its_run_stem_and_a_missing_one_lists_the_choices() {
+    let (code, err) = navtui(&["eval", "--no-ui", "--episodes", "1", "--policy", "nosuch"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("nosuch: no such policy (tried policies/nosuch.safetensors, nosuch.safetensors); in policies/: default"),
+        "{err}"
     );
+    // `train --out STEM` then `--policy STEM`, as the README says.
+    let dir = std::env::temp_dir().join(format!("navtui-stem-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "[train]\nepisodes = 1\nselect_every = 0\n[train.net]\ntrunk = [8]\ncritic = [8]\nobstacle = [8]\ngoal = [8]\n",
+    )
+    .unwrap();
+    let stem = dir.join("run");
+    let (s, c) = (stem.to_str().unwrap(), cfg.to_str().unwrap());
+    let (code, err) = navtui(&["train", "--no-ui", "--config", c, "--out", s]);
+    assert_eq!(code, 0, "{err}");
+    let (code, err) = navtui(&["eval", "--no-ui", "--episodes", "2", "--policy", s]);
+    assert_eq!(code, 0, "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

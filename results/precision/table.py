@@ -11,7 +11,7 @@ rows = []
 for prec, kind in [(p, k) for k in ('', '.last') for p in ('f32', 'bf16')]:
     per = {m: [] for m in maps}
     sel = []; wall = []; steps = []; tr = []
-    for s in (1, 2, 3):
+    for s in (1, 2, 3, 4):
         f = f'{d}/{prec}-seed{s}{kind}.eval.json'
         if not os.path.exists(f): continue
         j = json.load(open(f))
