@@ -153,15 +153,30 @@ impl ActorNet {
         w
     }
 
-    /// The bf16 weights of (obstacle module, goal module, trunk).
-    fn split<'w>(&self, w: &'w NetW16) -> (&'w [LayerW16], &'w [LayerW16], &'w [LayerW16]) {
-        let (no, ng) = self
-            .modules
+    /// Layers in the (obstacle, goal) modules: where each part starts in parameter order.
+    fn module_lens(&self) -> (usize, usize) {
+        self.modules
             .as_ref()
-            .map_or((0, 0), |(o, g)| (o.layers.len(), g.layers.len()));
+            .map_or((0, 0), |(o, g)| (o.layers.len(), g.layers.len()))
+    }
+
+    /// The bf16 weights, if any, of (obstacle module, goal module, trunk).
+    #[allow(clippy::type_complexity)]
+    fn split<'w>(
+        &self,
+        w16: Option<&'w NetW16>,
+    ) -> (
+        Option<&'w [LayerW16]>,
+        Option<&'w [LayerW16]>,
+        Option<&'w [LayerW16]>,
+    ) {
+        let Some(w) = w16 else {
+            return (None, None, None);
+        };
+        let (no, ng) = self.module_lens();
         let (o, rest) = w.layers.split_at(no);
         let (g, t) = rest.split_at(ng);
-        (o, g, t)
+        (Some(o), Some(g), Some(t))
     }
 
     /// PyTorch's default initialisation; the tanh output layer uniform in ±`output_bound`
@@ -194,13 +209,7 @@ impl ActorNet {
         batch: usize,
         c: &'c mut ActorCache,
     ) -> &'c [f32] {
-        let (w_obst, w_goal, w_trunk) = match w16 {
-            Some(w) => {
-                let (o, g, t) = self.split(w);
-                (Some(o), Some(g), Some(t))
-            }
-            None => (None, None, None),
-        };
+        let (w_obst, w_goal, w_trunk) = self.split(w16);
         let n = self.obs_len();
         let b = self.beams;
         c.input[..batch * n].copy_from_slice(&obs[..batch * n]);
@@ -249,13 +258,7 @@ impl ActorNet {
         batch: usize,
         c: &mut ActorCache,
     ) {
-        let (w_obst, w_goal, w_trunk) = match w16 {
-            Some(w) => {
-                let (o, g, t) = self.split(w);
-                (Some(o), Some(g), Some(t))
-            }
-            None => (None, None, None),
-        };
+        let (w_obst, w_goal, w_trunk) = self.split(w16);
         match &self.modules {
             None => self.trunk.backward_with(
                 p,
@@ -305,10 +308,7 @@ impl ActorNet {
         c: &mut ActorCache,
         step: &mut LayerStep,
     ) {
-        let (no, ng) = self
-            .modules
-            .as_ref()
-            .map_or((0, 0), |(o, g)| (o.layers.len(), g.layers.len()));
+        let (no, ng) = self.module_lens();
         let (w_obst, rest) = w16.layers.split_at_mut(no);
         let (w_goal, w_trunk) = rest.split_at_mut(ng);
         match &self.modules {

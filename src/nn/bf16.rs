@@ -15,6 +15,18 @@ use super::adam::{Adam, StepCoef};
 use super::amx::{self, pad};
 use super::linear::Linear;
 
+/// `even` and `odd` (two rows, or two rows of Yᵀ) rounded into one pair row; with no `odd`
+/// (the last row of an odd count) the partner slots are the zero padding.
+fn pair_row(even: &[f32], odd: Option<&[f32]>, dst: &mut [u16]) {
+    match odd {
+        Some(odd) => amx::interleave(even, odd, dst),
+        None => {
+            amx::interleave(even, even, dst);
+            dst.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
+        }
+    }
+}
+
 /// A layer's weight in bf16: `w` (pad(out) rows × pad(in), row-major) and `wpi` (pad(out)/2
 /// pair rows × 2·pad(in): rows 2r and 2r + 1 of W interleaved). Padding stays zero.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,14 +62,8 @@ impl LayerW16 {
         }
         for o in (o0..o1).step_by(2) {
             let row = &mut self.wpi[(o / 2) * 2 * ip..(o / 2) * 2 * ip + 2 * inp];
-            let even = &wt[o * inp..(o + 1) * inp];
-            if o + 1 < l.out {
-                amx::interleave(even, &wt[(o + 1) * inp..(o + 2) * inp], row);
-            } else {
-                // The last row of an odd layer pairs with the zero padding.
-                amx::interleave(even, even, row);
-                row.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
-            }
+            let odd = (o + 1 < l.out).then(|| &wt[(o + 1) * inp..(o + 2) * inp]);
+            pair_row(&wt[o * inp..(o + 1) * inp], odd, row);
         }
     }
 }
@@ -246,12 +252,9 @@ impl Cache16 {
         for r in 0..bp / 2 {
             let dst = &mut bufs.xb[r * 2 * np..r * 2 * np + 2 * n];
             let b = 2 * r;
-            if b + 1 < batch {
-                amx::interleave(&x[b * n..(b + 1) * n], &x[(b + 1) * n..(b + 2) * n], dst);
-            } else if b < batch {
-                let row = &x[b * n..(b + 1) * n];
-                amx::interleave(row, row, dst);
-                dst.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
+            if b < batch {
+                let odd = (b + 1 < batch).then(|| &x[(b + 1) * n..(b + 2) * n]);
+                pair_row(&x[b * n..(b + 1) * n], odd, dst);
             } else {
                 dst.fill(0);
             }
@@ -300,13 +303,8 @@ pub fn forward(
     let xf = &mut c.layers[layer + 1].xf;
     for r in 0..out.div_ceil(2) {
         let dst = &mut xf[r * 2 * bp..r * 2 * bp + 2 * batch];
-        let even = &yt[2 * r * batch..(2 * r + 1) * batch];
-        if 2 * r + 1 < out {
-            amx::interleave(even, &yt[(2 * r + 1) * batch..(2 * r + 2) * batch], dst);
-        } else {
-            amx::interleave(even, even, dst);
-            dst.iter_mut().skip(1).step_by(2).for_each(|h| *h = 0);
-        }
+        let odd = (2 * r + 1 < out).then(|| &yt[(2 * r + 1) * batch..(2 * r + 2) * batch]);
+        pair_row(&yt[2 * r * batch..(2 * r + 1) * batch], odd, dst);
     }
     c.set_xb(layer + 1, y, batch, out);
 }

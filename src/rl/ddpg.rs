@@ -110,7 +110,7 @@ pub struct Ddpg {
     pub actor_adam: Adam,
     pub critic_adam: Adam,
     buf: Buffers,
-    precision: Precision,
+    /// Present exactly when the update runs in bf16.
     w16: Option<Box<W16>>,
 }
 
@@ -169,48 +169,57 @@ impl Ddpg {
             actor_p,
             critic_p,
             buf,
-            precision: Precision::F32,
             w16: None,
         }
     }
 
     pub fn precision(&self) -> Precision {
-        self.precision
+        if self.w16.is_some() {
+            Precision::Bf16
+        } else {
+            Precision::F32
+        }
     }
 
     /// Switches the update's products to `precision`. `Bf16` is refused (with the reason)
     /// where the CPU or the kernel does not provide AMX-BF16, before any tile instruction.
     pub fn set_precision(&mut self, precision: Precision) -> Result<(), String> {
-        if precision == Precision::Bf16 {
+        if precision == self.precision() {
+            return Ok(());
+        }
+        let bf16 = precision == Precision::Bf16;
+        if bf16 {
             crate::nn::amx::support()
                 .map_err(|e| format!("train.precision = \"bf16\" needs AMX-BF16: {e}"))?;
         }
         let n = self.cfg.batch;
         let (a, c) = (&self.actor, &self.critic);
-        let bf = |role| (precision == Precision::Bf16).then_some(role);
+        let bf = |role| bf16.then_some(role);
         let b = &mut self.buf;
         b.actor_c = a.cache_with(n, bf(Role::Train));
         b.actor_tc = a.cache_with(n, bf(Role::Forward));
         b.critic_c = c.cache_with(n, bf(Role::Train));
         b.critic_ac = c.cache_with(n, bf(Role::Backward));
         b.critic_tc = c.cache_with(n, bf(Role::Forward));
-        self.precision = precision;
-        self.w16 = None;
-        self.repack();
+        self.w16 = bf16.then(|| Box::new(self.packed()));
         Ok(())
     }
 
-    /// Rebuilds the bf16 weight copies from the f32 masters; needed after the parameters
-    /// were written from outside the update (a checkpoint load).
+    /// Rebuilds the bf16 weight copies from the f32 masters (bf16 mode only); needed after
+    /// the parameters were written from outside the update (a checkpoint load).
     pub fn repack(&mut self) {
-        if self.precision == Precision::Bf16 {
-            let (a, c) = (&self.actor, &self.critic);
-            self.w16 = Some(Box::new(W16 {
-                actor: a.w16(&self.actor_p, true),
-                actor_t: a.w16(&self.actor_t, false),
-                critic: c.w16(&self.critic_p, true),
-                critic_t: c.w16(&self.critic_t, false),
-            }));
+        if self.w16.is_some() {
+            self.w16 = Some(Box::new(self.packed()));
+        }
+    }
+
+    fn packed(&self) -> W16 {
+        let (a, c) = (&self.actor, &self.critic);
+        W16 {
+            actor: a.w16(&self.actor_p, true),
+            actor_t: a.w16(&self.actor_t, false),
+            critic: c.w16(&self.critic_p, true),
+            critic_t: c.w16(&self.critic_t, false),
         }
     }
 
