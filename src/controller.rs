@@ -1,9 +1,10 @@
 //! The one interface every policy implements: an observation in, an action in [-1, 1] out.
 //! Classical controllers here see only the observation, exactly like a learned actor.
 
-use crate::sim::SimConfig;
+use crate::planner::Verdict;
 use crate::sim::agent::wrap_angle;
 use crate::sim::env::POSITION_SCALE;
+use crate::sim::{Env, SimConfig};
 use std::f64::consts::PI;
 
 pub trait Controller: Send + Sync {
@@ -11,6 +12,13 @@ pub trait Controller: Send + Sync {
     fn name(&self) -> String;
     /// The action for `obs` (layout v1, see [`crate::sim::env`]).
     fn act(&mut self, obs: &[f32]) -> f64;
+    /// Called when an episode starts, with the environment just reset. Only a privileged
+    /// controller (the planner, which sees the whole map) looks at it.
+    fn begin(&mut self, _env: &Env) {}
+    /// What a privileged controller established about the episode under way.
+    fn verdict(&self) -> Option<Verdict> {
+        None
+    }
     /// A fresh copy for another thread (evaluation runs episodes in parallel).
     fn clone_box(&self) -> Box<dyn Controller>;
 }
@@ -129,16 +137,22 @@ impl Controller for Apf {
     }
 }
 
-/// The classical controllers by the name `--controller` takes.
+/// The hand-written controllers by the name `--controller` takes. `planner` is privileged: it
+/// sees the whole map (see [`crate::planner`]), the others only the observation.
 pub fn classical(name: &str, cfg: &SimConfig) -> Option<Box<dyn Controller>> {
     match name {
         "straight" => Some(Box::new(Straight::new(cfg))),
         "apf" => Some(Box::new(Apf::new(cfg))),
+        "planner" => Some(Box::new(crate::planner::Planner::new(cfg))),
         _ => None,
     }
 }
 
-pub const CLASSICAL: [&str; 2] = ["straight", "apf"];
+pub const CLASSICAL: [&str; 3] = [
+    "straight",
+    "apf",
+    "planner (privileged: sees the whole map)",
+];
 
 #[cfg(test)]
 mod tests {

@@ -4,6 +4,7 @@
 
 use crate::controller::Controller;
 use crate::map::{Map, Obstacle};
+use crate::planner::Verdict;
 use crate::sim::{Drawer, Env, EpisodeSpec, Event, SimConfig};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -17,6 +18,17 @@ pub struct EpisodeResult {
     /// Start-to-target straight-line distance.
     pub straight: f64,
     pub ret: f64,
+    /// The planner's verdict on the episode, for a privileged controller.
+    pub verdict: Option<Verdict>,
+}
+
+/// What the planner established about an episode set: the ceiling of any controller's
+/// success lies in [solved, 1 − unsolvable] / episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Ceiling {
+    pub solved: u64,
+    pub unsolvable: u64,
+    pub undecided: u64,
 }
 
 /// Per-map summary. Ratios are in [0, 1]; means over successful episodes are `null` in JSON
@@ -34,6 +46,8 @@ pub struct MapReport {
     pub mean_path_length: Option<f64>,
     pub path_ratio: Option<f64>,
     pub mean_return: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ceiling: Option<Ceiling>,
 }
 
 impl MapReport {
@@ -62,6 +76,14 @@ impl MapReport {
             mean_path_length: mean(&|r| r.path_length),
             path_ratio: mean(&|r| r.path_length / r.straight),
             mean_return: results.iter().map(|r| r.ret).sum::<f64>() / n,
+            ceiling: results.iter().any(|r| r.verdict.is_some()).then(|| {
+                let count = |v| results.iter().filter(|r| r.verdict == Some(v)).count() as u64;
+                Ceiling {
+                    solved: count(Verdict::Solved),
+                    unsolvable: count(Verdict::Unsolvable),
+                    undecided: count(Verdict::Undecided),
+                }
+            }),
         }
     }
 }
@@ -72,6 +94,7 @@ struct EpisodeLine<'a> {
     map: &'a str,
     episode: u64,
     seed: u64,
+    size: [f64; 2],
     start: [f64; 3],
     target: [f64; 2],
     obs: &'a [f32],
@@ -99,12 +122,14 @@ pub fn run_episode(
 ) -> EpisodeResult {
     let mut trace = trace;
     env.reset(spec);
+    ctrl.begin(env);
     if let Some((out, map, seed, k)) = trace.as_mut() {
         let line = EpisodeLine {
             r#type: "episode",
             map,
             episode: *k,
             seed: *seed,
+            size: env.world().size,
             start: [spec.start.pos.x, spec.start.pos.y, spec.start.heading],
             target: [spec.target.x, spec.target.y],
             obs: env.observation(),
@@ -141,6 +166,7 @@ pub fn run_episode(
                 path_length: env.path_length(),
                 straight: (spec.target - spec.start.pos).norm(),
                 ret,
+                verdict: ctrl.verdict(),
             };
         }
     }

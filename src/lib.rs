@@ -7,6 +7,7 @@
 //! - [`sim`]: the world: geometry, agent kinematics, lidar, reward, episode draws, `Env`.
 //! - [`seed`]: named random streams from one `--seed`.
 //! - [`controller`]: the observation → action interface, and the classical controllers.
+//! - [`planner`]: the privileged planner (sees the whole map), the ceiling of an episode set.
 //! - [`eval`]: the parallel runner over fixed episode sets, its reports and traces.
 //! - [`config`]: the run's whole configuration (`[sim]`, `[train]`).
 //! - [`nn`]: dense layers over matrixmultiply, the actors and the critic, Adam, tensor files.
@@ -24,6 +25,7 @@ pub mod fsio;
 pub mod headless;
 pub mod map;
 pub mod nn;
+pub mod planner;
 pub mod policy;
 pub mod rl;
 pub mod seed;

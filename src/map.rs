@@ -19,7 +19,7 @@ pub const BUNDLED: [(&str, &str); 5] = [
 ];
 
 /// An obstacle as the file states it (and as traces report it).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "lowercase")]
 pub enum Obstacle {
     Rect {

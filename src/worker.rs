@@ -201,6 +201,8 @@ struct Evaluator {
     k: u64,
     spec: EpisodeSpec,
     ret: f64,
+    /// Whether the driver has seen this episode's start (`Controller::begin`).
+    begun: bool,
 }
 
 const TRAILS_KEPT: usize = 5;
@@ -255,6 +257,7 @@ impl Evaluator {
             k: 0,
             spec,
             ret: 0.0,
+            begun: false,
         })
     }
 
@@ -263,12 +266,14 @@ impl Evaluator {
         self.spec = self.drawer.eval_episode(0, k)?;
         self.env.reset(&self.spec);
         self.ret = 0.0;
+        self.begun = false;
         Ok(())
     }
 
     fn restart(&mut self) {
         self.env.reset(&self.spec);
         self.ret = 0.0;
+        self.begun = false;
     }
 }
 
@@ -348,6 +353,10 @@ impl Worker {
                     let k = e.k + 1;
                     e.begin(k)?;
                     self.trail.clear();
+                }
+                if !self.evaluator.begun {
+                    self.driver.controller().begin(&self.evaluator.env);
+                    self.evaluator.begun = true;
                 }
                 let obs = self.evaluator.env.observation();
                 let a = self.driver.controller().act(obs);

@@ -208,19 +208,51 @@ fn open_csv(
 
 pub fn train(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<Ended> {
     let (mut t, out) = build(session, args)?;
-    let interrupted = Arc::new(AtomicBool::new(false));
-    {
-        let flag = Arc::clone(&interrupted);
-        ctrlc::set_handler(move || {
-            if flag.swap(true, Ordering::SeqCst) {
-                eprintln!("\ninterrupted twice: exiting without a checkpoint");
-                std::process::exit(130);
-            }
-            eprintln!("\ninterrupted: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)");
-        })
-        .context("installing the Ctrl-C handler")?;
-    }
+    let interrupted = interrupt_flag()?;
     run(&mut t, &out, args.stop_after, &interrupted, true)
+}
+
+/// How a run shows itself: its progress bar (hidden, alone, or one line of `reproduce`'s
+/// display) and whether it prints its selection lines and final summary.
+pub struct Progress {
+    pub bar: indicatif::ProgressBar,
+    pub lines: bool,
+}
+
+impl Progress {
+    /// The command's own display: a bar on a terminal, and the lines.
+    pub fn single(visible: bool) -> Progress {
+        let bar = if visible {
+            indicatif::ProgressBar::new(0)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} episodes  {msg}  eta {eta}",
+            )
+            .expect("a valid template"),
+        );
+        Progress { bar, lines: true }
+    }
+}
+
+/// A flag Ctrl-C raises: runs finish their episode, save a checkpoint and stop. A second
+/// Ctrl-C exits at once (130) without one.
+pub fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&interrupted);
+    ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            eprintln!("\ninterrupted twice: exiting without a checkpoint");
+            std::process::exit(130);
+        }
+        eprintln!(
+            "\ninterrupted: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)"
+        );
+    })
+    .context("installing the Ctrl-C handler")?;
+    Ok(interrupted)
 }
 
 /// The loop, shared by the command and the tests.
@@ -231,19 +263,23 @@ pub fn run(
     interrupted: &AtomicBool,
     progress: bool,
 ) -> anyhow::Result<Ended> {
+    run_with(t, out, stop_after, interrupted, &Progress::single(progress))
+}
+
+/// The loop with a given display (`reproduce` runs several at once).
+pub fn run_with(
+    t: &mut Trainer,
+    out: &Outputs,
+    stop_after: Option<u64>,
+    interrupted: &AtomicBool,
+    progress: &Progress,
+) -> anyhow::Result<Ended> {
     write_atomic(&out.config(), t.cfg.to_toml().as_bytes())?;
     let (mut csv, outcomes) = open_csv(&out.csv(), t.episode)?;
     let mut recent: VecDeque<Event> = outcomes.into_iter().rev().take(100).rev().collect();
     let total = t.total_episodes();
-    let pb = if progress {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  eta {eta}")
-            .expect("a valid template"),
-    );
+    let pb = &progress.bar;
+    pb.set_length(total);
     pb.set_position(t.episode);
     let started = Instant::now();
     let (start_steps, start_episode) = (t.total_steps, t.episode);
@@ -280,7 +316,8 @@ pub fn run(
                 if better { "  (best so far, saved)" } else { "" }
             );
             // A hidden bar (stderr not a terminal) drops `println`; logs still want the line.
-            if pb.is_hidden() {
+            if !progress.lines {
+            } else if pb.is_hidden() {
                 eprintln!("{line}");
             } else {
                 pb.println(line);
@@ -304,6 +341,9 @@ pub fn run(
     pb.finish_and_clear();
     checkpoint::save(t, &out.checkpoint(), seconds(t))?;
     save_policies(t, out, seconds(t))?;
+    if !progress.lines {
+        return Ok(ended);
+    }
     eprintln!(
         "{} after {} episodes ({} steps, {} updates, {:.0} s); policy {}, log {}, checkpoint {}",
         match ended {
