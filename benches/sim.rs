@@ -76,5 +76,28 @@ fn draw(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, env_step, lidar_scan, draw);
+/// One planned episode on Env-2 (evaluation episode 10 of seed 0: solved, a typical search),
+/// and one whose search fails and whose proof runs (episode 22: proven unsolvable).
+fn planner(c: &mut Criterion) {
+    let cfg = SimConfig::default();
+    let map = Map::resolve("env2").unwrap();
+    let mut d = Drawer::new(&map, &cfg).unwrap();
+    let mut env = Env::new(&map, &cfg);
+    let mut p = navtui::planner::Planner::new(&cfg);
+    let mut g = c.benchmark_group("planner");
+    g.sample_size(20);
+    for (label, k) in [("plan_env2_episode10", 10), ("prove_env2_episode22", 22)] {
+        let spec = d.eval_episode(0, k).unwrap();
+        g.bench_function(label, |b| {
+            b.iter(|| {
+                env.reset(&spec);
+                p.begin(&env);
+                black_box(p.verdict())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, env_step, lidar_scan, draw, planner);
 criterion_main!(benches);

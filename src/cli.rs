@@ -50,6 +50,78 @@ pub enum Command {
     Maps(MapsArgs),
     /// What this build and machine offer (version, AMX-BF16 for `--precision bf16`).
     Info,
+    /// Train the paper's experiments over several seeds, evaluate them, and write Table 2
+    /// (Markdown and JSON) with its pictures.
+    Reproduce(ReproduceArgs),
+    /// Draw training curves (CSV logs) or evaluation traces as PNG or SVG.
+    Plot(PlotArgs),
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct ReproduceArgs {
+    /// Accepted for symmetry with train and eval: reproduce is always headless.
+    #[arg(long)]
+    pub no_ui: bool,
+    /// The study's directory: runs DIR/expE-seedS.*, evaluations, tables, pictures.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Experiments (1-4), comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4],
+          value_parser = clap::value_parser!(u8).range(1..=4))]
+    pub experiments: Vec<u8>,
+    /// Seeds, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [1u64, 2, 3])]
+    pub seeds: Vec<u64>,
+    /// Episodes per run (as `train --episodes`; default the paper's 40 000).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Runs trained at once (default: the number of cores). With fewer runs than cores,
+    /// each uses `--threads2` (same results).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Evaluation episodes per map (default the paper's protocol: 500, and 1 000 on
+    /// random20).
+    #[arg(long)]
+    pub eval_episodes: Option<u64>,
+    /// Print the runs as `navtui train` commands, one per line, and do nothing else.
+    #[arg(long, conflicts_with = "collect")]
+    pub plan: bool,
+    /// Train nothing: evaluate and tabulate the finished runs DIR holds.
+    #[arg(long)]
+    pub collect: bool,
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct PlotArgs {
+    #[command(subcommand)]
+    pub what: PlotWhat,
+}
+
+#[derive(Debug, Subcommand, Clone)]
+pub enum PlotWhat {
+    /// Training success over the last N episodes against episode, one line per CSV log.
+    Curves {
+        /// Training logs (OUT.csv of `navtui train`).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// The picture: .png or .svg.
+        #[arg(short = 'o', long)]
+        out: PathBuf,
+        /// Episodes in the moving window.
+        #[arg(long, default_value_t = 100)]
+        window: usize,
+    },
+    /// The paths of an evaluation trace (`eval --trace`) drawn on its map.
+    Trace {
+        /// A trace file (JSON lines).
+        file: PathBuf,
+        /// The picture: .png or .svg.
+        #[arg(short = 'o', long)]
+        out: PathBuf,
+        /// Episodes drawn (the first N of the trace).
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+    },
 }
 
 #[derive(Debug, Args, Clone)]

@@ -1,5 +1,6 @@
 //! The `--no-ui` runs: evaluation reports (table or JSON), training, and map drawings.
 
+pub mod reproduce;
 pub mod train;
 
 use crate::cli::{EvalArgs, MapsArgs, SessionArgs};
@@ -67,37 +68,49 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         None => None,
     };
     let started = std::time::Instant::now();
-    let mut reports = Vec::new();
-    for (map, default_n) in &maps {
-        let n = args.episodes.unwrap_or(*default_n);
-        let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
-        reports.push(eval::evaluate(
-            map,
-            &cfg.sim,
-            ctrl.as_ref(),
-            n,
-            args.seed,
-            t,
-        )?);
-    }
+    let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
+    let reports = evaluate_maps(&maps, &cfg.sim, ctrl.as_ref(), args.episodes, args.seed, t)?;
     if let Some(mut w) = trace {
         w.flush().context("writing the trace")?;
     }
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if args.json {
-        let doc = serde_json::json!({
-            "navtui": env!("CARGO_PKG_VERSION"),
-            "controller": ctrl.name(),
-            "seed": args.seed,
-            "maps": reports,
-        });
+        let doc = report_json(&ctrl.name(), args.seed, &reports);
         writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
     } else {
         write!(out, "{}", table(&reports))?;
     }
     eprintln!("evaluated in {elapsed:.2} s");
     Ok(())
+}
+
+/// Evaluates `ctrl` on each map (`episodes` per map, else the map's protocol count).
+pub fn evaluate_maps(
+    maps: &[(Map, u64)],
+    sim: &crate::sim::SimConfig,
+    ctrl: &dyn Controller,
+    episodes: Option<u64>,
+    seed: u64,
+    mut trace: Option<&mut dyn Write>,
+) -> anyhow::Result<Vec<MapReport>> {
+    let mut reports = Vec::new();
+    for (map, default_n) in maps {
+        let n = episodes.unwrap_or(*default_n);
+        let t: Option<&mut dyn Write> = trace.as_mut().map(|w| &mut **w as &mut dyn Write);
+        reports.push(eval::evaluate(map, sim, ctrl, n, seed, t)?);
+    }
+    Ok(reports)
+}
+
+/// The `eval --json` document.
+pub fn report_json(controller: &str, seed: u64, reports: &[MapReport]) -> serde_json::Value {
+    serde_json::json!({
+        "navtui": env!("CARGO_PKG_VERSION"),
+        "controller": controller,
+        "seed": seed,
+        "maps": reports,
+    })
 }
 
 fn pct(x: f64) -> String {

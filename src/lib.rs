@@ -15,6 +15,7 @@
 //! - [`policy`]: policy files and the policy controller.
 //! - [`worker`]: the thread that owns env + agent: commands in, reports and snapshots out.
 //! - [`ui`]: the interactive session (app state, keymap, views), drawn from snapshots only.
+//! - [`report`]: Table 2 over seeds, training curves, and the pictures (plotters).
 //! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands.
 
 pub mod cli;
@@ -27,6 +28,7 @@ pub mod map;
 pub mod nn;
 pub mod planner;
 pub mod policy;
+pub mod report;
 pub mod rl;
 pub mod seed;
 pub mod sim;

@@ -14,6 +14,8 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             }
         }
         Some(Command::Maps(args)) => headless::maps(args).map(|_| 0),
+        Some(Command::Reproduce(args)) => headless::reproduce::reproduce(&cli.session, args),
+        Some(Command::Plot(args)) => headless::reproduce::plot(&cli.session, args).map(|_| 0),
         Some(Command::Info) => {
             println!("navtui {}", env!("CARGO_PKG_VERSION"));
             println!("{}", navtui::nn::amx::describe());

@@ -1,0 +1,594 @@
+//! `navtui reproduce`: the paper's Table 2 by one command. Every (experiment, seed) pair is
+//! one training run, exactly `navtui train --no-ui --experiment E --seed S --out
+//! DIR/expE-seedS` with the same config, `--jobs` of them at a time; finished runs are
+//! skipped and unfinished ones resumed from their checkpoints, so re-running the command
+//! after a stop loses minutes. Then each run's selected actor, `apf`, `straight` and the
+//! planner are evaluated on the paper's protocol (`--map all --seed 0`) and the table,
+//! curves and trajectory pictures are written. `navtui plot` draws the same pictures from
+//! files a user already has.
+
+use super::train::{Outputs, Progress, run_with};
+use crate::cli::{PlotArgs, PlotWhat, ReproduceArgs, SessionArgs, TrainArgs};
+use crate::config::Config;
+use crate::controller::Controller;
+use crate::eval::MapReport;
+use crate::fsio::write_atomic;
+use crate::policy::PolicyMeta;
+use crate::report::{self, RunResult, plot};
+use anyhow::{Context, bail};
+use std::collections::VecDeque;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// One training run of the study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunSpec {
+    pub experiment: u8,
+    pub seed: u64,
+}
+
+impl RunSpec {
+    pub fn name(&self) -> String {
+        format!("exp{}-seed{}", self.experiment, self.seed)
+    }
+    fn outputs(&self, dir: &Path) -> Outputs {
+        Outputs {
+            stem: dir.join(self.name()),
+        }
+    }
+}
+
+/// Where a run stands.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Status {
+    Finished,
+    /// A checkpoint to go on from.
+    Resume(PathBuf),
+    /// Nothing usable yet (no files, or a start killed before its first checkpoint).
+    Fresh,
+}
+
+/// Runs trained at once at most (each holds its replay memory).
+const MAX_JOBS: usize = 64;
+
+pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<i32> {
+    refuse_session_flags(session, "reproduce", true)?;
+    let runs = runs(args)?;
+    let cfg_of = |e: u8| -> anyhow::Result<Config> {
+        let mut cfg = Config::load_or_default(session.config.as_deref())?;
+        cfg.train.apply_experiment(e).map_err(anyhow::Error::msg)?;
+        if let Some(n) = args.episodes {
+            cfg.train.episodes = n;
+        }
+        let cfg = cfg.with_sets(&session.set)?;
+        cfg.validate().map_err(anyhow::Error::msg)?;
+        Ok(cfg)
+    };
+    if args.plan {
+        for r in &runs {
+            println!("{}", command_line(r, args, session));
+        }
+        return Ok(0);
+    }
+    let dir = &args.out;
+    if args.collect {
+        if !dir.is_dir() {
+            bail!("{}: no such study directory", dir.display());
+        }
+        if args.episodes.is_some() || args.jobs.is_some() {
+            bail!("--collect trains nothing: drop --episodes and --jobs");
+        }
+        let found = finished_runs(dir)?;
+        if found.is_empty() {
+            bail!(
+                "{}: holds no finished run (files expE-seedS.*)",
+                dir.display()
+            );
+        }
+        collect(dir, &found, args)?;
+        return Ok(0);
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = args.jobs.unwrap_or(cores);
+    if !(1..=MAX_JOBS).contains(&jobs) {
+        bail!("--jobs must be between 1 and {MAX_JOBS}, not {jobs}");
+    }
+    check_eval_episodes(args)?;
+    for e in &args.experiments {
+        cfg_of(*e)?;
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    // Decide every run's status before training any, so a mismatch stops the study at once.
+    let mut todo = VecDeque::new();
+    for r in &runs {
+        let cfg = cfg_of(r.experiment)?;
+        let status = status(&r.outputs(dir), &cfg)?;
+        if status != Status::Finished {
+            todo.push_back((*r, status));
+        }
+    }
+    let threads2 = jobs.min(todo.len().max(1)) < cores;
+    let interrupted = super::train::interrupt_flag()?;
+    let terminal = std::io::stderr().is_terminal();
+    let multi = indicatif::MultiProgress::new();
+    if !terminal {
+        multi.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let queue = Mutex::new(todo);
+    let errors = Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                loop {
+                    if interrupted.load(Ordering::SeqCst) {
+                        return;
+                    }
+                    let Some((r, status)) = queue.lock().expect("queue").pop_front() else {
+                        return;
+                    };
+                    let bar = multi.add(indicatif::ProgressBar::new(0));
+                    bar.set_style(
+                        indicatif::ProgressStyle::with_template(
+                            "{prefix:>14} {bar:24} {pos}/{len}  {msg}  eta {eta}",
+                        )
+                        .expect("a valid template"),
+                    );
+                    bar.set_prefix(r.name());
+                    let progress = Progress { bar, lines: false };
+                    match train_one(
+                        &r,
+                        &status,
+                        dir,
+                        session,
+                        args,
+                        threads2,
+                        &interrupted,
+                        &progress,
+                    ) {
+                        Ok(Some(line)) => {
+                            multi.remove(&progress.bar);
+                            if terminal {
+                                let _ = multi.println(&line);
+                            } else {
+                                eprintln!("{line}");
+                            }
+                        }
+                        Ok(None) => multi.remove(&progress.bar),
+                        Err(e) => {
+                            multi.remove(&progress.bar);
+                            eprintln!("{}: {e:#}", r.name());
+                            errors.lock().expect("errors").push(r.name());
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if interrupted.load(Ordering::SeqCst) {
+        eprintln!("interrupted: checkpoints saved; run the same command again to go on");
+        return Ok(130);
+    }
+    let errors = errors.into_inner().expect("errors");
+    if !errors.is_empty() {
+        bail!("{} run(s) failed: {}", errors.len(), errors.join(", "));
+    }
+    collect(dir, &runs, args)?;
+    Ok(0)
+}
+
+/// The study's runs in order: experiments outer, seeds inner.
+fn runs(args: &ReproduceArgs) -> anyhow::Result<Vec<RunSpec>> {
+    let mut out = Vec::new();
+    for &e in &args.experiments {
+        for &s in &args.seeds {
+            let r = RunSpec {
+                experiment: e,
+                seed: s,
+            };
+            if out.contains(&r) {
+                bail!("{} is listed twice (--experiments/--seeds)", r.name());
+            }
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+/// Flags of the session that a headless study command has no use for are refused, not
+/// ignored.
+fn refuse_session_flags(
+    session: &SessionArgs,
+    command: &str,
+    takes_config: bool,
+) -> anyhow::Result<()> {
+    let mut unused = Vec::new();
+    if session.map.is_some() {
+        unused.push("--map");
+    }
+    if session.policy.is_some() {
+        unused.push("--policy");
+    }
+    if session.controller.is_some() {
+        unused.push("--controller");
+    }
+    if session.mouse {
+        unused.push("--mouse");
+    }
+    if !takes_config && session.config.is_some() {
+        unused.push("--config");
+    }
+    if !takes_config && !session.set.is_empty() {
+        unused.push("--set");
+    }
+    if !unused.is_empty() {
+        bail!("{command} does not use {}", unused.join(", "));
+    }
+    Ok(())
+}
+
+/// The `navtui train` command a run is (for `--plan`), shell-quoted.
+fn command_line(r: &RunSpec, args: &ReproduceArgs, session: &SessionArgs) -> String {
+    let mut words = vec![
+        "navtui".to_string(),
+        "train".into(),
+        "--no-ui".into(),
+        "--experiment".into(),
+        r.experiment.to_string(),
+        "--seed".into(),
+        r.seed.to_string(),
+        "--out".into(),
+        r.outputs(&args.out).stem.display().to_string(),
+    ];
+    if let Some(n) = args.episodes {
+        words.extend(["--episodes".into(), n.to_string()]);
+    }
+    if let Some(c) = &session.config {
+        words.extend(["--config".into(), c.display().to_string()]);
+    }
+    for s in &session.set {
+        words.extend(["--set".into(), s.clone()]);
+    }
+    words
+        .iter()
+        .map(|w| shell_quote(w))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn shell_quote(w: &str) -> String {
+    if !w.is_empty()
+        && w.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./=,:+@".contains(c))
+    {
+        w.to_string()
+    } else {
+        format!("'{}'", w.replace('\'', "'\\''"))
+    }
+}
+
+/// Episodes the config's schedule has in all.
+fn total_episodes(cfg: &Config) -> u64 {
+    cfg.train.stage_plan().iter().map(|s| s.episodes).sum()
+}
+
+/// A policy's metadata, if the file is there and reads.
+fn read_meta(weights: &Path) -> Option<PolicyMeta> {
+    let text = crate::fsio::read_text_limited(
+        &weights.with_extension("toml"),
+        crate::fsio::POLICY_META_LIMIT,
+        "policy metadata",
+    )
+    .ok()?;
+    toml::from_str(&text).ok()
+}
+
+fn status(out: &Outputs, cfg: &Config) -> anyhow::Result<Status> {
+    let any = out.all().iter().any(|p| p.exists());
+    if !any {
+        return Ok(Status::Fresh);
+    }
+    // The run's own record of its config must be this study's: a study never mixes runs
+    // made under different settings (the two-thread switch aside, which changes no result).
+    let recorded = out.config();
+    if recorded.exists() {
+        let mut theirs = Config::load(&recorded)?;
+        theirs.train.parallel_update = cfg.train.parallel_update;
+        if &theirs != cfg {
+            bail!(
+                "{}: this run was made with another config than the study's (compare it with the flags given); move it away or use another --out",
+                recorded.display()
+            );
+        }
+    }
+    let done = read_meta(&out.last()).is_some_and(|m| m.episodes_trained >= total_episodes(cfg))
+        && read_meta(&out.policy()).is_some();
+    if done {
+        return Ok(Status::Finished);
+    }
+    if out.checkpoint().exists() {
+        return Ok(Status::Resume(out.checkpoint()));
+    }
+    Ok(Status::Fresh)
+}
+
+/// Trains (or resumes) one run. Returns its one-line summary when it finished.
+#[allow(clippy::too_many_arguments)]
+fn train_one(
+    r: &RunSpec,
+    status: &Status,
+    dir: &Path,
+    session: &SessionArgs,
+    args: &ReproduceArgs,
+    threads2: bool,
+    interrupted: &AtomicBool,
+    progress: &Progress,
+) -> anyhow::Result<Option<String>> {
+    let out = r.outputs(dir);
+    let (mut t, out) = match status {
+        Status::Resume(ckpt) => super::train::build(
+            &SessionArgs::default(),
+            &TrainArgs {
+                resume: Some(ckpt.clone()),
+                threads2,
+                experiment: None,
+                episodes: None,
+                out: None,
+                ..train_args(r, &out, args)
+            },
+        )?,
+        _ => super::train::build(
+            session,
+            &TrainArgs {
+                threads2,
+                // What is there is this study's own unfinished start (its config was checked).
+                force: true,
+                ..train_args(r, &out, args)
+            },
+        )?,
+    };
+    let ended = run_with(&mut t, &out, None, interrupted, progress)?;
+    if ended != super::train::Ended::Finished {
+        return Ok(None);
+    }
+    let sel = t.best.as_ref().map_or("no selection".to_string(), |b| {
+        format!(
+            "selected at episode {} ({} {:.1}%)",
+            b.episode,
+            b.report.map,
+            100.0 * b.report.success
+        )
+    });
+    Ok(Some(format!(
+        "{}: finished, {} episodes, {} steps, {:.0} s; {sel}",
+        r.name(),
+        t.episode,
+        t.total_steps,
+        t.prior_seconds
+    )))
+}
+
+fn train_args(r: &RunSpec, out: &Outputs, args: &ReproduceArgs) -> TrainArgs {
+    TrainArgs {
+        no_ui: true,
+        experiment: Some(r.experiment),
+        seed: r.seed,
+        out: Some(out.stem.clone()),
+        episodes: args.episodes,
+        resume: None,
+        threads2: false,
+        precision: None,
+        stop_after: None,
+        force: false,
+    }
+}
+
+/// The finished runs a directory holds (`expE-seedS.last.toml` saying all episodes done).
+fn finished_runs(dir: &Path) -> anyhow::Result<Vec<RunSpec>> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("{}: cannot list", dir.display()))? {
+        let name = e?.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_suffix(".config.toml") else {
+            continue;
+        };
+        let Some((e, s)) = stem.strip_prefix("exp").and_then(|x| x.split_once("-seed")) else {
+            continue;
+        };
+        let (Ok(experiment), Ok(seed)) = (e.parse::<u8>(), s.parse::<u64>()) else {
+            continue;
+        };
+        let r = RunSpec { experiment, seed };
+        let out = r.outputs(dir);
+        let cfg = Config::load(&out.config())?;
+        if matches!(status(&out, &cfg)?, Status::Finished) {
+            found.push(r);
+        } else {
+            eprintln!("{}: not finished, left out", out.stem.display());
+        }
+    }
+    found.sort_by_key(|r| (r.experiment, r.seed));
+    Ok(found)
+}
+
+/// Evaluates (or reuses the evaluation of) every run and the baselines, then writes the
+/// tables and pictures.
+fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result<()> {
+    let maps = super::resolve_maps("all")?;
+    check_eval_episodes(args)?;
+    let n = args.eval_episodes;
+    // The runs' sim config (all runs of a study share it); baselines run under the same.
+    let first = runs.first().context("no runs")?.outputs(dir);
+    let sim = Config::load(&first.config())?.sim;
+    let mut results = Vec::new();
+    for r in runs {
+        let out = r.outputs(dir);
+        let cfg = Config::load(&out.config())?;
+        if cfg.sim != sim {
+            bail!(
+                "{}: its [sim] differs from {}'s; a table compares runs under one world",
+                out.config().display(),
+                first.config().display()
+            );
+        }
+        let path = dir.join(format!("{}.eval.json", r.name()));
+        let weights = out.policy();
+        let reports = cached_eval(&path, &maps, &sim, n, || {
+            crate::policy::load_controller(&weights.display().to_string(), &sim)
+        })?;
+        let meta = read_meta(&out.policy()).context("the selected policy's metadata")?;
+        let last = read_meta(&out.last()).context("the last policy's metadata")?;
+        let csv = std::fs::read_to_string(out.csv())
+            .with_context(|| format!("{}: cannot read", out.csv().display()))?;
+        results.push(RunResult {
+            experiment: r.experiment,
+            seed: r.seed,
+            selected_at: meta.evaluation.as_ref().map(|e| e.at_episode),
+            episodes: last.episodes_trained,
+            steps: last.steps_trained,
+            wall_time_s: last.wall_time_s,
+            curriculum_switch: curriculum_switch(&cfg),
+            curve: report::success_curve(&csv, 100)
+                .with_context(|| format!("{}", out.csv().display()))?,
+            reports,
+        });
+    }
+    let mut baselines = Vec::new();
+    for name in ["apf", "straight", "planner"] {
+        let path = dir.join(format!("{name}.eval.json"));
+        let reports = cached_eval(&path, &maps, &sim, n, || {
+            crate::controller::classical(name, &sim).context("a known controller")
+        })?;
+        baselines.push((name.to_string(), reports));
+    }
+    let table = report::Table2::build(&results, &baselines);
+    write_atomic(&dir.join("table2.md"), table.markdown().as_bytes())?;
+    write_atomic(
+        &dir.join("table2.json"),
+        serde_json::to_string_pretty(&table)?.as_bytes(),
+    )?;
+    let curves = report::experiment_curves(&results);
+    for ext in ["png", "svg"] {
+        plot::curves(&curves, &dir.join(format!("curves.{ext}")))?;
+    }
+    // Trajectories: the first 10 evaluation episodes of the best run on every map.
+    if let Some(best) = table.best_run() {
+        let out = RunSpec {
+            experiment: best.0,
+            seed: best.1,
+        }
+        .outputs(dir);
+        let ctrl = crate::policy::load_controller(&out.policy().display().to_string(), &sim)?;
+        for (map, _) in &maps {
+            let mut buf = Vec::new();
+            crate::eval::evaluate(map, &sim, ctrl.as_ref(), 10, 0, Some(&mut buf))?;
+            let episodes = plot::parse_trace(&String::from_utf8_lossy(&buf), "trace")?;
+            let key = map_key(&map.name);
+            let title = format!(
+                "{}: experiment {} seed {}, evaluation episodes 0-9 (seed 0)",
+                map.name, best.0, best.1
+            );
+            plot::trajectories(
+                &episodes,
+                &title,
+                &dir.join(format!("trajectories-{key}.png")),
+            )?;
+        }
+    }
+    eprintln!(
+        "wrote {}, {}, {} and the trajectory pictures",
+        dir.join("table2.md").display(),
+        dir.join("table2.json").display(),
+        dir.join("curves.png").display()
+    );
+    Ok(())
+}
+
+fn check_eval_episodes(args: &ReproduceArgs) -> anyhow::Result<()> {
+    if let Some(n) = args.eval_episodes
+        && !(1..=super::MAX_EVAL_EPISODES).contains(&n)
+    {
+        bail!(
+            "--eval-episodes must be between 1 and {} per map, not {n}",
+            super::MAX_EVAL_EPISODES
+        );
+    }
+    Ok(())
+}
+
+/// The bundled key (`env1`, `random20`) of a map's display name.
+fn map_key(name: &str) -> String {
+    name.to_lowercase().replace('-', "")
+}
+
+/// The episode the curriculum moves to its second stage, if the run has stages.
+fn curriculum_switch(cfg: &Config) -> Option<u64> {
+    let plan = cfg.train.stage_plan();
+    (plan.len() > 1).then(|| plan[0].episodes)
+}
+
+/// An evaluation on the protocol, read back from `path` when an earlier invocation wrote
+/// it with the same episode counts, else run and written there.
+fn cached_eval(
+    path: &Path,
+    maps: &[(crate::map::Map, u64)],
+    sim: &crate::sim::SimConfig,
+    episodes: Option<u64>,
+    ctrl: impl FnOnce() -> anyhow::Result<Box<dyn Controller>>,
+) -> anyhow::Result<Vec<MapReport>> {
+    let want: Vec<u64> = maps.iter().map(|(_, d)| episodes.unwrap_or(*d)).collect();
+    if let Ok(text) =
+        crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "an evaluation report")
+        && let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Ok(reports) = serde_json::from_value::<Vec<MapReport>>(doc["maps"].clone())
+        && reports.iter().map(|r| r.episodes).collect::<Vec<_>>() == want
+        && reports.iter().all(|r| r.seed == 0)
+    {
+        return Ok(reports);
+    }
+    let ctrl = ctrl()?;
+    let reports = super::evaluate_maps(maps, sim, ctrl.as_ref(), episodes, 0, None)?;
+    let doc = super::report_json(&ctrl.name(), 0, &reports);
+    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    Ok(reports)
+}
+
+/// `navtui plot`: the pictures from files a user already has.
+pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
+    refuse_session_flags(session, "plot", false)?;
+    match &args.what {
+        PlotWhat::Curves { files, out, window } => {
+            if !(1..=100_000).contains(window) {
+                bail!("--window must be between 1 and 100000 episodes, not {window}");
+            }
+            let mut series = Vec::new();
+            for f in files {
+                let text =
+                    crate::fsio::read_text_limited(f, crate::fsio::LOG_LIMIT, "a training log")
+                        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", f.display()))?;
+                let curve = report::success_curve(&text, *window)
+                    .with_context(|| f.display().to_string())?;
+                let label = f.file_name().map_or(f.display().to_string(), |n| {
+                    n.to_string_lossy().into_owned()
+                });
+                series.push(report::single_curve(&label, &curve));
+            }
+            plot::curves(&series, out)
+        }
+        PlotWhat::Trace {
+            file,
+            out,
+            episodes,
+        } => {
+            let text = crate::fsio::read_text_limited(file, crate::fsio::LOG_LIMIT, "a trace")
+                .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", file.display()))?;
+            let mut eps = plot::parse_trace(&text, &file.display().to_string())?;
+            eps.truncate(*episodes);
+            if eps.is_empty() {
+                bail!("{}: holds no episode", file.display());
+            }
+            let title = format!("{}: {} episode(s)", eps[0].map, eps.len());
+            plot::trajectories(&eps, &title, out)
+        }
+    }
+}

@@ -1,0 +1,343 @@
+//! `navtui reproduce` end to end on a tiny budget (2 experiments × 2 seeds): the table lists
+//! every run; a study killed mid-way and run again ends byte-identical to an uninterrupted
+//! one; `--plan` prints the train commands that, run by hand, give the same files; and
+//! `--collect` rebuilds the same table. And `navtui plot`: real PNG and SVG pictures.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_navtui");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("navtui-repro-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// Small networks, frequent selection and checkpoints: a real run in well under a second.
+fn tiny_config(dir: &Path) -> PathBuf {
+    let p = dir.join("tiny.toml");
+    std::fs::write(
+        &p,
+        "[train]\nselect_every = 5\nselect_episodes = 4\ncheckpoint_every = 2\n\
+         [train.net]\nobstacle = [16, 8]\ngoal = [16, 8]\ntrunk = [16, 16]\ncritic = [32, 16]\n",
+    )
+    .unwrap();
+    p
+}
+
+fn study_args(out: &Path, cfg: &Path) -> Vec<String> {
+    [
+        "reproduce",
+        "--no-ui",
+        "--out",
+        out.to_str().unwrap(),
+        "--experiments",
+        "1,4",
+        "--seeds",
+        "1,2",
+        "--episodes",
+        "30",
+        "--jobs",
+        "2",
+        "--eval-episodes",
+        "3",
+        "--config",
+        cfg.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+const RUNS: [&str; 4] = ["exp1-seed1", "exp1-seed2", "exp4-seed1", "exp4-seed2"];
+
+/// The run files that must match byte for byte (the `.toml` metadata hold wall times).
+fn same_runs(a: &Path, b: &Path) {
+    for r in RUNS {
+        for ext in [".csv", ".safetensors", ".last.safetensors", ".config.toml"] {
+            let (x, y) = (a.join(format!("{r}{ext}")), b.join(format!("{r}{ext}")));
+            let norm = |p: &Path| {
+                // The two-thread switch changes no result; where jobs < cores it is on.
+                String::from_utf8_lossy(&std::fs::read(p).unwrap())
+                    .replace("parallel_update = true", "parallel_update = false")
+            };
+            assert!(norm(&x) == norm(&y), "{} differs", y.display());
+        }
+    }
+}
+
+/// table2.json without its wall times.
+fn table(dir: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("table2.json")).unwrap()).unwrap();
+    for e in v["experiments"].as_array_mut().unwrap() {
+        for s in e["seeds"].as_array_mut().unwrap() {
+            s["wall_time_s"] = serde_json::Value::Null;
+        }
+    }
+    v
+}
+
+#[test]
+fn reproduce_resumes_plans_and_collects_to_the_same_files() {
+    let root = tmp("study");
+    let cfg = tiny_config(&root);
+    let (a, b, c) = (root.join("a"), root.join("b"), root.join("c"));
+
+    ok(Command::new(BIN).args(study_args(&a, &cfg)));
+    let md = std::fs::read_to_string(a.join("table2.md")).unwrap();
+    for r in RUNS {
+        assert!(md.contains(&format!("| {r} |")), "{r} missing:\n{md}");
+    }
+    for row in [
+        "`apf` controller",
+        "`straight` controller",
+        "planner ceiling",
+        "paper, experiment 4",
+    ] {
+        assert!(md.contains(row), "{row} missing:\n{md}");
+    }
+    for f in [
+        "curves.png",
+        "curves.svg",
+        "trajectories-env1.png",
+        "trajectories-random20.png",
+    ] {
+        assert!(a.join(f).is_file(), "{f}");
+    }
+
+    // Killed (SIGKILL) as soon as its first checkpoint is on disk, then run again.
+    let mut child = Command::new(BIN)
+        .args(study_args(&b, &cfg))
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    while !b.join("exp1-seed1.ckpt.safetensors").exists()
+        && !b.join("exp1-seed2.ckpt.safetensors").exists()
+        && started.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let killed_early = !b.join("table2.md").exists();
+    ok(Command::new(BIN).args(study_args(&b, &cfg)));
+    same_runs(&a, &b);
+    assert_eq!(table(&a), table(&b));
+    assert!(killed_early, "the kill came too late to test a resume");
+
+    // --plan: one train command per run; run by hand, then --collect.
+    let plan = ok(Command::new(BIN).args(study_args(&c, &cfg)).arg("--plan"));
+    let lines: Vec<String> = String::from_utf8(plan.stdout)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect();
+    assert_eq!(lines.len(), 4, "{lines:?}");
+    assert!(!c.exists(), "--plan writes nothing");
+    std::fs::create_dir_all(&c).unwrap();
+    for l in &lines {
+        let words: Vec<&str> = l.split(' ').collect();
+        assert_eq!(&words[..3], ["navtui", "train", "--no-ui"], "{l}");
+        ok(Command::new(BIN).args(&words[1..]));
+    }
+    ok(Command::new(BIN).args([
+        "reproduce",
+        "--collect",
+        "--out",
+        c.to_str().unwrap(),
+        "--eval-episodes",
+        "3",
+    ]));
+    same_runs(&a, &c);
+    assert_eq!(table(&a), table(&c));
+
+    // And --collect on a finished study rebuilds the same table.
+    std::fs::remove_file(a.join("table2.json")).unwrap();
+    ok(Command::new(BIN)
+        .args(["reproduce", "--collect", "--eval-episodes", "3", "--out"])
+        .arg(&a));
+    assert_eq!(table(&a), table(&b));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn reproduce_refuses_what_it_cannot_use() {
+    let root = tmp("refuse");
+    let out = root.join("s");
+    let o = out.to_str().unwrap();
+    for (args, want) in [
+        (vec!["--map", "env2"], "reproduce does not use --map"),
+        (vec!["--policy", "default"], "does not use --policy"),
+        (vec!["--experiments", "1,1"], "listed twice"),
+        (vec!["--jobs", "0"], "--jobs must be between 1 and 64"),
+        (vec!["--experiments", "5"], "5 is not in 1..=4"),
+    ] {
+        let r = Command::new(BIN)
+            .args(["reproduce", "--out", o])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && err.contains(want), "{args:?}: {err}");
+    }
+    let r = Command::new(BIN)
+        .args(["reproduce", "--collect", "--out", o])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("no such study directory"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// A decoded PNG: width, height and RGB(A) pixels.
+fn decode(path: &Path) -> (u32, u32, usize, Vec<u8>) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    (info.width, info.height, info.color_type.samples(), buf)
+}
+
+#[test]
+fn plot_draws_paths_where_the_trace_says_and_curves_as_svg() {
+    let dir = tmp("plot");
+    let trace = dir.join("t.jsonl");
+    ok(Command::new(BIN)
+        .args([
+            "eval",
+            "--no-ui",
+            "--map",
+            "env1",
+            "--controller",
+            "apf",
+            "--episodes",
+            "3",
+            "--trace",
+        ])
+        .arg(&trace));
+    let png = dir.join("paths.png");
+    ok(Command::new(BIN)
+        .args(["plot", "trace"])
+        .arg(&trace)
+        .arg("-o")
+        .arg(&png));
+    let (w, h, samples, px) = decode(&png);
+    let size = [800.0, 800.0];
+    assert_eq!((w, h), navtui::report::plot::trajectory_size(size));
+    let at = |x: u32, y: u32| {
+        let i = (y as usize * w as usize + x as usize) * samples;
+        px[i..i + 3].to_vec()
+    };
+    // Background: a free corner of the map's interior.
+    let (bx, by) = navtui::report::plot::trajectory_pixel(size, [400.0, 790.0]);
+    assert_eq!(at(bx, by), vec![255, 255, 255]);
+    // Points along every path (skipping the start, drawn in black) are coloured.
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let mut checked = 0;
+    for (i, line) in text.lines().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        if v["type"] != "step" || i % 7 != 0 {
+            continue;
+        }
+        let p = [
+            v["pose"][0].as_f64().unwrap(),
+            v["pose"][1].as_f64().unwrap(),
+        ];
+        let (x, y) = navtui::report::plot::trajectory_pixel(size, p);
+        let coloured = (x.saturating_sub(1)..=x + 1)
+            .flat_map(|x| (y.saturating_sub(1)..=y + 1).map(move |y| (x, y)))
+            .any(|(x, y)| at(x, y) != vec![255, 255, 255]);
+        assert!(coloured, "no path drawn at {p:?} (pixel {x}, {y})");
+        checked += 1;
+    }
+    assert!(checked > 5);
+
+    // Curves from a training log, as SVG: a well-formed document.
+    let cfg = tiny_config(&dir);
+    let run = dir.join("r");
+    ok(Command::new(BIN)
+        .args([
+            "train",
+            "--no-ui",
+            "--experiment",
+            "2",
+            "--episodes",
+            "12",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&run));
+    let svg = dir.join("c.svg");
+    ok(Command::new(BIN)
+        .args(["plot", "curves"])
+        .arg(dir.join("r.csv"))
+        .arg("-o")
+        .arg(&svg));
+    let s = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        s.trim_start().starts_with("<svg") && s.trim_end().ends_with("</svg>"),
+        "{s:.200}"
+    );
+    let opened = s.matches("<g").count() + s.matches("<svg").count();
+    let closed = s.matches("</g>").count() + s.matches("</svg>").count();
+    assert_eq!(opened, closed, "unbalanced groups");
+    assert!(
+        s.contains("<polyline") || s.contains("<path"),
+        "no line drawn"
+    );
+
+    // Refusals: a wrong extension, a file that is not a log, a flag plot does not use.
+    for (args, want) in [
+        (
+            vec!["plot", "curves", trace.to_str().unwrap(), "-o", "x.png"],
+            "not a training log",
+        ),
+        (
+            vec!["plot", "trace", trace.to_str().unwrap(), "-o", "x.jpg"],
+            "must end in .png or .svg",
+        ),
+        (
+            vec!["plot", "trace", cfg.to_str().unwrap(), "-o", "x.png"],
+            "not JSON",
+        ),
+        (
+            vec![
+                "plot",
+                "trace",
+                trace.to_str().unwrap(),
+                "-o",
+                "x.png",
+                "--map",
+                "env1",
+            ],
+            "does not use --map",
+        ),
+    ] {
+        let r = Command::new(BIN)
+            .args(&args)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            r.status.code() == Some(1) && err.contains(want),
+            "{args:?}: {err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
