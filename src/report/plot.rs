@@ -91,6 +91,8 @@ fn draw_curves<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("episode")
         .y_desc("success (%)")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(err)?;
