@@ -24,7 +24,7 @@ use crate::sim::world::World;
 use crate::sim::{Env, SimConfig};
 use serde::{Deserialize, Serialize};
 use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap, HashSet, VecDeque};
+use std::collections::{BinaryHeap, HashSet, VecDeque};
 use std::f64::consts::PI;
 
 /// What the planner established about one episode.
@@ -373,7 +373,7 @@ fn prove_unsolvable(world: &World, start: Pose, target: Vec2, cfg: &SimConfig) -
             || x0 >= world.size[0]
             || y0 >= world.size[1]
     };
-    let mut seen: HashMap<Cell, ()> = HashMap::new();
+    let mut seen: HashSet<Cell> = HashSet::new();
     let mut queue: VecDeque<Cell> = VecDeque::new();
     let mut succ = Vec::new();
     // The start is one exact pose: its successors from a zero-size box.
@@ -387,7 +387,7 @@ fn prove_unsolvable(world: &World, start: Pose, target: Vec2, cfg: &SimConfig) -
     successors(p, q, start.heading, start.heading, &mut succ);
     if !core_collides(world, start.pos, start.heading, 0.0, theta, cfg) {
         for &c in &succ {
-            if !outside(c.0, c.1) && seen.insert(c, ()).is_none() {
+            if !outside(c.0, c.1) && seen.insert(c) {
                 queue.push_back(c);
             }
         }
@@ -408,7 +408,7 @@ fn prove_unsolvable(world: &World, start: Pose, target: Vec2, cfg: &SimConfig) -
         }
         successors(x, y, hl, hl + bin, &mut succ);
         for &s in &succ {
-            if !outside(s.0, s.1) && seen.insert(s, ()).is_none() {
+            if !outside(s.0, s.1) && seen.insert(s) {
                 queue.push_back(s);
             }
         }

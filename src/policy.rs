@@ -66,6 +66,44 @@ pub struct PolicyMeta {
     pub config: Config,
 }
 
+impl PolicyMeta {
+    /// Reads the metadata beside `weights` (`STEM.toml`), checking its format version first
+    /// so that a future format gets a clear message, then its fields.
+    pub fn read(weights: &Path) -> Result<PolicyMeta, PolicyError> {
+        let mpath = meta_path(weights);
+        let bytes = crate::fsio::read_limited(
+            &mpath,
+            crate::fsio::POLICY_META_LIMIT,
+            "a policy's metadata",
+        )
+        .map_err(|e| PolicyError::Io {
+            path: mpath.display().to_string(),
+            err: e,
+        })?;
+        let text = String::from_utf8(bytes).map_err(|_| invalid(&mpath, "not UTF-8"))?;
+        let version = toml::from_str::<toml::Table>(&text)
+            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?
+            .get("format_version")
+            .and_then(|v| v.as_integer());
+        match version {
+            Some(v) if v == i64::from(FORMAT_VERSION) => {}
+            Some(v) => {
+                return Err(invalid(
+                    &mpath,
+                    format!("format version {v}, this navtui reads version {FORMAT_VERSION}"),
+                ));
+            }
+            None => return Err(invalid(&mpath, "missing format_version")),
+        }
+        toml::from_str(&text).map_err(|e| {
+            let line = e
+                .span()
+                .map_or(0, |s| text[..s.start].matches('\n').count() + 1);
+            invalid(&mpath, format!("line {line}: {}", e.message().trim()))
+        })
+    }
+}
+
 /// An actor and what is known of it.
 #[derive(Debug, Clone)]
 pub struct Policy {
@@ -159,39 +197,7 @@ impl Policy {
             });
         }
         let mpath = meta_path(&weights);
-        let read = |p: &Path| {
-            let (limit, what) = if p == mpath {
-                (crate::fsio::POLICY_META_LIMIT, "a policy's metadata")
-            } else {
-                (crate::fsio::POLICY_LIMIT, "a policy")
-            };
-            crate::fsio::read_limited(p, limit, what).map_err(|e| PolicyError::Io {
-                path: p.display().to_string(),
-                err: e,
-            })
-        };
-        let text = String::from_utf8(read(&mpath)?).map_err(|_| invalid(&mpath, "not UTF-8"))?;
-        // Check the version before the rest, so that a future format gets a clear message.
-        let version = toml::from_str::<toml::Table>(&text)
-            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?
-            .get("format_version")
-            .and_then(|v| v.as_integer());
-        match version {
-            Some(v) if v == i64::from(FORMAT_VERSION) => {}
-            Some(v) => {
-                return Err(invalid(
-                    &mpath,
-                    format!("format version {v}, this navtui reads version {FORMAT_VERSION}"),
-                ));
-            }
-            None => return Err(invalid(&mpath, "missing format_version")),
-        }
-        let meta: PolicyMeta = toml::from_str(&text).map_err(|e| {
-            let line = e
-                .span()
-                .map_or(0, |s| text[..s.start].matches('\n').count() + 1);
-            invalid(&mpath, format!("line {line}: {}", e.message().trim()))
-        })?;
+        let meta = PolicyMeta::read(&weights)?;
         if meta.obs_layout_version != OBS_LAYOUT_VERSION {
             return Err(invalid(
                 &mpath,
@@ -212,7 +218,11 @@ impl Policy {
         }
         meta.sizes.validate().map_err(|e| invalid(&mpath, e))?;
         let net = ActorNet::new(meta.network, meta.beams, &meta.sizes);
-        let bytes = read(&weights)?;
+        let bytes = crate::fsio::read_limited(&weights, crate::fsio::POLICY_LIMIT, "a policy")
+            .map_err(|e| PolicyError::Io {
+                path: weights.display().to_string(),
+                err: e,
+            })?;
         let file = Loaded::parse(&bytes).map_err(|e| invalid(&weights, e))?;
         let layout = net.tensors();
         let mut params = vec![0.0; net.n_params];

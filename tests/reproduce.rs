@@ -3,26 +3,16 @@
 //! one; `--plan` prints the train commands that, run by hand, give the same files; and
 //! `--collect` rebuilds the same table. And `navtui plot`: real PNG and SVG pictures.
 
+mod common;
+use common::succeeds;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navtui");
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("navtui-repro-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn ok(cmd: &mut Command) -> std::process::Output {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
+    common::tmp_dir("repro", name)
 }
 
 /// Small networks, frequent selection and checkpoints: a real run in well under a second.
@@ -96,7 +86,7 @@ fn reproduce_resumes_plans_and_collects_to_the_same_files() {
     let cfg = tiny_config(&root);
     let (a, b, c) = (root.join("a"), root.join("b"), root.join("c"));
 
-    ok(Command::new(BIN).args(study_args(&a, &cfg)));
+    succeeds(Command::new(BIN).args(study_args(&a, &cfg)));
     let md = std::fs::read_to_string(a.join("table2.md")).unwrap();
     for r in RUNS {
         assert!(md.contains(&format!("| {r} |")), "{r} missing:\n{md}");
@@ -134,13 +124,13 @@ fn reproduce_resumes_plans_and_collects_to_the_same_files() {
     child.kill().unwrap();
     child.wait().unwrap();
     let killed_early = !b.join("table2.md").exists();
-    ok(Command::new(BIN).args(study_args(&b, &cfg)));
+    succeeds(Command::new(BIN).args(study_args(&b, &cfg)));
     same_runs(&a, &b);
     assert_eq!(table(&a), table(&b));
     assert!(killed_early, "the kill came too late to test a resume");
 
     // --plan: one train command per run; run by hand, then --collect.
-    let plan = ok(Command::new(BIN).args(study_args(&c, &cfg)).arg("--plan"));
+    let plan = succeeds(Command::new(BIN).args(study_args(&c, &cfg)).arg("--plan"));
     let lines: Vec<String> = String::from_utf8(plan.stdout)
         .unwrap()
         .lines()
@@ -152,9 +142,9 @@ fn reproduce_resumes_plans_and_collects_to_the_same_files() {
     for l in &lines {
         let words: Vec<&str> = l.split(' ').collect();
         assert_eq!(&words[..3], ["navtui", "train", "--no-ui"], "{l}");
-        ok(Command::new(BIN).args(&words[1..]));
+        succeeds(Command::new(BIN).args(&words[1..]));
     }
-    ok(Command::new(BIN).args([
+    succeeds(Command::new(BIN).args([
         "reproduce",
         "--collect",
         "--out",
@@ -167,9 +157,11 @@ fn reproduce_resumes_plans_and_collects_to_the_same_files() {
 
     // And --collect on a finished study rebuilds the same table.
     std::fs::remove_file(a.join("table2.json")).unwrap();
-    ok(Command::new(BIN)
-        .args(["reproduce", "--collect", "--eval-episodes", "3", "--out"])
-        .arg(&a));
+    succeeds(
+        Command::new(BIN)
+            .args(["reproduce", "--collect", "--eval-episodes", "3", "--out"])
+            .arg(&a),
+    );
     assert_eq!(table(&a), table(&b));
     let _ = std::fs::remove_dir_all(&root);
 }
@@ -216,25 +208,29 @@ fn decode(path: &Path) -> (u32, u32, usize, Vec<u8>) {
 fn plot_draws_paths_where_the_trace_says_and_curves_as_svg() {
     let dir = tmp("plot");
     let trace = dir.join("t.jsonl");
-    ok(Command::new(BIN)
-        .args([
-            "eval",
-            "--no-ui",
-            "--map",
-            "env1",
-            "--controller",
-            "apf",
-            "--episodes",
-            "3",
-            "--trace",
-        ])
-        .arg(&trace));
+    succeeds(
+        Command::new(BIN)
+            .args([
+                "eval",
+                "--no-ui",
+                "--map",
+                "env1",
+                "--controller",
+                "apf",
+                "--episodes",
+                "3",
+                "--trace",
+            ])
+            .arg(&trace),
+    );
     let png = dir.join("paths.png");
-    ok(Command::new(BIN)
-        .args(["plot", "trace"])
-        .arg(&trace)
-        .arg("-o")
-        .arg(&png));
+    succeeds(
+        Command::new(BIN)
+            .args(["plot", "trace"])
+            .arg(&trace)
+            .arg("-o")
+            .arg(&png),
+    );
     let (w, h, samples, px) = decode(&png);
     let size = [800.0, 800.0];
     assert_eq!((w, h), navtui::report::plot::trajectory_size(size));
@@ -269,25 +265,29 @@ fn plot_draws_paths_where_the_trace_says_and_curves_as_svg() {
     // Curves from a training log, as SVG: a well-formed document.
     let cfg = tiny_config(&dir);
     let run = dir.join("r");
-    ok(Command::new(BIN)
-        .args([
-            "train",
-            "--no-ui",
-            "--experiment",
-            "2",
-            "--episodes",
-            "12",
-            "--config",
-        ])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(&run));
+    succeeds(
+        Command::new(BIN)
+            .args([
+                "train",
+                "--no-ui",
+                "--experiment",
+                "2",
+                "--episodes",
+                "12",
+                "--config",
+            ])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&run),
+    );
     let svg = dir.join("c.svg");
-    ok(Command::new(BIN)
-        .args(["plot", "curves"])
-        .arg(dir.join("r.csv"))
-        .arg("-o")
-        .arg(&svg));
+    succeeds(
+        Command::new(BIN)
+            .args(["plot", "curves"])
+            .arg(dir.join("r.csv"))
+            .arg("-o")
+            .arg(&svg),
+    );
     let s = std::fs::read_to_string(&svg).unwrap();
     assert!(
         s.trim_start().starts_with("<svg") && s.trim_end().ends_with("</svg>"),

@@ -2,6 +2,9 @@
 //! equivalence, the two-thread mode, policy files (and every way they can be wrong), Ctrl-C,
 //! and a real (tiny) learning run.
 
+mod common;
+use common::succeeds;
+
 use navtui::config::Config;
 use navtui::controller::Controller;
 use navtui::headless::train::{Outputs, run};
@@ -13,21 +16,7 @@ use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("navtui-train-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Runs a built command of the binary and insists that it succeeded, showing its stderr.
-fn succeeds(cmd: &mut Command) -> std::process::Output {
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
+    common::tmp_dir("train", name)
 }
 
 /// A small but real configuration: paper algorithm, small networks, short stages.

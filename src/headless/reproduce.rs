@@ -273,17 +273,6 @@ fn total_episodes(cfg: &Config) -> u64 {
     cfg.train.stage_plan().iter().map(|s| s.episodes).sum()
 }
 
-/// A policy's metadata, if the file is there and reads.
-fn read_meta(weights: &Path) -> Option<PolicyMeta> {
-    let text = crate::fsio::read_text_limited(
-        &weights.with_extension("toml"),
-        crate::fsio::POLICY_META_LIMIT,
-        "policy metadata",
-    )
-    .ok()?;
-    toml::from_str(&text).ok()
-}
-
 fn status(out: &Outputs, cfg: &Config) -> anyhow::Result<Status> {
     let any = out.all().iter().any(|p| p.exists());
     if !any {
@@ -302,8 +291,9 @@ fn status(out: &Outputs, cfg: &Config) -> anyhow::Result<Status> {
             );
         }
     }
-    let done = read_meta(&out.last()).is_some_and(|m| m.episodes_trained >= total_episodes(cfg))
-        && read_meta(&out.policy()).is_some();
+    let done = PolicyMeta::read(&out.last())
+        .is_ok_and(|m| m.episodes_trained >= total_episodes(cfg))
+        && PolicyMeta::read(&out.policy()).is_ok();
     if done {
         return Ok(Status::Finished);
     }
@@ -436,8 +426,8 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         let reports = cached_eval(&path, &maps, &sim, n, || {
             crate::policy::load_controller(&weights.display().to_string(), &sim)
         })?;
-        let meta = read_meta(&out.policy()).context("the selected policy's metadata")?;
-        let last = read_meta(&out.last()).context("the last policy's metadata")?;
+        let meta = PolicyMeta::read(&out.policy())?;
+        let last = PolicyMeta::read(&out.last())?;
         let csv = std::fs::read_to_string(out.csv())
             .with_context(|| format!("{}: cannot read", out.csv().display()))?;
         results.push(RunResult {
