@@ -150,8 +150,9 @@ pub struct TrainArgs {
     /// 4 hierarchical+curriculum.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub experiment: Option<u8>,
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// Seeds everything (default 1).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Output stem: writes OUT.safetensors, OUT.toml, OUT.csv, OUT.ckpt.*
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -183,4 +184,29 @@ pub struct MapsArgs {
     /// Columns of the drawing (rows are half as many: terminal cells are tall).
     #[arg(long, default_value_t = 64)]
     pub width: usize,
+}
+
+impl SessionArgs {
+    /// Refuses the session flags that `command` has no use for (they are global in clap, so
+    /// every subcommand parses them): given, they would be silently ignored.
+    pub fn refuse_unused(&self, command: &str, uses: &[&str]) -> Result<(), String> {
+        let given = [
+            ("--map", self.map.is_some()),
+            ("--policy", self.policy.is_some()),
+            ("--controller", self.controller.is_some()),
+            ("--config", self.config.is_some()),
+            ("--set", !self.set.is_empty()),
+            ("--mouse", self.mouse),
+        ];
+        let unused: Vec<&str> = given
+            .iter()
+            .filter(|(flag, on)| *on && !uses.contains(flag))
+            .map(|(flag, _)| *flag)
+            .collect();
+        if unused.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("{command} does not use {}", unused.join(", ")))
+        }
+    }
 }

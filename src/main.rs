@@ -5,6 +5,21 @@ use navtui::headless;
 use navtui::worker::{Mode, Speed, WorkerConfig};
 
 fn run(cli: Cli) -> anyhow::Result<i32> {
+    let unused = |command: &str, uses: &[&str]| {
+        cli.session
+            .refuse_unused(command, uses)
+            .map_err(anyhow::Error::msg)
+    };
+    match &cli.command {
+        Some(Command::Eval(a)) if a.no_ui => unused(
+            "eval --no-ui",
+            &["--map", "--policy", "--controller", "--config", "--set"],
+        )?,
+        Some(Command::Train(a)) if a.no_ui => unused("train --no-ui", &["--config", "--set"])?,
+        Some(Command::Maps(_)) => unused("maps", &[])?,
+        Some(Command::Info) => unused("info", &[])?,
+        _ => {}
+    }
     match &cli.command {
         Some(Command::Eval(args)) if args.no_ui => headless::eval(&cli.session, args).map(|_| 0),
         Some(Command::Train(args)) if args.no_ui => {
@@ -50,7 +65,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         if let Some(p) = &t.precision {
             cfg.train.precision = headless::train::precision(p)?;
         }
-        seed = t.seed;
+        seed = t.seed.unwrap_or(1);
     }
     let cfg = cfg.with_sets(&s.set)?;
     if mode == Mode::Train && cfg.train.precision == navtui::nn::Precision::Bf16 {

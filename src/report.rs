@@ -365,6 +365,15 @@ impl Table2 {
             }
             s += "\n";
         }
+        s += "\nCollision and timeout (%) of the same actors, mean ± sd over seeds:\n\n";
+        s += &head("experiment", &maps);
+        for e in &self.experiments {
+            s += &format!("| {} |", e.label);
+            for m in &e.maps {
+                s += &format!(" {} / {} |", m.collision.pct(), m.timeout.pct());
+            }
+            s += "\n";
+        }
         s += "\nPer seed: success / collision / timeout (%) on each map, the episode the actor \
 was selected at, and the run's training episodes, steps and wall time.\n\n";
         let mut cols = vec!["selected at", "episodes", "steps", "wall time (s)"];

@@ -118,3 +118,41 @@ fn a_policy_is_found_by_its_run_stem_and_a_missing_one_lists_the_choices() {
     assert_eq!(code, 0, "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn flags_a_command_does_not_use_are_refused_not_ignored() {
+    // Parsed by every subcommand (they are the session's), used by only some.
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--map",
+            "/nonexistent.toml",
+            "--episodes",
+            "1",
+        ],
+        "train --no-ui does not use --map",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--policy",
+            "default",
+            "--controller",
+            "apf",
+        ],
+        "does not use --policy, --controller",
+    );
+    refused(
+        &["maps", "env2", "--config", "c.toml"],
+        "maps does not use --config",
+    );
+    refused(&["info", "--map", "env1"], "info does not use --map");
+    // --resume continues the checkpoint's own run: its seed and stem are not the flags'.
+    for extra in [["--seed", "3"], ["--out", "elsewhere"]] {
+        let mut args = vec!["train", "--no-ui", "--resume", "r.ckpt.safetensors"];
+        args.extend(extra);
+        refused(&args, "--resume continues the checkpoint's own run");
+    }
+}

@@ -54,7 +54,9 @@ enum Status {
 const MAX_JOBS: usize = 64;
 
 pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<i32> {
-    refuse_session_flags(session, "reproduce", true)?;
+    session
+        .refuse_unused("reproduce", &["--config", "--set"])
+        .map_err(anyhow::Error::msg)?;
     let runs = runs(args)?;
     let cfg_of = |e: u8| -> anyhow::Result<Config> {
         let mut cfg = Config::load_or_default(session.config.as_deref())?;
@@ -196,38 +198,6 @@ fn runs(args: &ReproduceArgs) -> anyhow::Result<Vec<RunSpec>> {
     Ok(out)
 }
 
-/// Flags of the session that a headless study command has no use for are refused, not
-/// ignored.
-fn refuse_session_flags(
-    session: &SessionArgs,
-    command: &str,
-    takes_config: bool,
-) -> anyhow::Result<()> {
-    let mut unused = Vec::new();
-    if session.map.is_some() {
-        unused.push("--map");
-    }
-    if session.policy.is_some() {
-        unused.push("--policy");
-    }
-    if session.controller.is_some() {
-        unused.push("--controller");
-    }
-    if session.mouse {
-        unused.push("--mouse");
-    }
-    if !takes_config && session.config.is_some() {
-        unused.push("--config");
-    }
-    if !takes_config && !session.set.is_empty() {
-        unused.push("--set");
-    }
-    if !unused.is_empty() {
-        bail!("{command} does not use {}", unused.join(", "));
-    }
-    Ok(())
-}
-
 /// The `navtui train` command a run is (for `--plan`), shell-quoted.
 fn command_line(r: &RunSpec, args: &ReproduceArgs, session: &SessionArgs) -> String {
     let mut words = vec![
@@ -320,12 +290,16 @@ fn train_one(
         Status::Resume(ckpt) => super::train::build(
             &SessionArgs::default(),
             &TrainArgs {
+                no_ui: true,
+                experiment: None,
+                seed: None,
+                out: None,
+                episodes: None,
                 resume: Some(ckpt.clone()),
                 threads2,
-                experiment: None,
-                episodes: None,
-                out: None,
-                ..train_args(r, &out, args)
+                precision: None,
+                stop_after: None,
+                force: false,
             },
         )?,
         _ => super::train::build(
@@ -363,7 +337,7 @@ fn train_args(r: &RunSpec, out: &Outputs, args: &ReproduceArgs) -> TrainArgs {
     TrainArgs {
         no_ui: true,
         experiment: Some(r.experiment),
-        seed: r.seed,
+        seed: Some(r.seed),
         out: Some(out.stem.clone()),
         episodes: args.episodes,
         resume: None,
@@ -545,7 +519,9 @@ fn cached_eval(
 
 /// `navtui plot`: the pictures from files a user already has.
 pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
-    refuse_session_flags(session, "plot", false)?;
+    session
+        .refuse_unused("plot", &[])
+        .map_err(anyhow::Error::msg)?;
     match &args.what {
         PlotWhat::Curves { files, out, window } => {
             if !(1..=100_000).contains(window) {

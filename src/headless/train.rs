@@ -82,6 +82,8 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     }
     if let Some(ckpt) = &args.resume {
         if args.experiment.is_some()
+            || args.seed.is_some()
+            || args.out.is_some()
             || args.episodes.is_some()
             || args.precision.is_some()
             || args.force
@@ -89,7 +91,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             || !session.set.is_empty()
         {
             bail!(
-                "--resume continues the checkpoint's own run: drop --experiment, --episodes, --precision, --force, --config and --set"
+                "--resume continues the checkpoint's own run (its seed, stem and config): drop --experiment, --seed, --out, --episodes, --precision, --force, --config and --set"
             );
         }
         let name = ckpt.to_string_lossy();
@@ -127,7 +129,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         PathBuf::from(format!(
             "policies/exp{}-seed{}",
             args.experiment.map_or("x".to_string(), |e| e.to_string()),
-            args.seed
+            args.seed.unwrap_or(1)
         ))
     });
     let out = Outputs { stem };
@@ -146,7 +148,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             out.checkpoint().display()
         );
     }
-    Ok((Trainer::new(cfg, args.seed)?, out))
+    Ok((Trainer::new(cfg, args.seed.unwrap_or(1))?, out))
 }
 
 /// The `--precision` flag's value as the config's.
