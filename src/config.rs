@@ -97,9 +97,9 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
     match at.get(*last) {
         Some(old) if old.type_str() != value.type_str() && !numeric_pair(old, &value) => {
             Err(format!(
-                "{key} takes a {}, not a {}",
-                old.type_str(),
-                value.type_str()
+                "{key} takes {}, not {}",
+                with_article(old.type_str()),
+                with_article(value.type_str())
             ))
         }
         Some(old) => {
@@ -112,6 +112,16 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
         }
         None => Err(format!("unknown key {key}")),
     }
+}
+
+/// "an integer", "an array", "a string": TOML's type names with their article.
+pub(crate) fn with_article(kind: &str) -> String {
+    let article = if kind.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
+    format!("{article} {kind}")
 }
 
 fn numeric_pair(old: &toml::Value, new: &toml::Value) -> bool {
@@ -176,7 +186,7 @@ mod tests {
                 "unknown key train.ddpg.actor_rate",
             ),
             ("train.nope.x=1", "unknown key train.nope"),
-            ("train.ddpg.batch=big", "takes a integer, not a string"),
+            ("train.ddpg.batch=big", "takes an integer, not a string"),
             ("train.ddpg.actor_lr", "expected KEY=VALUE"),
             ("train.ddpg.actor_lr=-1", "--set"),
             (

@@ -81,10 +81,21 @@ impl PolicyMeta {
             err: e,
         })?;
         let text = String::from_utf8(bytes).map_err(|_| invalid(&mpath, "not UTF-8"))?;
-        let version = toml::from_str::<toml::Table>(&text)
-            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?
-            .get("format_version")
-            .and_then(|v| v.as_integer());
+        let table = toml::from_str::<toml::Table>(&text)
+            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?;
+        let version = match table.get("format_version") {
+            Some(toml::Value::Integer(v)) => Some(*v),
+            Some(other) => {
+                return Err(invalid(
+                    &mpath,
+                    format!(
+                        "format_version must be an integer, not {}",
+                        crate::config::with_article(other.type_str())
+                    ),
+                ));
+            }
+            None => None,
+        };
         match version {
             Some(v) if v == i64::from(FORMAT_VERSION) => {}
             Some(v) => {

@@ -255,6 +255,18 @@ fn policy_files_refused_with_reasons() {
         "{e}"
     );
 
+    // A version of the wrong type is not "missing".
+    std::fs::write(
+        &meta,
+        toml_text.replacen("format_version = 1", "format_version = \"1\"", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(
+        e.contains("format_version must be an integer, not a string"),
+        "{e}"
+    );
+
     // Wrong shape: the metadata says the trunk is wider than the tensors are.
     std::fs::write(
         &meta,
