@@ -18,6 +18,9 @@ pub const BUNDLED: [(&str, &str); 5] = [
     ("random20", include_str!("../maps/random20.toml")),
 ];
 
+/// The longest side a map may have (units; the paper's maps are 800).
+pub const MAX_SIDE: f64 = 100_000.0;
+
 /// An obstacle as the file states it (and as traces report it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "lowercase")]
@@ -94,7 +97,7 @@ fn shown(e: &MapError) -> String {
 #[serde(deny_unknown_fields)]
 struct RawMap {
     name: Spanned<String>,
-    size: Option<Spanned<[f64; 2]>>,
+    size: Option<Spanned<Vec<f64>>>,
     #[serde(default)]
     obstacle: Vec<Spanned<RawObstacle>>,
     random: Option<Spanned<RawRandom>>,
@@ -144,7 +147,10 @@ impl Map {
                     path: shown.clone(),
                     line: 0,
                     col: 0,
-                    what: if path.extension().is_none() && !path.exists() {
+                    // `symlink_metadata`, not `exists`: a link loop or a dangling link is there,
+                    // and its read error says what is wrong with it.
+                    what: if path.extension().is_none() && std::fs::symlink_metadata(path).is_err()
+                    {
                         format!(
                             "no such map file, and not a bundled map name (bundled: {})",
                             BUNDLED.map(|(n, _)| n).join(", ")
@@ -177,9 +183,22 @@ impl Map {
         if name.is_empty() {
             return Err(err_at(raw.name.span().start, "name is empty".into()));
         }
+        if let Some(c) = name.chars().find(|c| c.is_control()) {
+            // Names are printed to terminals: an escape sequence in one would drive them.
+            return Err(err_at(
+                raw.name.span().start,
+                format!("name contains the control character {:?}", c),
+            ));
+        }
         let size = match &raw.size {
             Some(s) => {
-                let v = *s.get_ref();
+                let v = s.get_ref();
+                if v.len() != 2 {
+                    return Err(err_at(
+                        s.span().start,
+                        format!("size must be [width, height], got {} numbers", v.len()),
+                    ));
+                }
                 if !v.iter().all(|x| x.is_finite() && *x > 0.0) {
                     return Err(err_at(
                         s.span().start,
@@ -189,7 +208,16 @@ impl Map {
                         ),
                     ));
                 }
-                v
+                if v.iter().any(|x| *x > MAX_SIDE) {
+                    return Err(err_at(
+                        s.span().start,
+                        format!(
+                            "size [{}, {}] is over the {MAX_SIDE}-unit limit of a side",
+                            v[0], v[1]
+                        ),
+                    ));
+                }
+                [v[0], v[1]]
             }
             None => [800.0, 800.0],
         };

@@ -53,6 +53,8 @@ const MERGE_HEADINGS: usize = 120;
 const HEURISTIC_WEIGHT: f64 = 2.0;
 /// Cell size of the heuristic's grid search.
 const GRID_CELL: f64 = 5.0;
+/// Cells the heuristic's grid has at most.
+const GRID_BUDGET: f64 = 4_000_000.0;
 /// Cells of the proof: position and heading.
 const PROOF_CELL: f64 = 2.0;
 const PROOF_HEADINGS: usize = 240;
@@ -137,6 +139,7 @@ impl Controller for Planner {
 /// centres are clear of obstacles by a little less than half the agent's width (so that no
 /// passage the agent fits through is closed).
 struct Heuristic {
+    cell: f64,
     cols: usize,
     rows: usize,
     dist: Vec<f64>,
@@ -144,26 +147,28 @@ struct Heuristic {
 
 impl Heuristic {
     fn new(world: &World, target: Vec2, cfg: &SimConfig) -> Heuristic {
-        let cols = (world.size[0] / GRID_CELL).ceil().max(1.0) as usize;
-        let rows = (world.size[1] / GRID_CELL).ceil().max(1.0) as usize;
-        let need = cfg.agent_width / 2.0 - GRID_CELL * std::f64::consts::FRAC_1_SQRT_2;
+        // Coarser on a large map, so the grid stays within its budget.
+        let cell = GRID_CELL.max((world.size[0] * world.size[1] / GRID_BUDGET).sqrt());
+        let cols = (world.size[0] / cell).ceil().max(1.0) as usize;
+        let rows = (world.size[1] / cell).ceil().max(1.0) as usize;
+        let need = cfg.agent_width / 2.0 - cell * std::f64::consts::FRAC_1_SQRT_2;
         let free: Vec<bool> = (0..rows * cols)
             .map(|i| {
                 let p = Vec2::new(
-                    ((i % cols) as f64 + 0.5) * GRID_CELL,
-                    ((i / cols) as f64 + 0.5) * GRID_CELL,
+                    ((i % cols) as f64 + 0.5) * cell,
+                    ((i / cols) as f64 + 0.5) * cell,
                 );
                 world.clearance_at(p) > need
             })
             .collect();
         let mut dist = vec![f64::INFINITY; rows * cols];
-        let cell = |p: Vec2| -> Option<usize> {
-            let (i, j) = ((p.x / GRID_CELL).floor(), (p.y / GRID_CELL).floor());
+        let cell_of = |p: Vec2| -> Option<usize> {
+            let (i, j) = ((p.x / cell).floor(), (p.y / cell).floor());
             (i >= 0.0 && j >= 0.0 && (i as usize) < cols && (j as usize) < rows)
                 .then(|| j as usize * cols + i as usize)
         };
         let mut heap = BinaryHeap::new();
-        if let Some(t) = cell(target) {
+        if let Some(t) = cell_of(target) {
             dist[t] = 0.0;
             heap.push((Reverse(Ordered(0.0)), t));
         }
@@ -190,19 +195,24 @@ impl Heuristic {
                 if !free[n] {
                     continue;
                 }
-                let nd = d + GRID_CELL * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
+                let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
                 if nd < dist[n] {
                     dist[n] = nd;
                     heap.push((Reverse(Ordered(nd)), n));
                 }
             }
         }
-        Heuristic { cols, rows, dist }
+        Heuristic {
+            cell,
+            cols,
+            rows,
+            dist,
+        }
     }
 
     /// Steps still needed from `p` (infinite where the grid finds no way).
     fn steps(&self, p: Vec2, cfg: &SimConfig) -> f64 {
-        let (i, j) = ((p.x / GRID_CELL).floor(), (p.y / GRID_CELL).floor());
+        let (i, j) = ((p.x / self.cell).floor(), (p.y / self.cell).floor());
         if i < 0.0 || j < 0.0 || i as usize >= self.cols || j as usize >= self.rows {
             return f64::INFINITY;
         }

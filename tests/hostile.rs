@@ -156,3 +156,38 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         refused(&args, "--resume continues the checkpoint's own run");
     }
 }
+
+#[test]
+fn a_grid_finer_than_its_budget_and_a_link_loop_are_refused_with_reasons() {
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--set",
+            "sim.grid_cell=0.001",
+        ],
+        "over the budget of 16000000; raise sim.grid_cell",
+    );
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-loop-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let _ = std::fs::remove_file(&a);
+    let _ = std::fs::remove_file(&b);
+    std::os::unix::fs::symlink(&b, &a).unwrap();
+    std::os::unix::fs::symlink(&a, &b).unwrap();
+    // Not "no such map file": the link is there, and the OS says what is wrong with it.
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--map",
+            a.to_str().unwrap(),
+        ],
+        "cannot read: Too many levels of symbolic links",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

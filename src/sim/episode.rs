@@ -34,7 +34,19 @@ pub enum DrawError {
     },
     #[error("{map}: no free space for the agent ({clearance:.1} units clearance) anywhere")]
     NoFreeSpace { map: String, clearance: f64 },
+    #[error(
+        "{map}: its occupancy grid would have {cells} cells of {cell} units, over the budget of {budget}; raise sim.grid_cell or use a smaller map"
+    )]
+    GridTooLarge {
+        map: String,
+        cells: f64,
+        cell: f64,
+        budget: u64,
+    },
 }
+
+/// Cells the episode drawer's occupancy grid may have (a byte or two each).
+pub const GRID_CELL_BUDGET: u64 = 16_000_000;
 
 /// Draws episodes for one map. Holds the static occupancy grid so that each draw only
 /// rasterises the random obstacles.
@@ -51,6 +63,15 @@ pub struct Drawer {
 
 impl Drawer {
     pub fn new(map: &Map, cfg: &SimConfig) -> Result<Drawer, DrawError> {
+        let cells = (map.size[0] / cfg.grid_cell).ceil() * (map.size[1] / cfg.grid_cell).ceil();
+        if !(cells <= GRID_CELL_BUDGET as f64) {
+            return Err(DrawError::GridTooLarge {
+                map: format!("{} (map {})", map.source, map.name),
+                cells,
+                cell: cfg.grid_cell,
+                budget: GRID_CELL_BUDGET,
+            });
+        }
         let world = World::new(map);
         let grid = Grid::new(&world, cfg.grid_cell, cfg.agent_width / 2.0);
         let d = Drawer {
