@@ -64,7 +64,8 @@ pub struct Drawer {
 impl Drawer {
     pub fn new(map: &Map, cfg: &SimConfig) -> Result<Drawer, DrawError> {
         let cells = (map.size[0] / cfg.grid_cell).ceil() * (map.size[1] / cfg.grid_cell).ceil();
-        if !(cells <= GRID_CELL_BUDGET as f64) {
+        // Finite: sizes and sim.grid_cell are validated finite and positive.
+        if cells > GRID_CELL_BUDGET as f64 {
             return Err(DrawError::GridTooLarge {
                 map: format!("{} (map {})", map.source, map.name),
                 cells,
