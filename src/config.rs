@@ -6,6 +6,11 @@ use crate::sim::SimConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Bytes the replay memory may take.
+pub const REPLAY_BUDGET: f64 = 4.0 * (1u64 << 30) as f64;
+/// Bytes the update's batch buffers may take.
+pub const BATCH_BUDGET: f64 = 2.0 * (1u64 << 30) as f64;
+
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Config {
@@ -38,7 +43,43 @@ impl Config {
 
     pub fn validate(&self) -> Result<(), String> {
         self.sim.validate()?;
-        self.train.validate()
+        self.train.validate()?;
+        self.check_memory()
+    }
+
+    /// Refuses a run whose replay memory or batch buffers would exceed their budgets, before
+    /// anything is allocated for them.
+    fn check_memory(&self) -> Result<(), String> {
+        let gib = |b: f64| b / f64::from(1u32 << 30);
+        let obs = self.sim.obs_len() as f64;
+        let d = &self.train.ddpg;
+        // Per transition: observation, next observation, action, reward, terminal flag.
+        let replay = d.replay_capacity as f64 * (2.0 * obs + 3.0) * 4.0;
+        if replay > REPLAY_BUDGET {
+            return Err(format!(
+                "train.ddpg.replay_capacity = {} needs {:.1} GiB of replay memory, over the {:.0} GiB budget",
+                d.replay_capacity,
+                gib(replay),
+                gib(REPLAY_BUDGET)
+            ));
+        }
+        // Activations, their gradients and the sampled batch, for both networks, in f32
+        // (a generous factor 8 over the units of every layer).
+        let n = &self.train.net;
+        let units: usize = [&n.obstacle, &n.goal, &n.trunk, &n.critic]
+            .iter()
+            .flat_map(|v| v.iter())
+            .sum();
+        let batch = d.batch as f64 * (units as f64 + 2.0 * obs) * 4.0 * 8.0;
+        if batch > BATCH_BUDGET {
+            return Err(format!(
+                "train.ddpg.batch = {} needs about {:.1} GiB of update buffers with these layer sizes, over the {:.0} GiB budget",
+                d.batch,
+                gib(batch),
+                gib(BATCH_BUDGET)
+            ));
+        }
+        Ok(())
     }
 
     pub fn to_toml(&self) -> String {

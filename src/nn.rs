@@ -46,6 +46,13 @@ impl Default for NetConfig {
     }
 }
 
+/// Layers per module and units per layer at most.
+pub const MAX_DEPTH: usize = 16;
+pub const MAX_WIDTH: usize = 4096;
+/// Weights between hidden layers, over the actor's modules and the critic (the paper's
+/// networks have about 1.2 M).
+pub const MAX_HIDDEN_WEIGHTS: usize = 16_000_000;
+
 impl NetConfig {
     pub fn validate(&self) -> Result<(), String> {
         for (name, v) in [
@@ -59,6 +66,25 @@ impl NetConfig {
                     "train.net.{name} must be a non-empty list of positive sizes"
                 ));
             }
+            // Bounded before any network is built from them (a downloaded policy file
+            // states its own sizes).
+            if v.len() > MAX_DEPTH || v.iter().any(|w| *w > MAX_WIDTH) {
+                return Err(format!(
+                    "train.net.{name} = {v:?}: at most {MAX_DEPTH} layers of at most {MAX_WIDTH} units"
+                ));
+            }
+        }
+        let products = |v: &[usize]| v.windows(2).map(|w| w[0] * w[1]).sum::<usize>();
+        let hidden = products(&self.obstacle)
+            + products(&self.goal)
+            + products(&self.trunk)
+            + products(&self.critic)
+            + (self.obstacle[self.obstacle.len() - 1] + self.goal[self.goal.len() - 1])
+                * self.trunk[0];
+        if hidden > MAX_HIDDEN_WEIGHTS {
+            return Err(format!(
+                "train.net: {hidden} weights between hidden layers, over the budget of {MAX_HIDDEN_WEIGHTS}"
+            ));
         }
         if !(self.output_init.is_finite() && self.output_init >= 0.0) {
             return Err("train.net.output_init must be finite and >= 0".into());

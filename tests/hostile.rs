@@ -191,3 +191,42 @@ fn a_grid_finer_than_its_budget_and_a_link_loop_are_refused_with_reasons() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn sizes_that_would_exhaust_memory_are_refused_before_allocation() {
+    for (set, want) in [
+        (
+            "sim.beams=100000000",
+            "sim.beams must be between 2 and 1000",
+        ),
+        (
+            "train.net.trunk=[100000000, 100000000]",
+            "at most 16 layers of at most 4096 units",
+        ),
+        (
+            "train.net.critic=[4096, 4096, 4096, 4096, 4096]",
+            "weights between hidden layers, over the budget of 16000000",
+        ),
+        (
+            "train.ddpg.replay_capacity=100000000000",
+            "GiB of replay memory, over the 4 GiB budget",
+        ),
+    ] {
+        refused(&["train", "--no-ui", "--episodes", "1", "--set", set], want);
+    }
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--set",
+            "train.ddpg.replay_capacity=10000000",
+            "--set",
+            "train.ddpg.batch=10000000",
+            "--set",
+            "train.ddpg.warmup=10000000",
+        ],
+        "GiB of update buffers with these layer sizes, over the 2 GiB budget",
+    );
+}

@@ -267,6 +267,15 @@ fn policy_files_refused_with_reasons() {
         "{e}"
     );
 
+    // Sizes that would allocate gigabytes are refused before the network is built.
+    std::fs::write(
+        &meta,
+        toml_text.replacen("trunk = [16, 16]", "trunk = [100000000, 100000000]", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(e.contains("at most 16 layers of at most 4096 units"), "{e}");
+
     // Wrong shape: the metadata says the trunk is wider than the tensors are.
     std::fs::write(
         &meta,

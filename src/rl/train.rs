@@ -129,7 +129,7 @@ pub struct Trainer {
 
 impl Trainer {
     pub fn new(cfg: Config, seed: u64) -> anyhow::Result<Trainer> {
-        cfg.train.validate().map_err(anyhow::Error::msg)?;
+        cfg.validate().map_err(anyhow::Error::msg)?;
         let mut stages = Vec::new();
         let mut first = 0;
         for s in cfg.train.stage_plan() {

@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Laser beams at most (each is a ray cast per step and an input of every network).
+pub const MAX_BEAMS: usize = 1000;
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
@@ -136,8 +139,11 @@ impl SimConfig {
                 ));
             }
         }
-        if self.beams < 2 {
-            return Err(format!("sim.beams must be at least 2, got {}", self.beams));
+        if !(2..=MAX_BEAMS).contains(&self.beams) {
+            return Err(format!(
+                "sim.beams must be between 2 and {MAX_BEAMS}, got {}",
+                self.beams
+            ));
         }
         if self.max_steps == 0 || self.target_redraw_every == 0 || self.max_draw_tries == 0 {
             return Err(
