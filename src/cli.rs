@@ -182,8 +182,8 @@ pub struct MapsArgs {
     /// Draw this map (a name or a file) as text.
     pub name: Option<String>,
     /// Columns of the drawing (rows are half as many: terminal cells are tall).
-    #[arg(long, default_value_t = 64)]
-    pub width: usize,
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u16).range(4..=1000))]
+    pub width: u16,
 }
 
 impl SessionArgs {

@@ -197,7 +197,7 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
                 }
                 None => Vec::new(),
             };
-            write!(out, "{}", render_map(&m, &random, args.width))?;
+            write!(out, "{}", render_map(&m, &random, usize::from(args.width)))?;
             if let Some(r) = m.random {
                 writeln!(
                     out,

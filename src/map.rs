@@ -20,6 +20,10 @@ pub const BUNDLED: [(&str, &str); 5] = [
 
 /// The longest side a map may have (units; the paper's maps are 800).
 pub const MAX_SIDE: f64 = 100_000.0;
+/// Listed obstacles at most (the paper's maps have 9–18).
+pub const MAX_OBSTACLES: usize = 10_000;
+/// Random squares at most (random20 has 20).
+pub const MAX_RANDOM: usize = 1_000;
 
 /// An obstacle as the file states it (and as traces report it).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -222,6 +226,15 @@ impl Map {
             None => [800.0, 800.0],
         };
 
+        if raw.obstacle.len() > MAX_OBSTACLES {
+            return Err(err_at(
+                raw.obstacle[MAX_OBSTACLES].span().start,
+                format!(
+                    "{} obstacles, over the limit of {MAX_OBSTACLES} (every step tests each one)",
+                    raw.obstacle.len()
+                ),
+            ));
+        }
         let mut obstacles = Vec::with_capacity(raw.obstacle.len());
         for (i, spanned) in raw.obstacle.iter().enumerate() {
             let at = spanned.span().start;
@@ -318,6 +331,20 @@ impl Map {
                     return Err(err_at(
                         r.span().start,
                         format!("random: size {} does not fit in the map", spec.size),
+                    ));
+                }
+                // Each square is placed anew every episode; past these the draws run long
+                // before failing (count 3000 took 1.7 s, 100 000 took 71 s).
+                let covered = spec.count as f64 * spec.size * spec.size;
+                if spec.count > MAX_RANDOM || covered > 0.5 * size[0] * size[1] {
+                    return Err(err_at(
+                        r.span().start,
+                        format!(
+                            "random: {} squares of {} cover {:.0} % of the map; at most {MAX_RANDOM} squares covering at most half of it",
+                            spec.count,
+                            spec.size,
+                            100.0 * covered / (size[0] * size[1])
+                        ),
                     ));
                 }
                 Some(RandomSpec {

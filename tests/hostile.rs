@@ -230,3 +230,38 @@ fn sizes_that_would_exhaust_memory_are_refused_before_allocation() {
         "GiB of update buffers with these layer sizes, over the 2 GiB budget",
     );
 }
+
+#[test]
+fn too_many_obstacles_and_a_huge_drawing_width_are_refused() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-many-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("many.toml");
+    let mut text = String::from("name = \"many\"\n");
+    for i in 0..10_001 {
+        text += &format!(
+            "[[obstacle]]\nshape = \"circle\"\nx = {}\ny = {}\nr = 1\n",
+            10 + (i % 100) * 7,
+            10 + (i / 100) * 7
+        );
+    }
+    std::fs::write(&path, text).unwrap();
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--map",
+            path.to_str().unwrap(),
+        ],
+        "10001 obstacles, over the limit of 10000",
+    );
+    // A usage error (clap's exit 2), not a crash.
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["maps", "env3", "--width", "18446744073709551615"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--width"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -46,6 +46,8 @@ invalid! {
     field_for_other_shape: "field_for_other_shape.toml" => ":3:1:", "field `r` does not apply";
     random_negative: "random_negative.toml" => ":3:1:", "random: size must be finite and positive";
     no_free_space: "no_free_space.toml" => "no free space for the agent";
+    random_too_many: "random_too_many.toml" => ":2:1:", "random: 1001 squares of 5", "at most 1000 squares";
+    random_covers_the_map: "random_covers_the_map.toml" => ":2:1:", "cover 70 % of the map";
     size_three_numbers: "size_three_numbers.toml" => ":2:8:", "size must be [width, height], got 3 numbers";
     size_over_limit: "size_over_limit.toml" => ":2:8:", "over the 100000-unit limit of a side";
     control_character_name: "control_character_name.toml" => ":1:8:", "name contains the control character '\\u{1b}'";
