@@ -15,6 +15,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
+    remove_stale_temps(&dir, &name);
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -26,6 +27,34 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Removes the temp files an earlier, killed save of `name` left in `dir`
+/// (`.NAME.PID.tmp` whose process is gone), so that a kill during a save of a 16 MB
+/// checkpoint does not leave 16 MB behind for good. A live process's temp file is left alone.
+fn remove_stale_temps(dir: &Path, name: &str) {
+    // Without /proc there is no telling a dead writer from a live one: leave them.
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let prefix = format!(".{name}.");
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let Some(pid) = file
+            .to_str()
+            .and_then(|f| f.strip_prefix(&prefix))
+            .and_then(|f| f.strip_suffix(".tmp"))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// Size limits of the files navtui reads (README, "Limits").
@@ -105,6 +134,23 @@ mod tests {
             with_suffix(Path::new("p/a.b"), ".csv"),
             PathBuf::from("p/a.b.csv")
         );
+    }
+
+    #[test]
+    fn a_dead_writers_temp_file_goes_at_the_next_save_a_live_ones_stays() {
+        let dir = std::env::temp_dir().join(format!("navtui-fsio-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // No process has pid 4294967295; pid 1 is always alive.
+        let dead = dir.join(".x.bin.4294967295.tmp");
+        let live = dir.join(".x.bin.1.tmp");
+        let other = dir.join(".y.bin.4294967295.tmp");
+        for p in [&dead, &live, &other] {
+            std::fs::write(p, b"partial").unwrap();
+        }
+        write_atomic(&dir.join("x.bin"), b"whole").unwrap();
+        assert!(!dead.exists() && live.exists() && other.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

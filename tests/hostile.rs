@@ -265,3 +265,49 @@ fn too_many_obstacles_and_a_huge_drawing_width_are_refused() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--width"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_checkpoint_with_flipped_tensor_bytes_is_refused_at_resume() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-ckpt-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "[train]\nselect_every = 0\ncheckpoint_every = 0\n[train.net]\nobstacle = [8]\ngoal = [8]\ntrunk = [8]\ncritic = [16]\n",
+    )
+    .unwrap();
+    let stem = dir.join("r");
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "train",
+            "--no-ui",
+            "--episodes",
+            "4",
+            "--stop-after",
+            "2",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(&stem)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ckpt = dir.join("r.ckpt.safetensors");
+    let mut bytes = std::fs::read(&ckpt).unwrap();
+    let n = bytes.len();
+    for b in &mut bytes[n - 4096..] {
+        *b ^= 0x5a;
+    }
+    std::fs::write(&ckpt, bytes).unwrap();
+    refused(
+        &["train", "--no-ui", "--resume", ckpt.to_str().unwrap()],
+        "the tensor data does not match its checksum",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

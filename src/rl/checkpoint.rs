@@ -45,11 +45,8 @@ fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
     }
 }
 
-/// Writes the trainer's state; it must be between episodes.
-pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
-    if t.in_episode() {
-        bail!("a checkpoint is taken between episodes");
-    }
+/// Every tensor a checkpoint holds, in the order it is written.
+fn tensors(t: &Trainer) -> Vec<Out<'_>> {
     let a = &t.agent;
     let (al, cl) = (a.actor.tensors(), a.critic.tensors());
     let mut out = named("", &al, &a.actor_p);
@@ -77,6 +74,37 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
             data,
         });
     }
+    out
+}
+
+/// FNV-1a over every tensor's name and f32 bit patterns: a flipped byte anywhere in the
+/// tensor data (or a tensor renamed) changes it. Written at save, recomputed at load from
+/// what was restored.
+fn checksum(out: &[Out]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut mix = |x: u64| {
+        h ^= x;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    };
+    for o in out {
+        for b in o.name.bytes() {
+            mix(u64::from(b));
+        }
+        for v in o.data {
+            mix(u64::from(v.to_bits()));
+        }
+    }
+    h
+}
+
+/// Writes the trainer's state; it must be between episodes.
+pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
+    if t.in_episode() {
+        bail!("a checkpoint is taken between episodes");
+    }
+    let a = &t.agent;
+    let r = &t.replay;
+    let out = tensors(t);
     let state = State {
         seed: t.seed,
         episode: t.episode,
@@ -99,6 +127,7 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
     md.insert("format_version".into(), FORMAT_VERSION.to_string());
     md.insert("state".into(), serde_json::to_string(&state)?);
     md.insert("config".into(), t.cfg.to_toml());
+    md.insert("checksum".into(), format!("{:016x}", checksum(&out)));
     let bytes = serialize(&out, &md).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     write_atomic(path, &bytes)
         .with_context(|| format!("{}: cannot write checkpoint", path.display()))
@@ -186,6 +215,15 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             wall_time_s: state.best_wall_time_s,
             report,
         });
+    }
+    let want = md
+        .get("checksum")
+        .ok_or_else(|| anyhow!("{shown}: no checksum of its tensor data"))?;
+    let got = format!("{:016x}", checksum(&tensors(&t)));
+    if *want != got {
+        bail!(
+            "{shown}: the tensor data does not match its checksum ({got}, recorded {want}): the file is damaged"
+        );
     }
     t.last_selection = state.last_selection;
     t.prior_seconds = state.elapsed_s;
