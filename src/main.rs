@@ -91,6 +91,13 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         speed: Speed::RealTime,
         paused: false,
     };
+    // Checked last, after every flag and file, so that those errors come first.
+    use std::io::IsTerminal;
+    if !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
+        anyhow::bail!(
+            "the interactive session needs a terminal (stdin and stdout); for a headless run add --no-ui"
+        );
+    }
     navtui::ui::run(w, s.mouse)?;
     Ok(0)
 }

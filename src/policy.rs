@@ -227,6 +227,26 @@ impl Policy {
                 ),
             ));
         }
+        // An action means "turn by this many degrees"; a policy run under another turn
+        // scale, or a lidar of another range, sees and steers in units it never learned.
+        if meta.action_scale_deg != sim.max_turn_deg {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "trained with a turn of {}° per action unit, the simulator has sim.max_turn_deg = {}",
+                    meta.action_scale_deg, sim.max_turn_deg
+                ),
+            ));
+        }
+        if meta.config.sim.max_range != sim.max_range {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "trained with a lidar range of {}, the simulator has sim.max_range = {}",
+                    meta.config.sim.max_range, sim.max_range
+                ),
+            ));
+        }
         meta.sizes.validate().map_err(|e| invalid(&mpath, e))?;
         let net = ActorNet::new(meta.network, meta.beams, &meta.sizes);
         let bytes = crate::fsio::read_limited(&weights, crate::fsio::POLICY_LIMIT, "a policy")

@@ -311,3 +311,36 @@ fn a_checkpoint_with_flipped_tensor_bytes_is_refused_at_resume() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_policy_refuses_a_simulator_it_was_not_trained_for_and_the_session_needs_a_terminal() {
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--policy",
+            "default",
+            "--episodes",
+            "1",
+            "--set",
+            "sim.max_turn_deg=30",
+        ],
+        "trained with a turn of 6° per action unit, the simulator has sim.max_turn_deg = 30",
+    );
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--policy",
+            "default",
+            "--episodes",
+            "1",
+            "--set",
+            "sim.max_range=100",
+        ],
+        "trained with a lidar range of 150, the simulator has sim.max_range = 100",
+    );
+    // The test harness gives no terminal: the session says so instead of an OS error.
+    refused(&["eval"], "the interactive session needs a terminal");
+    refused(&["--map", "env2"], "for a headless run add --no-ui");
+}
