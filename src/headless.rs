@@ -62,16 +62,20 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
     let mut trace = match &args.trace {
-        Some(p) => Some(std::io::BufWriter::new(
-            std::fs::File::create(p).with_context(|| format!("{}: cannot create", p.display()))?,
-        )),
+        Some(p) => Some(Named {
+            inner: std::io::BufWriter::new(
+                std::fs::File::create(p)
+                    .with_context(|| format!("{}: cannot create", p.display()))?,
+            ),
+            path: p.display().to_string(),
+        }),
         None => None,
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
     let reports = evaluate_maps(&maps, &cfg.sim, ctrl.as_ref(), args.episodes, args.seed, t)?;
     if let Some(mut w) = trace {
-        w.flush().context("writing the trace")?;
+        w.flush()?;
     }
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
@@ -83,6 +87,28 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     }
     eprintln!("evaluated in {elapsed:.2} s");
     Ok(())
+}
+
+/// A writer whose errors name its file (`--trace /dev/full` said only "No space left on
+/// device").
+struct Named<W> {
+    inner: W,
+    path: String,
+}
+
+impl<W: Write> Write for Named<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let path = &self.path;
+        self.inner
+            .write(buf)
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{path}: writing the trace: {e}")))
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        let path = &self.path;
+        self.inner
+            .flush()
+            .map_err(|e| std::io::Error::new(e.kind(), format!("{path}: writing the trace: {e}")))
+    }
 }
 
 /// Evaluates `ctrl` on each map (`episodes` per map, else the map's protocol count).

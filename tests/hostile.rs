@@ -344,3 +344,22 @@ fn a_policy_refuses_a_simulator_it_was_not_trained_for_and_the_session_needs_a_t
     refused(&["eval"], "the interactive session needs a terminal");
     refused(&["--map", "env2"], "for a headless run add --no-ui");
 }
+
+#[test]
+fn write_errors_name_the_file_and_what_was_being_done() {
+    refused(
+        &["eval", "--no-ui", "--episodes", "2", "--trace", "/dev/full"],
+        "/dev/full: writing the trace: No space left on device",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--out",
+            "/dev/null/run",
+        ],
+        "/dev/null/run.config.toml: cannot write the run's config",
+    );
+}

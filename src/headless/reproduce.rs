@@ -426,11 +426,14 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         baselines.push((name.to_string(), reports));
     }
     let table = report::Table2::build(&results, &baselines);
-    write_atomic(&dir.join("table2.md"), table.markdown().as_bytes())?;
-    write_atomic(
-        &dir.join("table2.json"),
-        serde_json::to_string_pretty(&table)?.as_bytes(),
-    )?;
+    for (name, text) in [
+        ("table2.md", table.markdown()),
+        ("table2.json", serde_json::to_string_pretty(&table)?),
+    ] {
+        let p = dir.join(name);
+        write_atomic(&p, text.as_bytes())
+            .with_context(|| format!("{}: cannot write", p.display()))?;
+    }
     let curves = report::experiment_curves(&results);
     for ext in ["png", "svg"] {
         plot::curves(&curves, &dir.join(format!("curves.{ext}")))?;
@@ -513,7 +516,8 @@ fn cached_eval(
     let ctrl = ctrl()?;
     let reports = super::evaluate_maps(maps, sim, ctrl.as_ref(), episodes, 0, None)?;
     let doc = super::report_json(&ctrl.name(), 0, &reports);
-    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
+        .with_context(|| format!("{}: cannot write", path.display()))?;
     Ok(reports)
 }
 

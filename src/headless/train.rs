@@ -203,8 +203,12 @@ fn open_csv(
             });
         }
     }
-    write_atomic(path, text.as_bytes())?;
-    let f = std::fs::OpenOptions::new().append(true).open(path)?;
+    write_atomic(path, text.as_bytes())
+        .with_context(|| format!("{}: cannot write the training log", path.display()))?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .with_context(|| format!("{}: cannot open the training log", path.display()))?;
     Ok((std::io::BufWriter::new(f), outcomes))
 }
 
@@ -276,7 +280,8 @@ pub fn run_with(
     interrupted: &AtomicBool,
     progress: &Progress,
 ) -> anyhow::Result<Ended> {
-    write_atomic(&out.config(), t.cfg.to_toml().as_bytes())?;
+    write_atomic(&out.config(), t.cfg.to_toml().as_bytes())
+        .with_context(|| format!("{}: cannot write the run's config", out.config().display()))?;
     let (mut csv, outcomes) = open_csv(&out.csv(), t.episode)?;
     let mut recent: VecDeque<Event> = outcomes.into_iter().rev().take(100).rev().collect();
     let total = t.total_episodes();
