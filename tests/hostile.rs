@@ -363,3 +363,74 @@ fn write_errors_name_the_file_and_what_was_being_done() {
         "/dev/null/run.config.toml: cannot write the run's config",
     );
 }
+
+/// Each file in tests/hostile/configs, named for its failure, and what `train --config` says.
+const CONFIGS: [(&str, &str); 9] = [
+    ("actor_lr_inf.toml", "learning rates must be in (0, 1]"),
+    (
+        "reward_nan.toml",
+        "sim.reward.r_reach must be finite and within ±1e6, got NaN",
+    ),
+    ("beams_huge.toml", "sim.beams must be between 2 and 1000"),
+    ("trunk_huge.toml", "at most 16 layers of at most 4096 units"),
+    (
+        "replay_huge.toml",
+        "GiB of replay memory, over the 4 GiB budget",
+    ),
+    (
+        "grid_cell_tiny.toml",
+        "over the budget of 16000000; raise sim.grid_cell",
+    ),
+    (
+        "min_distance_negative.toml",
+        "sim.min_start_target_distance must be finite and >= 0",
+    ),
+    ("unknown_key.toml", ":2:1: unknown field `episdoes`"),
+    ("wrong_type.toml", ":2:9: invalid type: string \"big\""),
+];
+
+#[test]
+fn hostile_config_files_are_refused_with_the_file_and_the_reason() {
+    let out = std::env::temp_dir().join(format!("navtui-hostile-cfg-{}", std::process::id()));
+    for (file, want) in CONFIGS {
+        let path = format!("tests/hostile/configs/{file}");
+        let stem = out.join(file);
+        refused(
+            &[
+                "train",
+                "--no-ui",
+                "--episodes",
+                "1",
+                "--config",
+                &path,
+                "--out",
+                stem.to_str().unwrap(),
+            ],
+            want,
+        );
+        // The grid's budget depends on the map as well, so that message names the map and
+        // the key (`sim.grid_cell`) instead of the file.
+        if file != "grid_cell_tiny.toml" {
+            let (_, err) = navtui(&[
+                "train",
+                "--no-ui",
+                "--config",
+                &path,
+                "--out",
+                stem.to_str().unwrap(),
+            ]);
+            assert!(
+                err.contains(&path),
+                "{file}: the message lacks the file: {err}"
+            );
+        }
+    }
+    for entry in std::fs::read_dir("tests/hostile/configs").unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        assert!(
+            CONFIGS.iter().any(|(f, _)| *f == name),
+            "{name} has no test"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
