@@ -1,5 +1,5 @@
 //! Careless and hostile input through the binary: each case exits 1 with a message that
-//! names the file or flag and what is wrong, quickly, and writes nothing it should not.
+//! names the file or flag and what is wrong, in under a second, and writes nothing it should not.
 //! (The map-file cases live in `tests/invalid_maps`.)
 
 use std::process::Command;
@@ -12,7 +12,7 @@ fn navtui(args: &[&str]) -> (i32, String) {
         .output()
         .unwrap();
     assert!(
-        started.elapsed() < Duration::from_secs(5),
+        started.elapsed() < Duration::from_secs(1),
         "{args:?} took {:?}",
         started.elapsed()
     );
@@ -433,4 +433,68 @@ fn hostile_config_files_are_refused_with_the_file_and_the_reason() {
         );
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Each policy in tests/hostile/policies (a tiny real one, then damaged as its name says).
+const POLICIES: [(&str, &str); 6] = [
+    (
+        "format_version_string",
+        "format_version must be an integer, not a string",
+    ),
+    (
+        "future_format",
+        "format version 99, this navtui reads version 1",
+    ),
+    ("nan_weight", "holds a non-finite value (NaN or inf)"),
+    ("truncated_weights", "not a safetensors file"),
+    ("trunk_huge", "at most 16 layers of at most 4096 units"),
+    (
+        "turn_scale_30",
+        "trained with a turn of 30° per action unit",
+    ),
+];
+
+/// Each checkpoint in tests/hostile/checkpoints, and what `train --resume` says.
+const CHECKPOINTS: [(&str, &str); 3] = [
+    ("a_policy", "not a navtui checkpoint"),
+    (
+        "flipped_bytes",
+        "the tensor data does not match its checksum",
+    ),
+    ("truncated", "not a safetensors file"),
+];
+
+#[test]
+fn hostile_policy_and_checkpoint_files_are_refused_with_the_file_and_the_reason() {
+    for (name, want) in POLICIES {
+        let path = format!("tests/hostile/policies/{name}.safetensors");
+        refused(
+            &["eval", "--no-ui", "--episodes", "1", "--policy", &path],
+            want,
+        );
+        let (_, err) = navtui(&["eval", "--no-ui", "--episodes", "1", "--policy", &path]);
+        assert!(
+            err.contains(&format!("tests/hostile/policies/{name}.")),
+            "{err}"
+        );
+    }
+    for (name, want) in CHECKPOINTS {
+        let path = format!("tests/hostile/checkpoints/{name}.ckpt.safetensors");
+        refused(&["train", "--no-ui", "--resume", &path], want);
+        let (_, err) = navtui(&["train", "--no-ui", "--resume", &path]);
+        assert!(err.contains(&path), "{err}");
+    }
+    for (dir, known) in [
+        ("policies", POLICIES.map(|p| p.0).to_vec()),
+        ("checkpoints", CHECKPOINTS.map(|p| p.0).to_vec()),
+    ] {
+        for entry in std::fs::read_dir(format!("tests/hostile/{dir}")).unwrap() {
+            let name = entry.unwrap().file_name().into_string().unwrap();
+            let stem = name.split('.').next().unwrap();
+            assert!(
+                known.contains(&stem),
+                "tests/hostile/{dir}/{name} has no case"
+            );
+        }
+    }
 }

@@ -1,14 +1,20 @@
 //! One invalid map file per failure mode; each must be refused with the file, the line and
-//! column where known, and what is wrong, and exit 1 (never a panic).
+//! column where known, and what is wrong, and exit 1 (never a panic), in under a second.
 
 use std::process::Command;
 
 fn refuse(file: &str) -> String {
     let path = format!("tests/invalid_maps/{file}");
+    let started = std::time::Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
         .args(["eval", "--no-ui", "--episodes", "1", "--map", &path])
         .output()
         .unwrap();
+    assert!(
+        started.elapsed() < std::time::Duration::from_secs(1),
+        "{file}: took {:?}",
+        started.elapsed()
+    );
     let stderr = String::from_utf8(out.stderr).unwrap();
     assert_eq!(out.status.code(), Some(1), "{file}: {stderr}");
     assert!(!stderr.contains("panicked"), "{file}: {stderr}");
