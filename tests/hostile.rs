@@ -365,7 +365,15 @@ fn write_errors_name_the_file_and_what_was_being_done() {
 }
 
 /// Each file in tests/hostile/configs, named for its failure, and what `train --config` says.
-const CONFIGS: [(&str, &str); 9] = [
+const CONFIGS: [(&str, &str); 11] = [
+    (
+        "draw_tries_huge.toml",
+        "sim.max_draw_tries must be at most 1000000",
+    ),
+    (
+        "select_episodes_huge.toml",
+        "train.select_episodes must be at most 1000000",
+    ),
     ("actor_lr_inf.toml", "learning rates must be in (0, 1]"),
     (
         "reward_nan.toml",

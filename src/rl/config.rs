@@ -115,6 +115,12 @@ impl TrainConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        if self.select_episodes > 1_000_000 {
+            return Err(format!(
+                "train.select_episodes must be at most 1000000, got {}",
+                self.select_episodes
+            ));
+        }
         self.net.validate()?;
         self.ddpg.validate()?;
         self.noise.validate()?;

@@ -145,6 +145,14 @@ impl SimConfig {
                 self.beams
             ));
         }
+        // Each try is a path search on the grid: past a million, an impossible map would
+        // take hours to be called impossible.
+        if self.max_draw_tries > 1_000_000 {
+            return Err(format!(
+                "sim.max_draw_tries must be at most 1000000, got {}",
+                self.max_draw_tries
+            ));
+        }
         if self.max_steps == 0 || self.target_redraw_every == 0 || self.max_draw_tries == 0 {
             return Err(
                 "sim.max_steps, target_redraw_every and max_draw_tries must be positive".into(),
