@@ -506,3 +506,25 @@ fn hostile_policy_and_checkpoint_files_are_refused_with_the_file_and_the_reason(
         }
     }
 }
+
+#[test]
+fn control_characters_in_errors_are_escaped_not_sent_to_the_terminal() {
+    let (code, err) = navtui(&["eval", "--no-ui", "--map", "x\u{1b}[2Jy"]);
+    assert_eq!(code, 1);
+    assert!(!err.contains('\u{1b}'), "{err:?}");
+    assert!(err.contains("x\\u{1b}[2Jy: no such map file"), "{err}");
+    // A name from a config value, reported in an error.
+    let out = std::env::temp_dir().join(format!("navtui-hostile-bell-{}", std::process::id()));
+    let (code, err) = navtui(&[
+        "train",
+        "--no-ui",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "train.select_map=\"b\u{7}\"",
+    ]);
+    assert_eq!(code, 1);
+    assert!(!err.contains('\u{7}') && err.contains("b\\u{7}"), "{err:?}");
+}
