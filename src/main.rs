@@ -91,12 +91,15 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         speed: Speed::RealTime,
         paused: false,
     };
-    // Checked last, after every flag and file, so that those errors come first.
+    // Checked last, after every flag and file, so that those errors come first. Exit 2: a
+    // usage error, like clap's.
     use std::io::IsTerminal;
-    if !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
-        anyhow::bail!(
-            "the interactive session needs a terminal (stdin and stdout); for a headless run add --no-ui"
+    let dumb = std::env::var("TERM").is_ok_and(|t| t == "dumb");
+    if dumb || !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
+        eprintln!(
+            "error: the interactive session needs a terminal (stdin and stdout, TERM not dumb); for a headless run add --no-ui"
         );
+        return Ok(2);
     }
     navtui::ui::run(w, s.mouse)?;
     Ok(0)

@@ -340,9 +340,21 @@ fn a_policy_refuses_a_simulator_it_was_not_trained_for_and_the_session_needs_a_t
         ],
         "trained with a lidar range of 150, the simulator has sim.max_range = 100",
     );
-    // The test harness gives no terminal: the session says so instead of an OS error.
-    refused(&["eval"], "the interactive session needs a terminal");
-    refused(&["--map", "env2"], "for a headless run add --no-ui");
+    // The test harness gives no terminal: the session says so instead of an OS error, and
+    // exits 2 (a usage error).
+    for args in [
+        &["eval"][..],
+        &["--map", "env2"],
+        &["train", "--experiment", "4"],
+    ] {
+        let (code, err) = navtui(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(
+            err.contains("the interactive session needs a terminal")
+                && err.contains("for a headless run add --no-ui"),
+            "{args:?}: {err}"
+        );
+    }
 }
 
 #[test]
