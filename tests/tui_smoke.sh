@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # End-to-end check of the interactive session as a person would do it: the release binary
-# under tmux at 120 x 40; keys 2, space, ., ?, q; the pane captured after each and checked;
+# under tmux at 120 x 40; keys 2, space, ., ?, Esc, q; the pane captured after each and checked;
 # the process must exit with 0. Run by .ci/run after `cargo test --release`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -54,6 +54,16 @@ wait_for "'.' advances one step" "step $((before + 1))\b"
 
 tmux send-keys -t "$S" '?'
 wait_for "? shows the help" "show or hide this help"
+
+# Esc closes the help without quitting: the legend is back and the session still runs.
+tmux send-keys -t "$S" Escape
+sleep 0.5
+wait_for "Esc closes the help, the session runs on" "q:quit"
+capture
+if [ -s "$OUT/exit" ] || grep -q "show or hide this help" "$OUT/pane"; then
+  echo "FAILED: Esc in the help quit the session or left the help open"
+  failed=$((failed + 1))
+fi
 
 tmux send-keys -t "$S" q
 for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done

@@ -186,9 +186,12 @@ impl App {
                 return vec![];
             }
             Overlay::Help => {
-                // Any key closes the help; `q` still quits.
+                // Any key closes the help without acting (the overlay says so: `q` or Esc
+                // there must not quit); only Ctrl-C quits from anywhere.
                 self.overlay = Overlay::None;
-                if action_for(&k) != Some(Action::Quit) {
+                let ctrl_c = k.code == KeyCode::Char('c')
+                    && k.modifiers.contains(crossterm::event::KeyModifiers::CONTROL);
+                if !ctrl_c {
                     return vec![];
                 }
             }
@@ -383,9 +386,15 @@ mod tests {
         assert!(!a.show_beams && !a.show_trails);
         press(&mut a, KeyCode::Char('?'));
         assert_eq!(a.overlay, Overlay::Help);
-        // Any key closes the help without acting.
+        // Any key closes the help without acting, `q` and Esc included.
         assert!(press(&mut a, KeyCode::Char(' ')).is_empty());
         assert_eq!(a.overlay, Overlay::None);
+        for quit_key in [KeyCode::Esc, KeyCode::Char('q')] {
+            press(&mut a, KeyCode::Char('?'));
+            assert!(press(&mut a, quit_key).is_empty());
+            assert!(!a.quit, "{quit_key:?} after ? quit the session");
+            assert_eq!(a.overlay, Overlay::None);
+        }
     }
 
     #[test]
