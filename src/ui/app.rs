@@ -3,7 +3,9 @@
 
 use super::keymap::{Action, action_for};
 use crate::worker::{Command, Report, Snapshot, Speed, bundled_map};
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, MouseButton, MouseEvent, MouseEventKind};
+use crossterm::event::{
+    KeyCode, KeyEvent, KeyEventKind, KeyModifiers, MouseButton, MouseEvent, MouseEventKind,
+};
 use ratatui::layout::Rect;
 use ratatui::symbols::Marker;
 use std::path::PathBuf;
@@ -146,18 +148,38 @@ impl App {
         }
         match &mut self.overlay {
             Overlay::Save { input } => {
+                if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
+                    // Ctrl-C quits from anywhere, a prompt included (it typed a `c`).
+                    self.quit = true;
+                    return vec![Command::Quit];
+                }
                 match k.code {
                     KeyCode::Enter => {
-                        let name = input.trim().to_string();
-                        self.overlay = Overlay::None;
+                        // `exp4.safetensors` means the policy `exp4`, not `exp4.safetensors.safetensors`.
+                        let trimmed = input.trim();
+                        let name = trimmed
+                            .strip_suffix(".safetensors")
+                            .unwrap_or(trimmed)
+                            .to_string();
                         if name.is_empty() {
+                            self.overlay = Overlay::None;
                             self.message = Some(("save cancelled: empty name".into(), true));
                             return vec![];
                         }
-                        if name.contains('/') || name.contains('\\') || name.starts_with('.') {
-                            self.message = Some((format!("`{name}`: a name, not a path"), true));
+                        // Refused with the reason, the prompt kept open with the text to mend.
+                        let why =
+                            if name.contains('/') || name.contains('\\') || name.starts_with('.') {
+                                Some("a name, not a path")
+                            } else if name.starts_with('-') {
+                                Some("a leading `-` would read as a flag to --policy")
+                            } else {
+                                None
+                            };
+                        if let Some(why) = why {
+                            self.message = Some((format!("`{name}`: {why}"), true));
                             return vec![];
                         }
+                        self.overlay = Overlay::None;
                         return vec![Command::Save(name)];
                     }
                     KeyCode::Esc => self.overlay = Overlay::None,
@@ -189,8 +211,8 @@ impl App {
                 // Any key closes the help without acting (the overlay says so: `q` or Esc
                 // there must not quit); only Ctrl-C quits from anywhere.
                 self.overlay = Overlay::None;
-                let ctrl_c = k.code == KeyCode::Char('c')
-                    && k.modifiers.contains(crossterm::event::KeyModifiers::CONTROL);
+                let ctrl_c =
+                    k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
                 if !ctrl_c {
                     return vec![];
                 }
@@ -421,12 +443,39 @@ mod tests {
         assert!(press(&mut a, KeyCode::Esc).is_empty());
         assert_eq!(a.overlay, Overlay::None);
         assert!(!a.quit);
-        // A path is refused in the UI.
+        // A path is refused in the UI, and the prompt stays open with the text.
         a.overlay = Overlay::Save {
             input: "../x".into(),
         };
         assert!(press(&mut a, KeyCode::Enter).is_empty());
         assert!(a.message.as_ref().unwrap().1);
+        assert_eq!(
+            a.overlay,
+            Overlay::Save {
+                input: "../x".into()
+            }
+        );
+        a.overlay = Overlay::Save {
+            input: "-dash".into(),
+        };
+        assert!(press(&mut a, KeyCode::Enter).is_empty());
+        assert!(a.message.as_ref().unwrap().0.contains("leading `-`"));
+        // A typed suffix is the stem.
+        a.overlay = Overlay::Save {
+            input: "exp4.safetensors".into(),
+        };
+        assert_eq!(
+            press(&mut a, KeyCode::Enter),
+            vec![Command::Save("exp4".into())]
+        );
+        // Ctrl-C quits from the prompt instead of typing a `c`.
+        press(&mut a, KeyCode::Char('s'));
+        let quit = a.update(Msg::Key(KeyEvent::new(
+            KeyCode::Char('c'),
+            KeyModifiers::CONTROL,
+        )));
+        assert_eq!(quit, vec![Command::Quit]);
+        assert!(a.quit);
     }
 
     #[test]
