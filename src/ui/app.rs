@@ -146,13 +146,13 @@ impl App {
             self.quit = true;
             return vec![Command::Quit];
         }
+        if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
+            // Ctrl-C quits from anywhere: prompts (where it typed a `c`), lists, the help.
+            self.quit = true;
+            return vec![Command::Quit];
+        }
         match &mut self.overlay {
             Overlay::Save { input } => {
-                if k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL) {
-                    // Ctrl-C quits from anywhere, a prompt included (it typed a `c`).
-                    self.quit = true;
-                    return vec![Command::Quit];
-                }
                 match k.code {
                     KeyCode::Enter => {
                         // `exp4.safetensors` means the policy `exp4`, not `exp4.safetensors.safetensors`.
@@ -209,13 +209,9 @@ impl App {
             }
             Overlay::Help => {
                 // Any key closes the help without acting (the overlay says so: `q` or Esc
-                // there must not quit); only Ctrl-C quits from anywhere.
+                // there must not quit).
                 self.overlay = Overlay::None;
-                let ctrl_c =
-                    k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
-                if !ctrl_c {
-                    return vec![];
-                }
+                return vec![];
             }
             Overlay::None => {}
         }
@@ -494,6 +490,16 @@ mod tests {
             press(&mut a, KeyCode::Enter),
             vec![Command::Load("b".into())]
         );
+        // Ctrl-C in the list quits (it did nothing).
+        a.overlay = Overlay::Load {
+            items: vec!["a".into()],
+            selected: 0,
+        };
+        let quit = a.update(Msg::Key(KeyEvent::new(
+            KeyCode::Char('c'),
+            KeyModifiers::CONTROL,
+        )));
+        assert_eq!(quit, vec![Command::Quit]);
     }
 
     #[test]
