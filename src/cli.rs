@@ -69,8 +69,9 @@ pub struct ReproduceArgs {
     #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4],
           value_parser = clap::value_parser!(u8).range(1..=4))]
     pub experiments: Vec<u8>,
-    /// Seeds, comma-separated.
-    #[arg(long, value_delimiter = ',', default_values_t = [1u64, 2, 3])]
+    /// Seeds, comma-separated (each at most 2^63 − 1).
+    #[arg(long, value_delimiter = ',', default_values_t = [1u64, 2, 3],
+          value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seeds: Vec<u64>,
     /// Episodes per run (as `train --episodes`; default the paper's 40 000).
     #[arg(long)]
@@ -150,8 +151,8 @@ pub struct TrainArgs {
     /// 4 hierarchical+curriculum.
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
     pub experiment: Option<u8>,
-    /// Seeds everything (default 1).
-    #[arg(long)]
+    /// Seeds everything (default 1; at most 2^63 − 1, so that files can record it).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seed: Option<u64>,
     /// Output stem: writes OUT.safetensors, OUT.toml, OUT.csv, OUT.ckpt.*
     #[arg(long)]

@@ -6,8 +6,9 @@ use crate::sim::SimConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Bytes the replay memory may take.
-pub const REPLAY_BUDGET: f64 = 4.0 * (1u64 << 30) as f64;
+/// Bytes the replay memory may take (a checkpoint holds it whole and must stay under its
+/// 4 GiB read limit with the networks beside it).
+pub const REPLAY_BUDGET: f64 = 2.0 * (1u64 << 30) as f64;
 /// Bytes the update's batch buffers may take.
 pub const BATCH_BUDGET: f64 = 2.0 * (1u64 << 30) as f64;
 
@@ -101,7 +102,9 @@ impl Config {
         if sets.is_empty() {
             return Ok(self);
         }
-        let mut table = toml::Table::try_from(&self).expect("the config serialises to a table");
+        // Flags applied before the --set values may hold integers TOML cannot (over 2^63 − 1).
+        let mut table = toml::Table::try_from(&self)
+            .map_err(|e| anyhow::anyhow!("{e}: integers in a config are at most {}", i64::MAX))?;
         // Keys not written at their default value must still take a --set.
         if let Some(toml::Value::Table(t)) = table.get_mut("train") {
             t.entry("precision")

@@ -41,10 +41,17 @@ pub enum Verdict {
 
 /// Steering values the search tries from every state.
 const ACTIONS: [f64; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
-/// States the search expands at most per episode.
+/// States the search expands at most per episode, and cells the proof visits, on a map of
+/// up to `BUDGET_SHAPES` obstacles; on a map with more, the budgets shrink in proportion, so
+/// that an episode's work (each state tests every obstacle) stays bounded, deterministically.
 const SEARCH_BUDGET: usize = 150_000;
-/// Cells the proof visits at most per episode.
 const PROOF_BUDGET: usize = 150_000;
+const BUDGET_SHAPES: usize = 40;
+
+/// `budget` scaled down for a map with `shapes` obstacles.
+fn scaled(budget: usize, shapes: usize) -> usize {
+    (budget * BUDGET_SHAPES / shapes.max(BUDGET_SHAPES)).max(1)
+}
 /// Cell sizes of the search's state merging.
 const MERGE_CELL: f64 = 2.5;
 const MERGE_HEADINGS: usize = 120;
@@ -291,7 +298,7 @@ fn search(
     open.push((Reverse(Ordered(h.steps(start.pos, cfg))), 0u32));
     let mut expanded = 0;
     while let Some((_, i)) = open.pop() {
-        if expanded >= SEARCH_BUDGET {
+        if expanded >= scaled(SEARCH_BUDGET, world.shapes().len()) {
             break;
         }
         expanded += 1;
@@ -403,7 +410,7 @@ fn prove_unsolvable(world: &World, start: Pose, target: Vec2, cfg: &SimConfig) -
         }
     }
     while let Some((i, j, hb)) = queue.pop_front() {
-        if seen.len() > PROOF_BUDGET {
+        if seen.len() > scaled(PROOF_BUDGET, world.shapes().len()) {
             return (false, seen.len());
         }
         let x = [i as f64 * PROOF_CELL, (i + 1) as f64 * PROOF_CELL];

@@ -209,7 +209,7 @@ fn sizes_that_would_exhaust_memory_are_refused_before_allocation() {
         ),
         (
             "train.ddpg.replay_capacity=100000000000",
-            "GiB of replay memory, over the 4 GiB budget",
+            "GiB of replay memory, over the 2 GiB budget",
         ),
     ] {
         refused(&["train", "--no-ui", "--episodes", "1", "--set", set], want);
@@ -395,7 +395,7 @@ const CONFIGS: [(&str, &str); 11] = [
     ("trunk_huge.toml", "at most 16 layers of at most 4096 units"),
     (
         "replay_huge.toml",
-        "GiB of replay memory, over the 4 GiB budget",
+        "GiB of replay memory, over the 2 GiB budget",
     ),
     (
         "grid_cell_tiny.toml",
@@ -539,4 +539,70 @@ fn control_characters_in_errors_are_escaped_not_sent_to_the_terminal() {
     ]);
     assert_eq!(code, 1);
     assert!(!err.contains('\u{7}') && err.contains("b\\u{7}"), "{err:?}");
+}
+
+#[test]
+fn integers_beyond_what_files_can_hold_are_refused_not_panicked_on() {
+    let out = std::env::temp_dir().join(format!("navtui-hostile-big-{}", std::process::id()));
+    let o = out.to_str().unwrap();
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "9223372036854775808",
+            "--set",
+            "train.checkpoint_every=1",
+            "--out",
+            o,
+        ],
+        "integers in a config are at most 9223372036854775807",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "18446744073709551615",
+            "--out",
+            o,
+        ],
+        "train.episodes must be at most 1000000000",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--set",
+            "train.stages=[{map=\"env1\", episodes=9000000000000000000}, {map=\"env2\", episodes=3}]",
+            "--out",
+            o,
+        ],
+        "at most 1000000000 a stage",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--set",
+            "train.select_episodes=0",
+            "--out",
+            o,
+        ],
+        "train.select_episodes must be at least 1",
+    );
+    // A seed files cannot record is a usage error (clap, exit 2).
+    let r = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "train",
+            "--no-ui",
+            "--seed",
+            "18446744073709551615",
+            "--out",
+            o,
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    assert!(!out.exists());
 }

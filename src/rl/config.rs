@@ -8,6 +8,9 @@ use super::noise::NoiseConfig;
 use crate::nn::{ActorKind, NetConfig, Precision};
 use serde::{Deserialize, Serialize};
 
+/// Episodes a run (or a stage, or a period) may have at most: 25 000 times the paper's run.
+pub const MAX_EPISODES: u64 = 1_000_000_000;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Schedule {
@@ -115,6 +118,39 @@ impl TrainConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
+        // Counts are bounded so that sums cannot wrap and every value fits TOML's integers
+        // (a policy or config holding 2^64 − 1 could be written but never read back).
+        for (key, v) in [
+            ("train.episodes", self.episodes),
+            ("train.select_every", self.select_every),
+            ("train.checkpoint_every", self.checkpoint_every),
+        ] {
+            if v > MAX_EPISODES {
+                return Err(format!("{key} must be at most {MAX_EPISODES}, got {v}"));
+            }
+        }
+        if self.select_seed > i64::MAX as u64 {
+            return Err(format!(
+                "train.select_seed must be at most {}, got {}",
+                i64::MAX,
+                self.select_seed
+            ));
+        }
+        if self.stages.len() > 100 {
+            return Err(format!(
+                "train.stages: at most 100 stages, got {}",
+                self.stages.len()
+            ));
+        }
+        if let Some(s) = self.stages.iter().find(|s| s.episodes > MAX_EPISODES) {
+            return Err(format!(
+                "train.stages: {} episodes on {}, at most {MAX_EPISODES} a stage",
+                s.episodes, s.map
+            ));
+        }
+        if self.select_every > 0 && self.select_episodes == 0 {
+            return Err("train.select_episodes must be at least 1 when select_every > 0".into());
+        }
         if self.select_episodes > 1_000_000 {
             return Err(format!(
                 "train.select_episodes must be at most 1000000, got {}",
