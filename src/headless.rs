@@ -63,10 +63,18 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let ctrl = resolve_controller(session, &cfg)?;
     let mut trace = match &args.trace {
         Some(p) => Some(Named {
-            inner: std::io::BufWriter::new(
+            // A trace never replaces a file (it could be the very map or policy this
+            // evaluation reads); a device or pipe (/dev/stdout, a FIFO) is written to.
+            inner: std::io::BufWriter::new({
+                if std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()) {
+                    anyhow::bail!(
+                        "{}: exists; a trace never replaces a file (remove it or name another)",
+                        p.display()
+                    );
+                }
                 std::fs::File::create(p)
-                    .with_context(|| format!("{}: cannot create", p.display()))?,
-            ),
+                    .with_context(|| format!("{}: cannot create", p.display()))?
+            }),
             path: p.display().to_string(),
         }),
         None => None,
@@ -189,7 +197,12 @@ pub fn render_map(map: &Map, random: &[crate::map::Obstacle], cols: usize) -> St
         s.push('|');
         for i in 0..cols {
             // Supersampled, so that walls thinner than a cell stay visible.
-            let (sx, sy) = ((cw / 3.0).ceil() as usize, (ch / 3.0).ceil() as usize);
+            // At most 4 × 4 samples a cell: on a 100 000-unit map a sample every 3 units
+            // took minutes (walls thinner than a quarter cell may then be missed).
+            let (sx, sy) = (
+                ((cw / 3.0).ceil() as usize).clamp(1, 4),
+                ((ch / 3.0).ceil() as usize).clamp(1, 4),
+            );
             let hit = (0..sx * sy).any(|n| {
                 let p = Vec2::new(
                     (i as f64 + (n % sx) as f64 / sx as f64) * cw,

@@ -606,3 +606,56 @@ fn integers_beyond_what_files_can_hold_are_refused_not_panicked_on() {
     assert_eq!(r.status.code(), Some(2));
     assert!(!out.exists());
 }
+
+#[test]
+fn a_trace_or_a_picture_never_replaces_an_input_and_odd_stems_are_refused() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-trace-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = dir.join("m.toml");
+    std::fs::write(&map, "name = \"m\"\n").unwrap();
+    let m = map.to_str().unwrap();
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--map",
+            m,
+            "--trace",
+            m,
+        ],
+        "exists; a trace never replaces a file",
+    );
+    assert_eq!(std::fs::read_to_string(&map).unwrap(), "name = \"m\"\n");
+    // A stem that is a directory in disguise.
+    let dot = format!("{}/.", dir.display());
+    refused(
+        &["train", "--no-ui", "--episodes", "1", "--out", &dot],
+        "give a file stem",
+    );
+    assert!(!dir.join("..csv").exists());
+    // A picture into a missing directory or onto a directory: plain words, no temp left.
+    let trace = dir.join("t.jsonl");
+    let t = trace.to_str().unwrap();
+    let (code, _) = navtui(&["eval", "--no-ui", "--episodes", "1", "--trace", t]);
+    assert_eq!(code, 0);
+    refused(
+        &["plot", "trace", t, "-o", "/nonexistent/p.png"],
+        "/nonexistent/p.png: no such directory /nonexistent",
+    );
+    let d = dir.join("d.png");
+    std::fs::create_dir_all(&d).unwrap();
+    refused(
+        &["plot", "trace", t, "-o", d.to_str().unwrap()],
+        "is a directory",
+    );
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

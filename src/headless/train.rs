@@ -70,6 +70,11 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if let Some(out) = &args.out
         && (out.as_os_str().is_empty()
             || out.file_name().is_none()
+            || matches!(
+                out.components().next_back(),
+                Some(std::path::Component::CurDir | std::path::Component::ParentDir)
+            )
+            || out.as_os_str().to_string_lossy().ends_with("/.")
             || out
                 .as_os_str()
                 .to_string_lossy()

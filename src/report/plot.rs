@@ -5,7 +5,7 @@
 use super::Curve;
 use crate::map::Obstacle;
 use crate::sim::Event;
-use anyhow::{Context, anyhow, bail};
+use anyhow::{anyhow, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -45,6 +45,7 @@ const COLORS: [RGBColor; 6] = [
 /// curriculum's switch as a dashed vertical line.
 pub fn curves(series: &[Curve], path: &Path) -> anyhow::Result<()> {
     let k = kind(path)?;
+    check_target(path)?;
     register_font();
     // The image encoder picks the format by extension, so the temporary name keeps it.
     let tmp = crate::fsio::with_suffix(path, &format!(".tmp.{k}"));
@@ -61,7 +62,26 @@ fn finish(res: anyhow::Result<()>, tmp: &Path, path: &Path) -> anyhow::Result<()
         let _ = std::fs::remove_file(tmp);
         return Err(e.context(format!("{}: cannot draw", path.display())));
     }
-    std::fs::rename(tmp, path).with_context(|| format!("{}: cannot write", path.display()))
+    std::fs::rename(tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        anyhow!("{}: cannot write: {e}", path.display())
+    })
+}
+
+/// Refuses a picture path whose directory does not exist (the drawing backend's own error
+/// for it is an unreadable debug dump) or that names a directory.
+fn check_target(path: &Path) -> anyhow::Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        bail!("{}: no such directory {}", path.display(), dir.display());
+    }
+    if path.is_dir() {
+        bail!("{}: is a directory", path.display());
+    }
+    Ok(())
 }
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
@@ -272,6 +292,7 @@ pub fn trajectory_pixel(size: [f64; 2], p: [f64; 2]) -> (u32, u32) {
 /// panel each; otherwise all share one.
 pub fn trajectories(episodes: &[TraceEpisode], title: &str, path: &Path) -> anyhow::Result<()> {
     let k = kind(path)?;
+    check_target(path)?;
     if episodes.is_empty() {
         bail!("no episode to draw");
     }
