@@ -36,8 +36,13 @@ fn splitmix64(mut x: u64) -> u64 {
 /// FNV-1a, used to key streams by a map's name (stable across platforms and versions, unlike
 /// `std::hash`).
 pub fn hash_str(s: &str) -> u64 {
+    hash_bytes(s.as_bytes())
+}
+
+/// FNV-1a over bytes.
+pub fn hash_bytes(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
+    for &b in bytes {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0000_0100_0000_01B3);
     }

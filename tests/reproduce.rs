@@ -192,6 +192,92 @@ fn reproduce_refuses_what_it_cannot_use() {
         .unwrap();
     assert_eq!(r.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("no such study directory"));
+    for (args, want) in [
+        (
+            vec!["--collect", "--set", "sim.max_steps=50"],
+            "drop --config and --set",
+        ),
+        (
+            vec!["--plan", "--jobs", "0"],
+            "--jobs must be between 1 and 64",
+        ),
+        (
+            vec!["--plan", "--eval-episodes", "0"],
+            "--eval-episodes must be between 1",
+        ),
+        (
+            vec!["--plan", "--set", "sim.beams=10000"],
+            "sim.beams must be between 2 and 1000",
+        ),
+    ] {
+        let r = Command::new(BIN)
+            .args(["reproduce", "--out", o])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            r.status.code() == Some(1) && err.contains(want),
+            "{args:?}: {err}"
+        );
+        assert!(r.stdout.is_empty(), "{args:?} printed a plan");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+#[test]
+fn an_evaluation_is_reused_only_for_the_same_policy_and_world() {
+    let root = tmp("cache");
+    let cfg = tiny_config(&root);
+    let s = root.join("s");
+    let run = |extra: &[&str]| {
+        succeeds(
+            Command::new(BIN)
+                .args([
+                    "reproduce",
+                    "--out",
+                    s.to_str().unwrap(),
+                    "--config",
+                    cfg.to_str().unwrap(),
+                ])
+                .args([
+                    "--experiments",
+                    "1",
+                    "--seeds",
+                    "1",
+                    "--episodes",
+                    "6",
+                    "--eval-episodes",
+                    "2",
+                ])
+                .args(extra),
+        );
+    };
+    let key = |name: &str| -> serde_json::Value {
+        let doc: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(s.join(name)).unwrap()).unwrap();
+        doc["key"].clone()
+    };
+    run(&[]);
+    let (run_key, apf_key) = (key("exp1-seed1.eval.json"), key("apf.eval.json"));
+    assert!(run_key.is_string() && apf_key.is_string());
+    // The same study again: everything reused.
+    run(&[]);
+    assert_eq!(
+        (key("exp1-seed1.eval.json"), key("apf.eval.json")),
+        (run_key.clone(), apf_key.clone())
+    );
+    // The run retrained under another world, its old evaluation left behind: not reused.
+    for f in std::fs::read_dir(&s).unwrap() {
+        let p = f.unwrap().path();
+        let n = p.file_name().unwrap().to_string_lossy().into_owned();
+        if n.starts_with("exp1-seed1.") && !n.ends_with(".eval.json") {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+    run(&["--set", "sim.max_steps=50"]);
+    assert_ne!(key("exp1-seed1.eval.json"), run_key);
+    assert_ne!(key("apf.eval.json"), apf_key);
     let _ = std::fs::remove_dir_all(&root);
 }
 

@@ -68,6 +68,23 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
         cfg.validate().map_err(anyhow::Error::msg)?;
         Ok(cfg)
     };
+    if args.collect && (session.config.is_some() || !session.set.is_empty()) {
+        bail!(
+            "--collect evaluates each run under its own recorded config: drop --config and --set"
+        );
+    }
+    // Checked before --plan prints commands that would fail.
+    if let Some(j) = args.jobs
+        && !(1..=MAX_JOBS).contains(&j)
+    {
+        bail!("--jobs must be between 1 and {MAX_JOBS}, not {j}");
+    }
+    check_eval_episodes(args)?;
+    if !args.collect {
+        for e in &args.experiments {
+            cfg_of(*e)?;
+        }
+    }
     if args.plan {
         for r in &runs {
             println!("{}", command_line(r, args, session));
@@ -94,13 +111,6 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = args.jobs.unwrap_or(cores);
-    if !(1..=MAX_JOBS).contains(&jobs) {
-        bail!("--jobs must be between 1 and {MAX_JOBS}, not {jobs}");
-    }
-    check_eval_episodes(args)?;
-    for e in &args.experiments {
-        cfg_of(*e)?;
-    }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     // Decide every run's status before training any, so a mismatch stops the study at once.
     let mut todo = VecDeque::new();
@@ -397,7 +407,9 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         }
         let path = dir.join(format!("{}.eval.json", r.name()));
         let weights = out.policy();
-        let reports = cached_eval(&path, &maps, &sim, n, || {
+        let bytes = crate::fsio::read_limited(&weights, crate::fsio::POLICY_LIMIT, "a policy")
+            .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", weights.display()))?;
+        let reports = cached_eval(&path, &maps, &sim, n, &bytes, || {
             crate::policy::load_controller(&weights.display().to_string(), &sim)
         })?;
         let meta = PolicyMeta::read(&out.policy())?;
@@ -420,7 +432,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
     let mut baselines = Vec::new();
     for name in ["apf", "straight", "planner"] {
         let path = dir.join(format!("{name}.eval.json"));
-        let reports = cached_eval(&path, &maps, &sim, n, || {
+        let reports = cached_eval(&path, &maps, &sim, n, name.as_bytes(), || {
             crate::controller::classical(name, &sim).context("a known controller")
         })?;
         baselines.push((name.to_string(), reports));
@@ -494,19 +506,30 @@ fn curriculum_switch(cfg: &Config) -> Option<u64> {
     (plan.len() > 1).then(|| plan[0].episodes)
 }
 
-/// An evaluation on the protocol, read back from `path` when an earlier invocation wrote
-/// it with the same episode counts, else run and written there.
+/// An evaluation on the protocol, read back from `path` when an earlier invocation wrote it
+/// for the same thing (`what`: the policy file's bytes, or a controller's name), world and
+/// navtui version, with the same episode counts; else run and written there with that key.
 fn cached_eval(
     path: &Path,
     maps: &[(crate::map::Map, u64)],
     sim: &crate::sim::SimConfig,
     episodes: Option<u64>,
+    what: &[u8],
     ctrl: impl FnOnce() -> anyhow::Result<Box<dyn Controller>>,
 ) -> anyhow::Result<Vec<MapReport>> {
     let want: Vec<u64> = maps.iter().map(|(_, d)| episodes.unwrap_or(*d)).collect();
+    let mut keyed = format!(
+        "navtui {}\n{}\n",
+        env!("CARGO_PKG_VERSION"),
+        toml::to_string(sim)?
+    )
+    .into_bytes();
+    keyed.extend_from_slice(what);
+    let key = format!("{:016x}", crate::seed::hash_bytes(&keyed));
     if let Ok(text) =
         crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "an evaluation report")
         && let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text)
+        && doc["key"] == key.as_str()
         && let Ok(reports) = serde_json::from_value::<Vec<MapReport>>(doc["maps"].clone())
         && reports.iter().map(|r| r.episodes).collect::<Vec<_>>() == want
         && reports.iter().all(|r| r.seed == 0)
@@ -515,7 +538,8 @@ fn cached_eval(
     }
     let ctrl = ctrl()?;
     let reports = super::evaluate_maps(maps, sim, ctrl.as_ref(), episodes, 0, None)?;
-    let doc = super::report_json(&ctrl.name(), 0, &reports);
+    let mut doc = super::report_json(&ctrl.name(), 0, &reports);
+    doc["key"] = key.into();
     write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
         .with_context(|| format!("{}: cannot write", path.display()))?;
     Ok(reports)
