@@ -127,6 +127,9 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
     let (key, value) = set
         .split_once('=')
         .ok_or_else(|| "expected KEY=VALUE".to_string())?;
+    if key.trim().is_empty() {
+        return Err(format!("`{set}`: the key before `=` is empty"));
+    }
     let value = parse_value(value.trim());
     let path: Vec<&str> = key.trim().split('.').collect();
     let (last, parents) = path.split_last().expect("split yields one part");
@@ -139,6 +142,9 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
         };
     }
     match at.get(*last) {
+        Some(toml::Value::Integer(_)) if matches!(&value, toml::Value::String(t) if t.parse::<u128>().is_ok()) => {
+            Err(format!("{key}: integers are at most {}", i64::MAX))
+        }
         Some(old) if old.type_str() != value.type_str() && !numeric_pair(old, &value) => {
             Err(format!(
                 "{key} takes {}, not {}",

@@ -20,6 +20,8 @@ pub const BUNDLED: [(&str, &str); 5] = [
 
 /// The longest side a map may have (units; the paper's maps are 800).
 pub const MAX_SIDE: f64 = 100_000.0;
+/// Characters a map name may have (names are printed in every report line).
+pub const MAX_NAME: usize = 64;
 /// Listed obstacles at most (the paper's maps have 9–18).
 pub const MAX_OBSTACLES: usize = 10_000;
 /// Random squares at most (random20 has 20).
@@ -187,7 +189,19 @@ impl Map {
         if name.is_empty() {
             return Err(err_at(raw.name.span().start, "name is empty".into()));
         }
-        if let Some(c) = name.chars().find(|c| c.is_control()) {
+        if name.chars().count() > MAX_NAME {
+            return Err(err_at(
+                raw.name.span().start,
+                format!(
+                    "name is {} characters, at most {MAX_NAME}",
+                    name.chars().count()
+                ),
+            ));
+        }
+        // Control characters, and the bidirectional overrides that reorder what a terminal
+        // shows (U+202A–U+202E, U+2066–U+2069, U+200E, U+200F).
+        let reorders = |c: char| matches!(c, '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}' | '\u{200e}' | '\u{200f}');
+        if let Some(c) = name.chars().find(|c| c.is_control() || reorders(*c)) {
             // Names are printed to terminals: an escape sequence in one would drive them.
             return Err(err_at(
                 raw.name.span().start,

@@ -77,7 +77,10 @@ impl PolicyMeta {
             "a policy's metadata",
         )
         .map_err(|e| PolicyError::Io {
-            path: mpath.display().to_string(),
+            path: format!(
+                "{} (the policy's metadata, which must sit beside its weights)",
+                mpath.display()
+            ),
             err: e,
         })?;
         let text = String::from_utf8(bytes).map_err(|_| invalid(&mpath, "not UTF-8"))?;
@@ -235,6 +238,15 @@ impl Policy {
                 format!(
                     "trained with a turn of {}° per action unit, the simulator has sim.max_turn_deg = {}",
                     meta.action_scale_deg, sim.max_turn_deg
+                ),
+            ));
+        }
+        if meta.config.sim.fov_deg != sim.fov_deg {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "trained with a lidar field of view of {}°, the simulator has sim.fov_deg = {}",
+                    meta.config.sim.fov_deg, sim.fov_deg
                 ),
             ));
         }

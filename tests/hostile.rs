@@ -659,3 +659,73 @@ fn a_trace_or_a_picture_never_replaces_an_input_and_odd_stems_are_refused() {
     assert!(left.is_empty(), "{left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn messages_name_the_key_the_value_and_the_missing_file() {
+    for (set, want) in [
+        (
+            "train.ddpg.gamma=2",
+            "train.ddpg.gamma must be in [0, 1], got 2",
+        ),
+        (
+            "train.ddpg.warmup=1",
+            "train.ddpg.warmup must be at least the batch (32), got 1",
+        ),
+        (
+            "train.noise.sigma_end=-1",
+            "train.noise.sigma_end must be finite and >= 0, got -1",
+        ),
+        (
+            "sim.target_redraw_every=0",
+            "sim.target_redraw_every must be positive, got 0",
+        ),
+        ("=5", "`=5`: the key before `=` is empty"),
+        (
+            "train.select_seed=9223372036854775808",
+            "train.select_seed: integers are at most 9223372036854775807",
+        ),
+    ] {
+        refused(&["eval", "--no-ui", "--episodes", "1", "--set", set], want);
+    }
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--policy",
+            "default",
+            "--episodes",
+            "1",
+            "--set",
+            "sim.fov_deg=90",
+        ],
+        "trained with a lidar field of view of 180°, the simulator has sim.fov_deg = 90",
+    );
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-meta-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let w = dir.join("lone.safetensors");
+    std::fs::copy("policies/default.safetensors", &w).unwrap();
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--policy",
+            w.to_str().unwrap(),
+        ],
+        "lone.toml (the policy's metadata, which must sit beside its weights)",
+    );
+    refused(
+        &[
+            "plot",
+            "trace",
+            "tests/hostile.rs",
+            "-o",
+            "x.png",
+            "--episodes",
+            "0",
+        ],
+        "--episodes must be at least 1",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -54,6 +54,8 @@ invalid! {
     no_free_space: "no_free_space.toml" => "no free space for the agent";
     random_too_many: "random_too_many.toml" => ":2:1:", "random: 1001 squares of 5", "at most 1000 squares";
     random_covers_the_map: "random_covers_the_map.toml" => ":2:1:", "cover 70 % of the map";
+    bidi_override_name: "bidi_override_name.toml" => ":1:8:", "name contains the control character '\\u{202e}'";
+    name_too_long: "name_too_long.toml" => ":1:8:", "name is 65 characters, at most 64";
     size_three_numbers: "size_three_numbers.toml" => ":2:8:", "size must be [width, height], got 3 numbers";
     size_over_limit: "size_over_limit.toml" => ":2:8:", "over the 100000-unit limit of a side";
     control_character_name: "control_character_name.toml" => ":1:8:", "name contains the control character '\\u{1b}'";

@@ -574,6 +574,9 @@ pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
             out,
             episodes,
         } => {
+            if *episodes == 0 {
+                bail!("--episodes must be at least 1");
+            }
             let text = crate::fsio::read_text_limited(file, crate::fsio::LOG_LIMIT, "a trace")
                 .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", file.display()))?;
             let mut eps = plot::parse_trace(&text, &file.display().to_string())?;

@@ -183,6 +183,11 @@ pub struct TraceEpisode {
 }
 
 #[derive(serde::Deserialize)]
+struct LineType {
+    r#type: String,
+}
+
+#[derive(serde::Deserialize)]
 struct EpisodeLine {
     map: String,
     episode: u64,
@@ -210,14 +215,21 @@ pub fn parse_trace(text: &str, label: &str) -> anyhow::Result<Vec<TraceEpisode>>
             continue;
         }
         let at = |what: String| anyhow!("{label}:{}: {what}", i + 1);
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| at(format!("not JSON: {e}")))?;
-        match v.get("type").and_then(|t| t.as_str()) {
-            Some("episode") => {
+        // Typed parses, fields not drawn (the observations) skipped unread: a generic JSON
+        // value of a long line took 16 times its size.
+        let kind: LineType = serde_json::from_str(line).map_err(|e| {
+            at(if e.is_data() {
+                format!("not a trace line: {e}")
+            } else {
+                format!("not JSON: {e}")
+            })
+        })?;
+        match kind.r#type.as_str() {
+            "episode" => {
                 if out.len() >= MAX_TRACE_EPISODES {
                     break;
                 }
-                let e: EpisodeLine = serde_json::from_value(v)
+                let e: EpisodeLine = serde_json::from_str(line)
                     .map_err(|e| at(format!("not an episode line: {e}")))?;
                 if !(e
                     .size
@@ -237,9 +249,9 @@ pub fn parse_trace(text: &str, label: &str) -> anyhow::Result<Vec<TraceEpisode>>
                     event: Event::None,
                 });
             }
-            Some("step") => {
+            "step" => {
                 let s: StepLine =
-                    serde_json::from_value(v).map_err(|e| at(format!("not a step line: {e}")))?;
+                    serde_json::from_str(line).map_err(|e| at(format!("not a step line: {e}")))?;
                 let Some(ep) = out.last_mut().filter(|ep| ep.episode == s.episode) else {
                     return Err(at(format!(
                         "a step of episode {} outside that episode's lines",

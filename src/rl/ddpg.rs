@@ -40,8 +40,10 @@ impl Default for DdpgConfig {
 
 impl DdpgConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.tau) {
-            return Err("train.ddpg.gamma and tau must be in [0, 1]".into());
+        for (key, v) in [("gamma", self.gamma), ("tau", self.tau)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("train.ddpg.{key} must be in [0, 1], got {v}"));
+            }
         }
         // An infinite rate passes `> 0` and turns every weight into NaN in one step.
         let rate = |v: f64| v.is_finite() && v > 0.0 && v <= 1.0;
@@ -51,10 +53,19 @@ impl DdpgConfig {
                 self.actor_lr, self.critic_lr
             ));
         }
-        if self.batch == 0 || self.replay_capacity < self.batch || self.warmup < self.batch {
-            return Err(
-                "train.ddpg: need batch > 0, replay_capacity >= batch and warmup >= batch".into(),
-            );
+        if self.batch == 0 {
+            return Err("train.ddpg.batch must be at least 1, got 0".into());
+        }
+        for (key, v) in [
+            ("replay_capacity", self.replay_capacity),
+            ("warmup", self.warmup),
+        ] {
+            if v < self.batch {
+                return Err(format!(
+                    "train.ddpg.{key} must be at least the batch ({}), got {v}",
+                    self.batch
+                ));
+            }
         }
         Ok(())
     }

@@ -50,15 +50,17 @@ impl NoiseConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        let ok = |v: f64| v.is_finite() && v >= 0.0;
-        if !(ok(self.sigma_start)
-            && ok(self.sigma_end)
-            && ok(self.decay_fraction)
-            && ok(self.ou_theta))
-        {
-            return Err(
-                "train.noise: sigmas, decay_fraction and ou_theta must be finite and >= 0".into(),
-            );
+        for (key, v) in [
+            ("sigma_start", self.sigma_start),
+            ("sigma_end", self.sigma_end),
+            ("decay_fraction", self.decay_fraction),
+            ("ou_theta", self.ou_theta),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "train.noise.{key} must be finite and >= 0, got {v}"
+                ));
+            }
         }
         Ok(())
     }

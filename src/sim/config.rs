@@ -153,10 +153,14 @@ impl SimConfig {
                 self.max_draw_tries
             ));
         }
-        if self.max_steps == 0 || self.target_redraw_every == 0 || self.max_draw_tries == 0 {
-            return Err(
-                "sim.max_steps, target_redraw_every and max_draw_tries must be positive".into(),
-            );
+        for (key, v) in [
+            ("max_steps", u64::from(self.max_steps)),
+            ("target_redraw_every", self.target_redraw_every),
+            ("max_draw_tries", u64::from(self.max_draw_tries)),
+        ] {
+            if v == 0 {
+                return Err(format!("sim.{key} must be positive, got 0"));
+            }
         }
         Ok(())
     }
