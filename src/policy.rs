@@ -84,8 +84,17 @@ impl PolicyMeta {
             err: e,
         })?;
         let text = String::from_utf8(bytes).map_err(|_| invalid(&mpath, "not UTF-8"))?;
-        let table = toml::from_str::<toml::Table>(&text)
-            .map_err(|e| invalid(&mpath, e.message().trim().to_string()))?;
+        let line_of = |e: &toml::de::Error| {
+            e.span().map_or(0, |s| {
+                text[..s.start.min(text.len())].matches('\n').count() + 1
+            })
+        };
+        let table = toml::from_str::<toml::Table>(&text).map_err(|e| {
+            invalid(
+                &mpath,
+                format!("line {}: {}", line_of(&e), e.message().trim()),
+            )
+        })?;
         let version = match table.get("format_version") {
             Some(toml::Value::Integer(v)) => Some(*v),
             Some(other) => {
@@ -109,12 +118,16 @@ impl PolicyMeta {
             }
             None => return Err(invalid(&mpath, "missing format_version")),
         }
-        toml::from_str(&text).map_err(|e| {
-            let line = e
-                .span()
-                .map_or(0, |s| text[..s.start].matches('\n').count() + 1);
-            invalid(&mpath, format!("line {line}: {}", e.message().trim()))
-        })
+        let meta: PolicyMeta = toml::from_str(&text).map_err(|e| {
+            invalid(
+                &mpath,
+                format!("line {}: {}", line_of(&e), e.message().trim()),
+            )
+        })?;
+        // The recorded config is checked like any other (a policy stating beams = 5000 or a
+        // negative range is refused, not trusted).
+        meta.config.validate().map_err(|e| invalid(&mpath, e))?;
+        Ok(meta)
     }
 }
 

@@ -52,6 +52,9 @@ pub fn success_curve(csv: &str, window: usize) -> anyhow::Result<Vec<(u64, f64)>
         let s = wins.iter().filter(|w| **w).count() as f64 / wins.len() as f64;
         out.push((i as u64 + 1, s));
     }
+    if out.is_empty() {
+        anyhow::bail!("holds no episode (only its header)");
+    }
     Ok(out)
 }
 

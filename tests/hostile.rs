@@ -729,3 +729,65 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn values_from_configs_and_odd_outputs_are_named_in_refusals() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-named-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let o = dir.join("r");
+    let o = o.to_str().unwrap();
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--out",
+            o,
+            "--set",
+            "train.select_map=all",
+        ],
+        "train.select_map: all: no such map file",
+    );
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "4",
+            "--out",
+            o,
+            "--set",
+            "train.stages=[{map=\"env1\", episodes=2}]",
+        ],
+        "--episodes scales the paper's schedule; train.stages gives each stage its own episodes",
+    );
+    let file = dir.join("afile");
+    std::fs::write(&file, "x").unwrap();
+    refused(
+        &[
+            "reproduce",
+            "--out",
+            file.to_str().unwrap(),
+            "--experiments",
+            "1",
+            "--seeds",
+            "1",
+        ],
+        "afile: not a directory",
+    );
+    let csv = dir.join("empty.csv");
+    std::fs::write(&csv, format!("{}\n", navtui::rl::train::CSV_HEADER)).unwrap();
+    refused(
+        &[
+            "plot",
+            "curves",
+            csv.to_str().unwrap(),
+            "-o",
+            dir.join("c.png").to_str().unwrap(),
+        ],
+        "holds no episode (only its header)",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -111,6 +111,9 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
     }
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = args.jobs.unwrap_or(cores);
+    if dir.exists() && !dir.is_dir() {
+        bail!("{}: not a directory (the study's directory)", dir.display());
+    }
     std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
     // Decide every run's status before training any, so a mismatch stops the study at once.
     let mut todo = VecDeque::new();

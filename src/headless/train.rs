@@ -130,6 +130,12 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     }
     let cfg = cfg.with_sets(&session.set)?;
     cfg.validate().map_err(anyhow::Error::msg)?;
+    if args.episodes.is_some() && !cfg.train.stages.is_empty() {
+        // Explicit stages set their own episodes; --episodes would be silently ignored.
+        bail!(
+            "--episodes scales the paper's schedule; train.stages gives each stage its own episodes: drop one"
+        );
+    }
     let stem = args.out.clone().unwrap_or_else(|| {
         PathBuf::from(format!(
             "policies/exp{}-seed{}",

@@ -154,6 +154,12 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .ok_or_else(|| anyhow!("{shown}: no state"))?,
     )
     .with_context(|| format!("{shown}: bad state"))?;
+    if !(state.elapsed_s.is_finite() && state.elapsed_s >= 0.0) {
+        bail!(
+            "{shown}: the recorded wall time {} is not a duration",
+            state.elapsed_s
+        );
+    }
     let cfg = Config::parse(
         md.get("config")
             .ok_or_else(|| anyhow!("{shown}: no config"))?,

@@ -133,7 +133,8 @@ impl Trainer {
         let mut stages = Vec::new();
         let mut first = 0;
         for s in cfg.train.stage_plan() {
-            let map = Map::resolve(&s.map)?;
+            let map = Map::resolve(&s.map)
+                .map_err(|e| anyhow::anyhow!("train.stages (or the schedule): {e}"))?;
             let drawer = Drawer::new(&map, &cfg.sim)?;
             let env = Env::new(&map, &cfg.sim);
             stages.push(Stage {
@@ -172,7 +173,8 @@ impl Trainer {
             last_selection: None,
             prior_seconds: 0.0,
             pool,
-            select_map: Map::resolve(&t.select_map)?,
+            select_map: Map::resolve(&t.select_map)
+                .map_err(|e| anyhow::anyhow!("train.select_map: {e}"))?,
             map_override: None,
             cfg,
         })
