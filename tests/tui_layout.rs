@@ -133,3 +133,14 @@ fn screen_shows_the_numbers_of_the_snapshot() {
         assert!(a.panel.width >= 40, "{w}x{h}");
     }
 }
+
+#[test]
+fn overwrite_question_names_the_policy_and_the_keys() {
+    let mut a = app();
+    a.overlay = Overlay::ConfirmOverwrite {
+        name: "exp4".into(),
+    };
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    assert!(text.contains("policies/exp4 exists. Overwrite it?"), "{text}");
+    assert!(text.contains("y overwrites"), "{text}");
+}

@@ -23,6 +23,10 @@ pub enum Overlay {
         items: Vec<String>,
         selected: usize,
     },
+    /// The name chosen to save under exists: overwrite it?
+    ConfirmOverwrite {
+        name: String,
+    },
 }
 
 #[derive(Debug)]
@@ -179,6 +183,12 @@ impl App {
                             self.message = Some((format!("`{name}`: {why}"), true));
                             return vec![];
                         }
+                        if crate::fsio::with_suffix(&self.policies_dir.join(&name), ".safetensors")
+                            .exists()
+                        {
+                            self.overlay = Overlay::ConfirmOverwrite { name };
+                            return vec![];
+                        }
                         self.overlay = Overlay::None;
                         return vec![Command::Save(name)];
                     }
@@ -205,6 +215,16 @@ impl App {
                     }
                     _ => {}
                 }
+                return vec![];
+            }
+            Overlay::ConfirmOverwrite { name } => {
+                let name = name.clone();
+                if k.code == KeyCode::Char('y') {
+                    self.overlay = Overlay::None;
+                    return vec![Command::Save(name)];
+                }
+                // Anything else goes back to the prompt, the name kept to edit.
+                self.overlay = Overlay::Save { input: name };
                 return vec![];
             }
             Overlay::Help => {
@@ -464,6 +484,35 @@ mod tests {
             press(&mut a, KeyCode::Enter),
             vec![Command::Save("exp4".into())]
         );
+        // Saving over an existing policy asks first; anything but `y` returns to the prompt.
+        a.policies_dir =
+            std::env::temp_dir().join(format!("navtui-app-overwrite-{}", std::process::id()));
+        std::fs::create_dir_all(&a.policies_dir).unwrap();
+        let existing = a.policies_dir.join("taken.safetensors");
+        std::fs::write(&existing, b"x").unwrap();
+        a.overlay = Overlay::Save {
+            input: "taken".into(),
+        };
+        assert!(press(&mut a, KeyCode::Enter).is_empty());
+        assert_eq!(
+            a.overlay,
+            Overlay::ConfirmOverwrite {
+                name: "taken".into()
+            }
+        );
+        assert!(press(&mut a, KeyCode::Char('n')).is_empty());
+        assert_eq!(
+            a.overlay,
+            Overlay::Save {
+                input: "taken".into()
+            }
+        );
+        press(&mut a, KeyCode::Enter);
+        assert_eq!(
+            press(&mut a, KeyCode::Char('y')),
+            vec![Command::Save("taken".into())]
+        );
+        std::fs::remove_dir_all(&a.policies_dir).unwrap();
         // Ctrl-C quits from the prompt instead of typing a `c`.
         press(&mut a, KeyCode::Char('s'));
         let quit = a.update(Msg::Key(KeyEvent::new(

@@ -101,6 +101,7 @@ pub fn render(f: &mut Frame, app: &App) {
         Overlay::Help => render_help(f, area),
         Overlay::Save { input } => render_save(f, area, input),
         Overlay::Load { items, selected } => render_load(f, area, items, *selected),
+        Overlay::ConfirmOverwrite { name } => render_confirm(f, area, name),
     }
 }
 
@@ -494,6 +495,21 @@ fn render_save(f: &mut Frame, area: Rect, input: &str) {
         Line::from(""),
         Line::from(Span::styled(
             "Enter saves to policies/NAME, Esc cancels",
+            Style::new().add_modifier(Modifier::DIM),
+        )),
+    ])
+    .block(Block::bordered().title(" save policy "));
+    f.render_widget(p, r);
+}
+
+fn render_confirm(f: &mut Frame, area: Rect, name: &str) {
+    let r = popup(area, 60, 5);
+    f.render_widget(Clear, r);
+    let p = Paragraph::new(vec![
+        Line::from(format!("policies/{name} exists. Overwrite it?")),
+        Line::from(""),
+        Line::from(Span::styled(
+            "y overwrites, any other key goes back to the name",
             Style::new().add_modifier(Modifier::DIM),
         )),
     ])
