@@ -182,7 +182,21 @@ pub fn evaluate(
     ctrl: &dyn Controller,
     episodes: u64,
     seed: u64,
+    trace: Option<&mut dyn Write>,
+) -> anyhow::Result<MapReport> {
+    evaluate_with(map, cfg, ctrl, episodes, seed, trace, &|_| {})
+}
+
+/// `evaluate`, telling `done` how many episodes each finished chunk held (for a progress
+/// display).
+pub fn evaluate_with(
+    map: &Map,
+    cfg: &SimConfig,
+    ctrl: &dyn Controller,
+    episodes: u64,
+    seed: u64,
     mut trace: Option<&mut dyn Write>,
+    done: &dyn Fn(u64),
 ) -> anyhow::Result<MapReport> {
     let drawer = Drawer::new(map, cfg)?;
     let env = Env::new(map, cfg);
@@ -211,6 +225,7 @@ pub fn evaluate(
             }
             results.push(res);
         }
+        done(end - start);
         start = end;
     }
     Ok(MapReport::from_results(

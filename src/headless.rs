@@ -129,11 +129,22 @@ pub fn evaluate_maps(
     mut trace: Option<&mut dyn Write>,
 ) -> anyhow::Result<Vec<MapReport>> {
     let mut reports = Vec::new();
+    // A bar on a terminal (a large --episodes runs a while), nothing otherwise.
+    let total: u64 = maps.iter().map(|(_, d)| episodes.unwrap_or(*d)).sum();
+    let bar = indicatif::ProgressBar::new(total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  eta {eta}")
+            .expect("a valid template"),
+    );
     for (map, default_n) in maps {
         let n = episodes.unwrap_or(*default_n);
+        bar.set_message(map.name.clone());
         let t: Option<&mut dyn Write> = trace.as_mut().map(|w| &mut **w as &mut dyn Write);
-        reports.push(eval::evaluate(map, sim, ctrl, n, seed, t)?);
+        reports.push(eval::evaluate_with(map, sim, ctrl, n, seed, t, &|k| {
+            bar.inc(k)
+        })?);
     }
+    bar.finish_and_clear();
     Ok(reports)
 }
 

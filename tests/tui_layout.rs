@@ -141,6 +141,9 @@ fn overwrite_question_names_the_policy_and_the_keys() {
         name: "exp4".into(),
     };
     let text = format!("{}", draw(&a, 120, 40).backend());
-    assert!(text.contains("policies/exp4 exists. Overwrite it?"), "{text}");
+    assert!(
+        text.contains("policies/exp4 exists. Overwrite it?"),
+        "{text}"
+    );
     assert!(text.contains("y overwrites"), "{text}");
 }
