@@ -243,34 +243,36 @@ impl Policy {
                 ),
             ));
         }
-        // An action means "turn by this many degrees"; a policy run under another turn
-        // scale, or a lidar of another range, sees and steers in units it never learned.
-        if meta.action_scale_deg != sim.max_turn_deg {
-            return Err(invalid(
-                &mpath,
-                format!(
-                    "trained with a turn of {}° per action unit, the simulator has sim.max_turn_deg = {}",
-                    meta.action_scale_deg, sim.max_turn_deg
-                ),
-            ));
-        }
-        if meta.config.sim.fov_deg != sim.fov_deg {
-            return Err(invalid(
-                &mpath,
-                format!(
-                    "trained with a lidar field of view of {}°, the simulator has sim.fov_deg = {}",
-                    meta.config.sim.fov_deg, sim.fov_deg
-                ),
-            ));
-        }
-        if meta.config.sim.max_range != sim.max_range {
-            return Err(invalid(
-                &mpath,
-                format!(
-                    "trained with a lidar range of {}, the simulator has sim.max_range = {}",
-                    meta.config.sim.max_range, sim.max_range
-                ),
-            ));
+        // An action means "turn by this many degrees", and a range is a fraction of the
+        // lidar's reach over its field of view: a policy run under other values sees and
+        // steers in units it never learned.
+        let c = &meta.config.sim;
+        for (what, key, trained, now) in [
+            (
+                format!("a turn of {}° per action unit", meta.action_scale_deg),
+                "sim.max_turn_deg",
+                meta.action_scale_deg,
+                sim.max_turn_deg,
+            ),
+            (
+                format!("a lidar field of view of {}°", c.fov_deg),
+                "sim.fov_deg",
+                c.fov_deg,
+                sim.fov_deg,
+            ),
+            (
+                format!("a lidar range of {}", c.max_range),
+                "sim.max_range",
+                c.max_range,
+                sim.max_range,
+            ),
+        ] {
+            if trained != now {
+                return Err(invalid(
+                    &mpath,
+                    format!("trained with {what}, the simulator has {key} = {now}"),
+                ));
+            }
         }
         meta.sizes.validate().map_err(|e| invalid(&mpath, e))?;
         let net = ActorNet::new(meta.network, meta.beams, &meta.sizes);
