@@ -110,6 +110,10 @@ impl Config {
             t.entry("precision")
                 .or_insert_with(|| self.train.precision.to_string().into());
         }
+        if let Some(toml::Value::Table(t)) = table.get_mut("sim") {
+            t.entry("observation")
+                .or_insert_with(|| self.sim.observation.name().into());
+        }
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
         }

@@ -2,15 +2,12 @@
 //! Classical controllers here see only the observation, exactly like a learned actor.
 
 use crate::planner::Verdict;
-use crate::sim::agent::wrap_angle;
-use crate::sim::env::POSITION_SCALE;
-use crate::sim::{Env, SimConfig};
-use std::f64::consts::PI;
+use crate::sim::{Env, Observation, SimConfig};
 
 pub trait Controller: Send + Sync {
     /// A short label for reports (`apf`, `policy:NAME`).
     fn name(&self) -> String;
-    /// The action for `obs` (layout v1, see [`crate::sim::env`]).
+    /// The action for `obs` (in the layout of the simulator's `observation`).
     fn act(&mut self, obs: &[f32]) -> f64;
     /// Called when an episode starts, with the environment just reset. Only a privileged
     /// controller (the planner, which sees the whole map) looks at it.
@@ -36,6 +33,7 @@ struct Geometry {
     angles: Vec<f64>,
     max_range: f64,
     max_turn: f64,
+    observation: Observation,
 }
 
 impl Geometry {
@@ -47,16 +45,14 @@ impl Geometry {
                 .collect(),
             max_range: cfg.max_range,
             max_turn: cfg.max_turn_deg.to_radians(),
+            observation: cfg.observation,
         }
     }
 
     fn decode(&self, obs: &[f32]) -> Decoded {
         let n = self.beams;
-        let dx = f64::from(obs[n]) * POSITION_SCALE;
-        let dy = f64::from(obs[n + 1]) * POSITION_SCALE;
-        let heading = f64::from(obs[n + 2]) * PI;
         Decoded {
-            goal_angle: wrap_angle(dy.atan2(dx) - heading),
+            goal_angle: self.observation.goal_bearing(&obs[n..n + 3]),
         }
     }
 

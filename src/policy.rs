@@ -7,7 +7,7 @@ use crate::controller::Controller;
 use crate::fsio::write_atomic;
 use crate::nn::io::{Loaded, named, serialize};
 use crate::nn::{ActorCache, ActorKind, ActorNet, NetConfig};
-use crate::sim::{OBS_LAYOUT_VERSION, SimConfig};
+use crate::sim::{Observation, SimConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -225,12 +225,38 @@ impl Policy {
         }
         let mpath = meta_path(&weights);
         let meta = PolicyMeta::read(&weights)?;
-        if meta.obs_layout_version != OBS_LAYOUT_VERSION {
+        let trained = meta.config.sim.observation;
+        match Observation::from_layout_version(meta.obs_layout_version) {
+            None => {
+                return Err(invalid(
+                    &mpath,
+                    format!(
+                        "observation layout version {}, this navtui reads versions 1 (paper) and 2 (egocentric)",
+                        meta.obs_layout_version
+                    ),
+                ));
+            }
+            Some(o) if o != trained => {
+                return Err(invalid(
+                    &mpath,
+                    format!(
+                        "obs_layout_version = {} contradicts its config's sim.observation = \"{}\" (layout {})",
+                        meta.obs_layout_version,
+                        trained.name(),
+                        trained.layout_version()
+                    ),
+                ));
+            }
+            Some(_) => {}
+        }
+        // An egocentric policy reads a paper observation through a conversion; the other
+        // way round the heading is missing.
+        if trained.is_paper() && !sim.observation.is_paper() {
             return Err(invalid(
                 &mpath,
                 format!(
-                    "observation layout version {}, this navtui produces version {OBS_LAYOUT_VERSION}",
-                    meta.obs_layout_version
+                    "trained on the paper observation, the simulator has sim.observation = \"{}\" (which does not hold the heading the paper's layout needs)",
+                    sim.observation.name()
                 ),
             ));
         }
@@ -310,6 +336,18 @@ impl Policy {
         }
         Ok(Policy { meta, net, params })
     }
+
+    /// The noiseless actor as a controller for a simulator configured by `sim` (which
+    /// [`Policy::load`] checked it can read).
+    pub fn controller(&self, name: String, sim: &SimConfig) -> PolicyController {
+        let mut c = PolicyController::new(name, self.net.clone(), self.params.clone());
+        let trained = self.meta.config.sim.observation;
+        if trained != sim.observation {
+            c.convert = Some((sim.beams, trained));
+            c.buf = vec![0.0; sim.beams + 3];
+        }
+        c
+    }
 }
 
 /// A trained actor as a controller: noiseless μ(s). The weights are shared between clones.
@@ -317,6 +355,9 @@ pub struct PolicyController {
     name: String,
     net: Arc<(ActorNet, Vec<f32>)>,
     cache: ActorCache,
+    /// Beams and the layout the actor learned, when the simulator gives the paper's.
+    convert: Option<(usize, Observation)>,
+    buf: Vec<f32>,
 }
 
 impl PolicyController {
@@ -326,6 +367,8 @@ impl PolicyController {
             name,
             net: Arc::new((net, params)),
             cache,
+            convert: None,
+            buf: Vec::new(),
         }
     }
 }
@@ -336,6 +379,14 @@ impl Controller for PolicyController {
     }
     fn act(&mut self, obs: &[f32]) -> f64 {
         let (net, p) = &*self.net;
+        let obs = match self.convert {
+            Some((n, layout)) => {
+                self.buf[..n].copy_from_slice(&obs[..n]);
+                layout.from_paper(&obs[n..n + 3], &mut self.buf[n..n + 3]);
+                &self.buf
+            }
+            None => obs,
+        };
         f64::from(net.forward(p, obs, 1, &mut self.cache)[0])
     }
     fn clone_box(&self) -> Box<dyn Controller> {
@@ -343,17 +394,15 @@ impl Controller for PolicyController {
             name: self.name.clone(),
             net: Arc::clone(&self.net),
             cache: self.net.0.cache(1),
+            convert: self.convert,
+            buf: self.buf.clone(),
         })
     }
 }
 
 pub fn load_controller(name: &str, sim: &SimConfig) -> anyhow::Result<Box<dyn Controller>> {
     let p = Policy::load(name, sim)?;
-    Ok(Box::new(PolicyController::new(
-        format!("policy:{name}"),
-        p.net,
-        p.params,
-    )))
+    Ok(Box::new(p.controller(format!("policy:{name}"), sim)))
 }
 
 /// What `policies/` holds: the names of the policies with both files.

@@ -8,11 +8,13 @@ pub mod episode;
 pub mod geometry;
 pub mod grid;
 pub mod lidar;
+pub mod observation;
 pub mod reward;
 pub mod world;
 
 pub use agent::Pose;
 pub use config::{RewardConfig, SimConfig};
-pub use env::{Env, Event, OBS_LAYOUT_VERSION, Step};
+pub use env::{Env, Event, Step};
 pub use episode::{DrawError, Drawer, EpisodeSpec};
 pub use geometry::Vec2;
+pub use observation::Observation;

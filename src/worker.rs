@@ -6,7 +6,7 @@
 use crate::config::Config;
 use crate::controller::{self, Controller};
 use crate::map::{self, Map, Obstacle};
-use crate::policy::{Policy, PolicyController};
+use crate::policy::Policy;
 use crate::rl::train::Trainer;
 use crate::sim::{Drawer, Env, EpisodeSpec, Event, Pose, Vec2};
 use std::collections::VecDeque;
@@ -178,8 +178,8 @@ struct Driver {
 }
 
 impl Driver {
-    fn of_policy(policy: Policy, name: String) -> Driver {
-        let ctrl = PolicyController::new(name, policy.net.clone(), policy.params.clone());
+    fn of_policy(policy: Policy, name: String, sim: &crate::sim::SimConfig) -> Driver {
+        let ctrl = policy.controller(name, sim);
         Driver {
             ctrl: Box::new(ctrl),
             policy: Some(Box::new(policy)),
@@ -237,7 +237,7 @@ struct Worker {
 fn driver_for(w: &WorkerConfig) -> anyhow::Result<Driver> {
     if let Some(p) = &w.policy {
         let policy = Policy::load(p, &w.cfg.sim)?;
-        return Ok(Driver::of_policy(policy, format!("policy:{p}")));
+        return Ok(Driver::of_policy(policy, format!("policy:{p}"), &w.cfg.sim));
     }
     let name = w.controller.as_deref().unwrap_or("apf");
     controller::classical(name, &w.cfg.sim)
@@ -418,7 +418,7 @@ impl Worker {
                 .into_owned()
         };
         let policy = Policy::load(&arg, &self.cfg.sim)?;
-        self.driver = Driver::of_policy(policy, format!("policy:{name}"));
+        self.driver = Driver::of_policy(policy, format!("policy:{name}"), &self.cfg.sim);
         self.mode = Mode::Eval;
         let k = self.evaluator.k;
         self.evaluator.begin(k)?;
@@ -499,7 +499,8 @@ impl Worker {
                         if let Some(t) = &self.trainer {
                             let policy =
                                 t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false);
-                            self.driver = Driver::of_policy(policy, "training actor".into());
+                            self.driver =
+                                Driver::of_policy(policy, "training actor".into(), &self.cfg.sim);
                         }
                         let k = self.evaluator.k;
                         self.evaluator.begin(k)?;

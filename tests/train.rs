@@ -735,3 +735,74 @@ fn non_finite_weights_are_refused_and_divergence_stops_training() {
     assert!(err.contains("training diverged at episode"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_egocentric_policy_runs_in_a_paper_simulator_and_not_the_other_way_round() {
+    use navtui::sim::{Env, Observation};
+    let dir = tmp("egocentric");
+    let mut cfg = small(2);
+    cfg.sim.observation = Observation::Egocentric;
+    let mut t = Trainer::new(cfg.clone(), 1).unwrap();
+    t.run_episode().unwrap();
+    let p = t.to_policy(t.agent.actor_p.clone(), 1.0, false);
+    let path = dir.join("ego.safetensors");
+    p.save(&path).unwrap();
+    let meta = std::fs::read_to_string(dir.join("ego.toml")).unwrap();
+    assert!(
+        meta.contains("obs_layout_version = 2") && meta.contains("observation = \"egocentric\"")
+    );
+    // Driven by a paper simulator, it sees what an egocentric simulator would have shown it.
+    let paper = navtui::sim::SimConfig::default();
+    let q = Policy::load(path.to_str().unwrap(), &paper).unwrap();
+    let mut via_paper = q.controller("p".into(), &paper);
+    let mut direct = q.controller("e".into(), &cfg.sim);
+    let map = navtui::map::Map::resolve("env2").unwrap();
+    let mut drawer = navtui::sim::Drawer::new(&map, &paper).unwrap();
+    let (mut ep, mut ee) = (Env::new(&map, &paper), Env::new(&map, &cfg.sim));
+    for k in 0..5 {
+        let spec = drawer.eval_episode(0, k).unwrap();
+        ep.reset(&spec);
+        ee.reset(&spec);
+        for _ in 0..40 {
+            let (a, b) = (
+                via_paper.act(ep.observation()),
+                direct.act(ee.observation()),
+            );
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+            if ep.step(b).done() | ee.step(b).done() {
+                break;
+            }
+        }
+    }
+    // A paper policy cannot be driven by an egocentric simulator: the heading is missing.
+    let (paper_path, _) = saved_policy(&dir);
+    let e = Policy::load(paper_path.to_str().unwrap(), &cfg.sim).unwrap_err();
+    assert!(
+        e.to_string().contains("trained on the paper observation"),
+        "{e}"
+    );
+    // The layout version and the recorded config must agree.
+    std::fs::write(
+        dir.join("ego.toml"),
+        meta.replace("obs_layout_version = 2", "obs_layout_version = 1"),
+    )
+    .unwrap();
+    let e = Policy::load(path.to_str().unwrap(), &paper).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("contradicts its config's sim.observation"),
+        "{e}"
+    );
+    std::fs::write(
+        dir.join("ego.toml"),
+        meta.replace("obs_layout_version = 2", "obs_layout_version = 7"),
+    )
+    .unwrap();
+    let e = Policy::load(path.to_str().unwrap(), &paper).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("reads versions 1 (paper) and 2 (egocentric)"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

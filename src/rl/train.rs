@@ -14,7 +14,6 @@ use crate::eval::{self, MapReport};
 use crate::map::Map;
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
-use crate::sim::OBS_LAYOUT_VERSION;
 use crate::sim::{Drawer, Env, Event};
 use rand_chacha::ChaCha8Rng;
 
@@ -413,7 +412,7 @@ impl Trainer {
                 format_version: FORMAT_VERSION,
                 network: t.cfg.train.actor,
                 beams: t.cfg.sim.beams,
-                obs_layout_version: OBS_LAYOUT_VERSION,
+                obs_layout_version: self.cfg.sim.observation.layout_version(),
                 action_scale_deg: t.cfg.sim.max_turn_deg,
                 sizes: t.cfg.train.net.clone(),
                 seed: t.seed,

@@ -1,6 +1,7 @@
 //! Every number of the simulated world, with the paper's values as defaults (§3.1, §3.2,
 //! Table 1). Overridable from the `[sim]` table of a config file.
 
+use super::observation::Observation;
 use serde::{Deserialize, Serialize};
 
 /// Laser beams at most (each is a ray cast per step and an input of every network).
@@ -32,6 +33,10 @@ pub struct SimConfig {
     pub grid_cell: f64,
     /// Position samples tried before a draw gives up with an error.
     pub max_draw_tries: u32,
+    /// The target inputs' layout: "paper" (v1) or "egocentric" (v2). Not written when
+    /// paper, so that paper runs write the files they always did.
+    #[serde(skip_serializing_if = "Observation::is_paper")]
+    pub observation: Observation,
     pub reward: RewardConfig,
 }
 
@@ -66,6 +71,7 @@ impl Default for SimConfig {
             target_redraw_every: 30,
             grid_cell: 5.0,
             max_draw_tries: 20_000,
+            observation: Observation::Paper,
             reward: RewardConfig::default(),
         }
     }

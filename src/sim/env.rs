@@ -1,9 +1,5 @@
-//! The environment: `reset` to an episode, `step` with an action, read the observation.
-//!
-//! Observation layout v1 (23 floats for the default 20 beams), a versioned contract:
-//! `[0..beams)` ranges / max_range, in [0, 1];
-//! `[beams]`, `[beams+1]` (x_target − x, y_target − y) / position_scale (800);
-//! `[beams+2]` heading wrapped to (−π, π], divided by π.
+//! The environment: `reset` to an episode, `step` with an action, read the observation
+//! (`beams + 3` floats in the layout `sim.observation` names, see [`super::observation`]).
 
 use super::agent::{Pose, swept_footprint};
 use super::config::SimConfig;
@@ -14,9 +10,7 @@ use super::reward::{StepFacts, reward};
 use super::world::World;
 use crate::map::Map;
 
-pub const OBS_LAYOUT_VERSION: u32 = 1;
-/// The divisor of the relative target position in the observation.
-pub const POSITION_SCALE: f64 = 800.0;
+pub use super::observation::POSITION_SCALE;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -108,10 +102,11 @@ impl Env {
         for (o, r) in self.obs.iter_mut().zip(&self.ranges) {
             *o = (r / self.cfg.max_range) as f32;
         }
-        let d = self.target - self.pose.pos;
-        self.obs[n] = (d.x / POSITION_SCALE) as f32;
-        self.obs[n + 1] = (d.y / POSITION_SCALE) as f32;
-        self.obs[n + 2] = (self.pose.heading / std::f64::consts::PI) as f32;
+        self.cfg.observation.write_goal(
+            self.target - self.pose.pos,
+            self.pose.heading,
+            &mut self.obs[n..n + 3],
+        );
     }
 
     /// One step with action `a` in [-1, 1] (clipped). Stepping a finished episode is a bug in
