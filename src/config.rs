@@ -109,6 +109,12 @@ impl Config {
         if let Some(toml::Value::Table(t)) = table.get_mut("train") {
             t.entry("precision")
                 .or_insert_with(|| self.train.precision.to_string().into());
+            t.entry("algo")
+                .or_insert_with(|| self.train.algo.name().into());
+            if !t.contains_key("td3") {
+                let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
+                t.insert("td3".into(), td3.into());
+            }
         }
         if let Some(toml::Value::Table(t)) = table.get_mut("sim") {
             t.entry("observation")
@@ -230,6 +236,42 @@ mod tests {
         assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
         let e = Config::load_with_overrides(None, &sets(&["train.precision=f16"])).unwrap_err();
         assert!(e.to_string().contains("expected `f32` or `bf16`"), "{e}");
+    }
+
+    #[test]
+    fn algo_observation_and_td3_keys_take_a_set_and_default_files_do_not_change() {
+        use crate::rl::ddpg::Algo;
+        use crate::sim::Observation;
+        let text = Config::default().to_toml();
+        for key in ["algo", "td3", "observation"] {
+            assert!(!text.contains(key), "{key} written at its default");
+        }
+        let cfg = Config::load_with_overrides(
+            None,
+            &sets(&[
+                "train.algo=td3",
+                "train.td3.policy_delay=3",
+                "train.td3.target_noise=0.1",
+                "sim.observation=egocentric",
+            ]),
+        )
+        .unwrap();
+        assert_eq!(cfg.train.algo, Algo::Td3);
+        assert_eq!(cfg.train.td3.policy_delay, 3);
+        assert_eq!(cfg.sim.observation, Observation::Egocentric);
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        for (bad, why) in [
+            ("train.algo=sac", "unknown variant `sac`"),
+            (
+                "train.td3.policy_delay=0",
+                "policy_delay must be between 1 and 1000",
+            ),
+            ("train.td3.noise_clip=-1", "noise_clip must be in [0, 2]"),
+            ("sim.observation=polar", "unknown variant `polar`"),
+        ] {
+            let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
+            assert!(e.to_string().contains(why), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -35,8 +35,13 @@ static GLOBAL: Counting = Counting;
 fn training_steps_do_not_allocate() {
     let bf16 = navtui::nn::amx::available_for_tests();
     let modes = [(false, false), (true, false), (false, true), (true, true)];
-    for (parallel, bf16) in modes.into_iter().filter(|m| bf16 || !m.1) {
+    let learners = [navtui::rl::ddpg::Algo::Ddpg, navtui::rl::ddpg::Algo::Td3];
+    let runs = learners
+        .into_iter()
+        .flat_map(|a| modes.into_iter().map(move |m| (a, m)));
+    for (algo, (parallel, bf16)) in runs.filter(|(_, m)| bf16 || !m.1) {
         let mut cfg = Config::default();
+        cfg.train.algo = algo;
         if bf16 {
             cfg.train.precision = navtui::nn::Precision::Bf16;
         }
@@ -70,7 +75,7 @@ fn training_steps_do_not_allocate() {
             steps += 1;
         }
         assert!(steps >= 5, "episode too short to measure");
-        let mode = format!("parallel {parallel}, bf16 {bf16}");
+        let mode = format!("{algo:?}, parallel {parallel}, bf16 {bf16}");
         if bf16 {
             assert!(
                 tiles >= 40 * steps,

@@ -53,6 +53,11 @@ fn same_state(a: &Trainer, b: &Trainer) {
             && a.agent.critic_adam.v == b.agent.critic_adam.v
     );
     assert_eq!(a.agent.actor_adam.t, b.agent.actor_adam.t);
+    assert_eq!(a.agent.twin.is_some(), b.agent.twin.is_some());
+    if let (Some(x), Some(y)) = (&a.agent.twin, &b.agent.twin) {
+        assert!(x.p == y.p && x.t == y.t, "second critic differs");
+        assert!(x.adam.m == y.adam.m && x.adam.v == y.adam.v && x.adam.t == y.adam.t);
+    }
     assert!(a.replay == b.replay, "replay differs");
     assert_eq!(
         a.best.as_ref().map(|b| &b.params),
@@ -805,4 +810,120 @@ fn an_egocentric_policy_runs_in_a_paper_simulator_and_not_the_other_way_round() 
         "{e}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// FNV-1a of a file's bytes.
+fn fnv(path: &Path) -> u64 {
+    std::fs::read(path)
+        .unwrap()
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325, |h, b| {
+            (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+}
+
+#[test]
+fn ddpg_runs_are_byte_identical_to_the_runs_before_td3() {
+    // Checksums of the weights and the log of a 12-episode run (seed 7, small networks),
+    // taken with navtui 9f7bc91, before TD3 and the egocentric observation existed.
+    let dir = tmp("ddpg-checksum");
+    let cfg = dir.join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[train]\nepisodes = 12\nselect_every = 0\ncheckpoint_every = 0\n\n[train.net]\n\
+         obstacle = [16, 8]\ngoal = [16, 8]\ntrunk = [16, 16]\ncritic = [32, 16]\n",
+    )
+    .unwrap();
+    let mut cases = vec![("f32", 0x7bb5_c8e9_6b7a_451c, 0x5d04_564e_884e_fee3)];
+    if navtui::nn::amx::available_for_tests() {
+        cases.push(("bf16", 0x29d8_f94f_8b6f_794c, 0xa8a6_95f2_87ad_c4ef));
+    }
+    for (precision, weights, log) in cases {
+        let out = dir.join(precision);
+        succeeds(
+            Command::new(env!("CARGO_BIN_EXE_navtui"))
+                .args(["train", "--no-ui", "--seed", "7", "--config"])
+                .arg(&cfg)
+                .args(["--set", &format!("train.precision={precision}"), "--out"])
+                .arg(&out),
+        );
+        assert_eq!(
+            fnv(&out.with_extension("safetensors")),
+            weights,
+            "{precision} weights"
+        );
+        assert_eq!(fnv(&out.with_extension("csv")), log, "{precision} log");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn small_td3(episodes: u64, precision: navtui::nn::Precision) -> Config {
+    let mut c = small(episodes);
+    c.train.algo = navtui::rl::ddpg::Algo::Td3;
+    c.train.precision = precision;
+    c
+}
+
+#[test]
+fn td3_repeats_resumes_byte_identically_and_ignores_the_thread_count() {
+    use navtui::nn::Precision;
+    let mut precisions = vec![Precision::F32];
+    if navtui::nn::amx::available_for_tests() {
+        precisions.push(Precision::Bf16);
+    }
+    for p in precisions {
+        let dir = tmp(&format!("td3-{p}"));
+        let full = {
+            let mut t = Trainer::new(small_td3(12, p), 8).unwrap();
+            assert!(t.agent.twin.is_some());
+            let out = Outputs {
+                stem: dir.join("full"),
+            };
+            run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
+            t
+        };
+        let mut two = small_td3(12, p);
+        two.train.parallel_update = true;
+        let mut t2 = Trainer::new(two, 8).unwrap();
+        while !t2.finished() {
+            t2.run_episode().unwrap();
+            if t2.selection_due() {
+                t2.select(0.0).unwrap();
+            }
+        }
+        same_state(&full, &t2);
+        let out = Outputs {
+            stem: dir.join("part"),
+        };
+        let mut t = Trainer::new(small_td3(12, p), 8).unwrap();
+        run(&mut t, &out, Some(5), &AtomicBool::new(false), false).unwrap();
+        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+        same_state(&t, &resumed);
+        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+        same_state(&full, &resumed);
+        for ext in ["safetensors", "last.safetensors", "csv"] {
+            let (a, b) = (
+                dir.join(format!("full.{ext}")),
+                dir.join(format!("part.{ext}")),
+            );
+            assert!(
+                std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+                "{p} {ext} differs"
+            );
+        }
+        // TD3 is a different learner from DDPG on the same seed.
+        let mut d = Trainer::new(small(12), 8).unwrap();
+        run(
+            &mut d,
+            &Outputs {
+                stem: dir.join("ddpg"),
+            },
+            None,
+            &AtomicBool::new(false),
+            false,
+        )
+        .unwrap();
+        assert!(d.agent.critic_p != full.agent.critic_p);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

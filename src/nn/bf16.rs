@@ -104,10 +104,9 @@ pub fn adam_layer_packed(
     l: &Linear,
     p: &mut [f32],
     grad: &[f32],
-    target: &mut [f32],
+    mut target: Option<(&mut [f32], &mut LayerW16)>,
     tau: f32,
     w: &mut LayerW16,
-    t: &mut LayerW16,
 ) {
     assert_eq!(grad.len(), l.n_params());
     let (inp, at) = (l.inp, l.offset);
@@ -119,14 +118,23 @@ pub fn adam_layer_packed(
             rows,
             p,
             &grad[o0 * inp..o1 * inp],
-            Some(&mut *target),
+            target.as_mut().map(|(t, _)| &mut **t),
             tau,
         );
         w.pack_rows(l, p, o0, o1);
-        t.pack_rows(l, target, o0, o1);
+        if let Some((target, t)) = target.as_mut() {
+            t.pack_rows(l, target, o0, o1);
+        }
     }
     let bias = at + l.out * inp..at + l.n_params();
-    adam.apply(k, bias, p, &grad[l.out * inp..], Some(target), tau);
+    adam.apply(
+        k,
+        bias,
+        p,
+        &grad[l.out * inp..],
+        target.map(|(t, _)| t),
+        tau,
+    );
 }
 
 /// The per-layer step a fused backward calls: (layer index in parameter order, the layer,

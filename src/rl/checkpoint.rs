@@ -23,6 +23,9 @@ struct State {
     updates: u64,
     actor_adam_t: u64,
     critic_adam_t: u64,
+    /// TD3's second critic's Adam step count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    twin_adam_t: Option<u64>,
     replay_len: usize,
     replay_pos: usize,
     best_episode: Option<u64>,
@@ -57,6 +60,12 @@ fn tensors(t: &Trainer) -> Vec<Out<'_>> {
     out.push(flat("adam.actor.v", &a.actor_adam.v));
     out.push(flat("adam.critic.m", &a.critic_adam.m));
     out.push(flat("adam.critic.v", &a.critic_adam.v));
+    if let Some(tw) = &a.twin {
+        out.extend(named("twin.", &cl, &tw.p));
+        out.extend(named("target.twin.", &cl, &tw.t));
+        out.push(flat("adam.twin.m", &tw.adam.m));
+        out.push(flat("adam.twin.v", &tw.adam.v));
+    }
     if let Some(b) = &t.best {
         out.push(flat("best.actor", &b.params));
     }
@@ -112,6 +121,7 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         updates: t.updates,
         actor_adam_t: a.actor_adam.t,
         critic_adam_t: a.critic_adam.t,
+        twin_adam_t: a.twin.as_ref().map(|t| t.adam.t),
         replay_len: r.len,
         replay_pos: r.pos,
         best_episode: t.best.as_ref().map(|b| b.episode),
@@ -187,6 +197,21 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .map_err(err)?;
         a.actor_adam.t = state.actor_adam_t;
         a.critic_adam.t = state.critic_adam_t;
+        match (&mut a.twin, state.twin_adam_t) {
+            (Some(tw), Some(t)) => {
+                file.read_layout("twin.", &cl, &mut tw.p).map_err(err)?;
+                file.read_layout("target.twin.", &cl, &mut tw.t)
+                    .map_err(err)?;
+                file.read_into("adam.twin.m", &[nc], &mut tw.adam.m)
+                    .map_err(err)?;
+                file.read_into("adam.twin.v", &[nc], &mut tw.adam.v)
+                    .map_err(err)?;
+                tw.adam.t = t;
+            }
+            (None, None) => {}
+            (Some(_), None) => bail!("{shown}: a TD3 run's checkpoint without its second critic"),
+            (None, Some(_)) => bail!("{shown}: a second critic in a DDPG run's checkpoint"),
+        }
         // The bf16 copies follow the weights just read (bf16 runs only).
         a.repack();
     }

@@ -3,7 +3,7 @@
 //! The paper's values are the defaults. Plain data: the trainer reads it, nothing here
 //! knows the trainer.
 
-use super::ddpg::DdpgConfig;
+use super::ddpg::{Algo, DdpgConfig, Td3Config};
 use super::noise::NoiseConfig;
 use crate::nn::{ActorKind, NetConfig, Precision};
 use serde::{Deserialize, Serialize};
@@ -30,6 +30,12 @@ pub struct StageConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The learner: "ddpg" (the paper's) or "td3". Not written when ddpg, like `td3` at its
+    /// defaults, so that the paper's runs write the files they always did.
+    #[serde(skip_serializing_if = "Algo::is_ddpg")]
+    pub algo: Algo,
+    #[serde(skip_serializing_if = "Td3Config::is_default")]
+    pub td3: Td3Config,
     pub actor: ActorKind,
     pub schedule: Schedule,
     /// Episodes over all stages (the paper: 40 000).
@@ -59,6 +65,8 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
+            algo: Algo::Ddpg,
+            td3: Td3Config::default(),
             actor: ActorKind::Hierarchical,
             schedule: Schedule::Curriculum,
             episodes: 40_000,
@@ -159,6 +167,7 @@ impl TrainConfig {
         }
         self.net.validate()?;
         self.ddpg.validate()?;
+        self.td3.validate()?;
         self.noise.validate()?;
         if self.stage_plan().iter().map(|s| s.episodes).sum::<u64>() == 0 {
             return Err("train: the schedule has no episodes".into());

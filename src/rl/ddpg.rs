@@ -71,6 +71,76 @@ impl DdpgConfig {
     }
 }
 
+/// Which learner: the paper's DDPG, or TD3 (Fujimoto et al., 2018): twin critics with the
+/// smaller of their targets, target-policy smoothing, and the actor and every target network
+/// stepped only every `policy_delay`-th update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    #[default]
+    Ddpg,
+    Td3,
+}
+
+impl Algo {
+    pub fn is_ddpg(&self) -> bool {
+        *self == Algo::Ddpg
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Ddpg => "ddpg",
+            Algo::Td3 => "td3",
+        }
+    }
+}
+
+/// TD3's own settings (`[train.td3]`), in action units (an action is in [−1, 1]); the
+/// defaults are the TD3 paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Td3Config {
+    /// σ of the Gaussian noise added to the target actor's action.
+    pub target_noise: f64,
+    /// That noise is clipped to ±this.
+    pub noise_clip: f64,
+    /// The actor and the targets step every this many updates.
+    pub policy_delay: u64,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Td3Config {
+            target_noise: 0.2,
+            noise_clip: 0.5,
+            policy_delay: 2,
+        }
+    }
+}
+
+impl Td3Config {
+    pub fn is_default(&self) -> bool {
+        *self == Td3Config::default()
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        for (key, v) in [
+            ("target_noise", self.target_noise),
+            ("noise_clip", self.noise_clip),
+        ] {
+            if !(v.is_finite() && (0.0..=2.0).contains(&v)) {
+                return Err(format!("train.td3.{key} must be in [0, 2], got {v}"));
+            }
+        }
+        if !(1..=1000).contains(&self.policy_delay) {
+            return Err(format!(
+                "train.td3.policy_delay must be between 1 and 1000, got {}",
+                self.policy_delay
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// What one update measured.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct UpdateStats {
@@ -95,6 +165,11 @@ struct Buffers {
     ascend: Vec<f32>,
     a_next: Vec<f32>,
     a_pi: Vec<f32>,
+    /// TD3: the twin's caches for Q2(s, a) and Q2'(s', ·), and Q2(s, a).
+    twin_c: CriticCache,
+    twin_tc: CriticCache,
+    q2: Vec<f32>,
+    dq2: Vec<f32>,
 }
 
 /// The bf16 copies of the four networks' weights (bf16 mode only). The targets only run
@@ -105,6 +180,18 @@ struct W16 {
     actor_t: NetW16,
     critic: NetW16,
     critic_t: NetW16,
+    /// TD3's second critic and its target.
+    twin: Option<(NetW16, NetW16)>,
+}
+
+/// TD3's second critic: the same shape as the first, its own initialisation, optimiser and
+/// target.
+#[derive(Debug, Clone)]
+pub struct Twin {
+    pub p: Vec<f32>,
+    pub g: Vec<f32>,
+    pub t: Vec<f32>,
+    pub adam: Adam,
 }
 
 #[derive(Debug, Clone)]
@@ -120,6 +207,9 @@ pub struct Ddpg {
     pub critic_t: Vec<f32>,
     pub actor_adam: Adam,
     pub critic_adam: Adam,
+    /// Present exactly when the learner is TD3.
+    pub twin: Option<Twin>,
+    pub td3: Td3Config,
     buf: Buffers,
     /// Present exactly when the update runs in bf16.
     w16: Option<Box<W16>>,
@@ -166,6 +256,10 @@ impl Ddpg {
             ascend: vec![-1.0 / n as f32; n],
             a_next: vec![0.0; n],
             a_pi: vec![0.0; n],
+            twin_c: critic.cache(0),
+            twin_tc: critic.cache(0),
+            q2: Vec::new(),
+            dq2: Vec::new(),
         };
         Ddpg {
             cfg: cfg.clone(),
@@ -179,9 +273,45 @@ impl Ddpg {
             critic,
             actor_p,
             critic_p,
+            twin: None,
+            td3: Td3Config::default(),
             buf,
             w16: None,
         }
+    }
+
+    /// Makes this learner TD3: a second critic, initialised from `rng` after everything
+    /// `new` drew (so a DDPG run's draws are unchanged), with its own optimiser and target.
+    pub fn with_td3(mut self, td3: &Td3Config, output_init: f32, rng: &mut impl rand::Rng) -> Ddpg {
+        let c = &self.critic;
+        let mut p = vec![0.0; c.n_params];
+        c.init(&mut p, rng, output_init);
+        let n = self.cfg.batch;
+        self.twin = Some(Twin {
+            g: vec![0.0; c.n_params],
+            t: p.clone(),
+            adam: Adam::new(c.n_params, self.cfg.critic_lr as f32),
+            p,
+        });
+        self.td3 = td3.clone();
+        let b = &mut self.buf;
+        b.twin_c = c.cache(n);
+        b.twin_tc = c.cache(n);
+        b.q2 = vec![0.0; n];
+        b.dq2 = vec![0.0; n];
+        // A precision chosen before keeps applying to the twin.
+        if self.w16.is_some() {
+            self.w16 = None;
+            self.set_precision(Precision::Bf16)
+                .expect("bf16 was available a moment ago");
+        }
+        self
+    }
+
+    /// Whether the update about to be taken steps the actor and the targets (always for
+    /// DDPG; every `policy_delay`-th for TD3).
+    pub fn actor_steps_next(&self) -> bool {
+        self.twin.is_none() || (self.critic_adam.t + 1).is_multiple_of(self.td3.policy_delay)
     }
 
     pub fn precision(&self) -> Precision {
@@ -212,6 +342,10 @@ impl Ddpg {
         b.critic_c = c.cache_with(n, bf(Role::Train));
         b.critic_ac = c.cache_with(n, bf(Role::Backward));
         b.critic_tc = c.cache_with(n, bf(Role::Forward));
+        if self.twin.is_some() {
+            b.twin_c = c.cache_with(n, bf(Role::Train));
+            b.twin_tc = c.cache_with(n, bf(Role::Forward));
+        }
         self.w16 = bf16.then(|| Box::new(self.packed()));
         Ok(())
     }
@@ -231,6 +365,10 @@ impl Ddpg {
             actor_t: a.w16(&self.actor_t, false),
             critic: c.w16(&self.critic_p, true),
             critic_t: c.w16(&self.critic_t, false),
+            twin: self
+                .twin
+                .as_ref()
+                .map(|t| (c.w16(&t.p, true), c.w16(&t.t, false))),
         }
     }
 
@@ -240,7 +378,7 @@ impl Ddpg {
             .forward(&self.actor_p, obs, 1, &mut self.buf.actor_one)[0]
     }
 
-    /// One DDPG update on `b`.
+    /// One update on `b` (DDPG, or TD3 when the twin is present).
     ///
     /// The actor's gradient (eq. 3) is taken through the critic as it is at the start of the
     /// update, as OpenAI Baselines' DDPG does (the paper does not say which). That makes the
@@ -250,6 +388,7 @@ impl Ddpg {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);
         let (gamma, tau) = (self.cfg.gamma as f32, self.cfg.tau as f32);
+        let actor_step = self.actor_steps_next();
         let Ddpg {
             actor,
             critic,
@@ -261,19 +400,27 @@ impl Ddpg {
             critic_t,
             actor_adam,
             critic_adam,
+            twin,
             buf,
             w16,
             ..
         } = self;
         // bf16 mode: each network's weight copies, borrowed like its parameters.
-        let (wa, wat, wc, wct) = match w16.as_deref_mut() {
+        let (wa, wat, wc, wct, wtw) = match w16.as_deref_mut() {
             Some(W16 {
                 actor,
                 actor_t,
                 critic,
                 critic_t,
-            }) => (Some(actor), Some(actor_t), Some(critic), Some(critic_t)),
-            None => (None, None, None, None),
+                twin,
+            }) => (
+                Some(actor),
+                Some(actor_t),
+                Some(critic),
+                Some(critic_t),
+                twin.as_mut(),
+            ),
+            None => (None, None, None, None, None),
         };
         let Buffers {
             actor_c,
@@ -288,6 +435,10 @@ impl Ddpg {
             ascend,
             a_next,
             a_pi,
+            twin_c,
+            twin_tc,
+            q2,
+            dq2,
             ..
         } = buf;
         let (actor, critic) = (&*actor, &*critic);
@@ -296,31 +447,67 @@ impl Ddpg {
         // y = r + γ (1 − terminated) Q'(s', μ'(s')) (a truncated transition bootstraps), and
         // the critic's Q(s, a). The other half: μ(s), and dQ/da at a = μ(s), which the critic
         // passes back without computing any weight gradient of its own.
+        // TD3: μ'(s') + clipped noise, clamped to the action range, and the smaller of the
+        // twin targets; the second half only on the steps the actor takes.
         {
-            let (critic_p, ascend) = (&*critic_p, &*ascend);
+            let (critic_p, ascend, twin) = (&*critic_p, &*ascend, twin.as_ref());
             let (wa, wat, wc, wct) = (wa.as_deref(), wat.as_deref(), wc.as_deref(), wct.as_deref());
+            let wtw = wtw.as_deref().map(|(w, t)| (w, t));
             join(
                 parallel,
                 || {
                     a_next.copy_from_slice(actor.forward_with(actor_t, wat, &b.next, n, actor_tc));
+                    if twin.is_some() {
+                        for (a, e) in a_next.iter_mut().zip(&b.smooth) {
+                            *a = (*a + e).clamp(-1.0, 1.0);
+                        }
+                    }
                     let q_next = critic.forward_with(critic_t, wct, &b.next, a_next, n, critic_tc);
-                    for i in 0..n {
-                        y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
+                    match twin {
+                        None => {
+                            for i in 0..n {
+                                y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
+                            }
+                        }
+                        Some(tw) => {
+                            let q2_next = critic.forward_with(
+                                &tw.t,
+                                wtw.map(|(_, t)| t),
+                                &b.next,
+                                a_next,
+                                n,
+                                twin_tc,
+                            );
+                            for i in 0..n {
+                                let q_min = q_next[i].min(q2_next[i]);
+                                y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_min;
+                            }
+                            q2.copy_from_slice(critic.forward_with(
+                                &tw.p,
+                                wtw.map(|(w, _)| w),
+                                &b.obs,
+                                &b.act,
+                                n,
+                                twin_c,
+                            ));
+                        }
                     }
                     q.copy_from_slice(
                         critic.forward_with(critic_p, wc, &b.obs, &b.act, n, critic_c),
                     );
                 },
                 || {
-                    a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
-                    critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
-                    // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
-                    critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
+                    if actor_step {
+                        a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
+                        critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
+                        // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
+                        critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
+                    }
                 },
             );
         }
 
-        // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N.
+        // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N. TD3 reports the first critic's.
         let mut stats = UpdateStats {
             max_q: f64::NEG_INFINITY,
             ..UpdateStats::default()
@@ -332,37 +519,76 @@ impl Ddpg {
             stats.max_q = stats.max_q.max(f64::from(q[i]));
             dq[i] = 2.0 * e / n as f32;
         }
+        if twin.is_some() {
+            for i in 0..n {
+                dq2[i] = 2.0 * (q2[i] - y[i]) / n as f32;
+            }
+        }
 
         // Phase 2 writes: the critic step with its soft update (eq. 4) beside the actor step
         // (eq. 3) with its soft update (eq. 5); each half owns the parameters it writes.
+        // TD3's targets move only with the actor.
         join(
             parallel,
-            || match (wc, wct) {
-                // bf16: each layer's Adam step right after its gradient (in L2), with the
-                // repack of its bf16 copies; the flat gradient buffer is not used.
-                (Some(w), Some(t)) => {
-                    let k = critic_adam.begin();
-                    critic.backward_weights_step(w, dq, n, critic_c, &mut |i, l, w, g| {
-                        let t = &mut t.layers[i];
-                        adam_layer_packed(critic_adam, &k, l, critic_p, g, critic_t, tau, w, t);
-                    });
+            || {
+                match (wc, wct) {
+                    // bf16: each layer's Adam step right after its gradient (in L2), with the
+                    // repack of its bf16 copies; the flat gradient buffer is not used.
+                    (Some(w), Some(t)) => {
+                        let k = critic_adam.begin();
+                        critic.backward_weights_step(w, dq, n, critic_c, &mut |i, l, w, g| {
+                            let target = actor_step.then(|| (&mut critic_t[..], &mut t.layers[i]));
+                            adam_layer_packed(critic_adam, &k, l, critic_p, g, target, tau, w);
+                        });
+                    }
+                    _ => {
+                        critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
+                        let target = actor_step.then_some(&mut critic_t[..]);
+                        critic_adam.step_tracking(critic_p, critic_g, target, tau);
+                    }
                 }
-                _ => {
-                    critic.backward_weights(critic_p, critic_g, dq, n, critic_c);
-                    critic_adam.step_tracking(critic_p, critic_g, Some(critic_t), tau);
+                if let Some(tw) = twin {
+                    match wtw {
+                        Some((w, t)) => {
+                            let k = tw.adam.begin();
+                            critic.backward_weights_step(w, dq2, n, twin_c, &mut |i, l, w, g| {
+                                let target = actor_step.then(|| (&mut tw.t[..], &mut t.layers[i]));
+                                adam_layer_packed(
+                                    &mut tw.adam,
+                                    &k,
+                                    l,
+                                    &mut tw.p,
+                                    g,
+                                    target,
+                                    tau,
+                                    w,
+                                );
+                            });
+                        }
+                        None => {
+                            critic.backward_weights(&tw.p, &mut tw.g, dq2, n, twin_c);
+                            let target = actor_step.then_some(&mut tw.t[..]);
+                            tw.adam.step_tracking(&mut tw.p, &tw.g, target, tau);
+                        }
+                    }
                 }
             },
-            || match (wa, wat) {
-                (Some(w), Some(t)) => {
-                    let k = actor_adam.begin();
-                    actor.backward_step(w, da, n, actor_c, &mut |i, l, w, g| {
-                        let t = &mut t.layers[i];
-                        adam_layer_packed(actor_adam, &k, l, actor_p, g, actor_t, tau, w, t);
-                    });
+            || {
+                if !actor_step {
+                    return;
                 }
-                _ => {
-                    actor.backward(actor_p, actor_g, da, n, actor_c);
-                    actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau);
+                match (wa, wat) {
+                    (Some(w), Some(t)) => {
+                        let k = actor_adam.begin();
+                        actor.backward_step(w, da, n, actor_c, &mut |i, l, w, g| {
+                            let target = Some((&mut actor_t[..], &mut t.layers[i]));
+                            adam_layer_packed(actor_adam, &k, l, actor_p, g, target, tau, w);
+                        });
+                    }
+                    _ => {
+                        actor.backward(actor_p, actor_g, da, n, actor_c);
+                        actor_adam.step_tracking(actor_p, actor_g, Some(actor_t), tau);
+                    }
                 }
             },
         );
@@ -577,5 +803,122 @@ mod tests {
         y.repack();
         assert_eq!(x.update(&b, false), y.update(&b, false));
         assert_eq!(x.critic_p, y.critic_p);
+    }
+
+    fn td3_agent(batch: usize) -> Ddpg {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+        agent(batch).with_td3(&Td3Config::default(), 3e-3, &mut rng)
+    }
+
+    #[test]
+    fn td3_target_is_the_smaller_twin_target_at_the_smoothed_clamped_action() {
+        let mut d = td3_agent(4);
+        let mut b = batch(4, 8, 0.0);
+        // Smoothing draws as the trainer makes them (already clipped to ±0.5); the last one
+        // pushes the action past 1, where it must be clamped.
+        b.smooth.copy_from_slice(&[0.5, -0.5, 0.1, 0.5]);
+        b.act[3] = 0.9;
+        let n = 4;
+        let mut ac = d.actor.cache(n);
+        let mut cc = d.critic.cache(n);
+        let mut a = d.actor.forward(&d.actor_t, &b.next, n, &mut ac).to_vec();
+        for (a, e) in a.iter_mut().zip(&b.smooth) {
+            *a = (*a + e).clamp(-1.0, 1.0);
+        }
+        let q1 = d
+            .critic
+            .forward(&d.critic_t, &b.next, &a, n, &mut cc)
+            .to_vec();
+        let tw = d.twin.as_ref().unwrap();
+        let q2 = d.critic.forward(&tw.t, &b.next, &a, n, &mut cc).to_vec();
+        assert!(q1 != q2, "the twins start apart");
+        let y: Vec<f32> = (0..n).map(|i| b.rew[i] + 0.9 * q1[i].min(q2[i])).collect();
+        let q = d
+            .critic
+            .forward(&d.critic_p, &b.obs, &b.act, n, &mut cc)
+            .to_vec();
+        let want: f64 = q
+            .iter()
+            .zip(&y)
+            .map(|(q, y)| f64::from((q - y) * (q - y)))
+            .sum::<f64>()
+            / n as f64;
+        let stats = d.update(&b, false);
+        assert!(
+            (stats.critic_loss - want).abs() < 1e-7 * want.max(1.0),
+            "{} vs {want}",
+            stats.critic_loss
+        );
+        // Not the larger one, nor the unsmoothed action: each gives another loss.
+        let other: f64 = q
+            .iter()
+            .enumerate()
+            .map(|(i, q)| f64::from((q - (b.rew[i] + 0.9 * q1[i].max(q2[i]))).powi(2)))
+            .sum::<f64>()
+            / n as f64;
+        assert!((other - want).abs() > 1e-9);
+    }
+
+    #[test]
+    fn td3_steps_the_actor_and_the_targets_every_second_update_and_both_critics_every_update() {
+        let mut d = td3_agent(4);
+        let b = batch(4, 8, 0.0);
+        let snap = |d: &Ddpg| {
+            let tw = d.twin.as_ref().unwrap();
+            (
+                d.actor_p.clone(),
+                d.actor_t.clone(),
+                d.critic_p.clone(),
+                d.critic_t.clone(),
+                tw.p.clone(),
+                tw.t.clone(),
+            )
+        };
+        for k in 1..=4 {
+            let before = snap(&d);
+            assert_eq!(d.actor_steps_next(), k % 2 == 0);
+            d.update(&b, false);
+            let after = snap(&d);
+            assert!(
+                after.2 != before.2 && after.4 != before.4,
+                "both critics step"
+            );
+            let moved = k % 2 == 0;
+            assert_eq!(after.0 != before.0, moved, "actor at update {k}");
+            assert_eq!(after.1 != before.1, moved, "actor target at update {k}");
+            assert_eq!(after.3 != before.3, moved, "critic target at update {k}");
+            assert_eq!(after.5 != before.5, moved, "twin target at update {k}");
+        }
+        assert_eq!(d.actor_adam.t, 2);
+        assert_eq!(d.critic_adam.t, 4);
+    }
+
+    #[test]
+    fn td3_in_bf16_tracks_f32_and_two_threads_change_nothing() {
+        if !crate::nn::amx::available_for_tests() {
+            return;
+        }
+        let mut b = batch(32, 8, 0.0);
+        for (i, e) in b.smooth.iter_mut().enumerate() {
+            *e = ((i % 5) as f32 - 2.0) * 0.2;
+        }
+        let (mut f, mut one, mut two) = (td3_agent(32), td3_agent(32), td3_agent(32));
+        one.set_precision(Precision::Bf16).unwrap();
+        two.set_precision(Precision::Bf16).unwrap();
+        for _ in 0..4 {
+            let (sf, s1, s2) = (
+                f.update(&b, false),
+                one.update(&b, false),
+                two.update(&b, true),
+            );
+            assert_eq!(s1, s2);
+            assert!((s1.mean_q - sf.mean_q).abs() <= 0.02 * sf.mean_q.abs() + 1e-3);
+        }
+        let (t1, t2) = (one.twin.as_ref().unwrap(), two.twin.as_ref().unwrap());
+        assert!(t1.p == t2.p && t1.t == t2.t && one.actor_p == two.actor_p);
+        assert!(
+            t1.p != f.twin.as_ref().unwrap().p,
+            "bf16 took effect on the twin"
+        );
     }
 }

@@ -27,6 +27,8 @@ pub struct Batch {
     pub act: Vec<f32>,
     pub rew: Vec<f32>,
     pub term: Vec<f32>,
+    /// TD3's target-policy smoothing noise, one clipped draw per sample (zero for DDPG).
+    pub smooth: Vec<f32>,
 }
 
 impl Batch {
@@ -36,6 +38,7 @@ impl Batch {
             obs: vec![0.0; n * obs_len],
             next: vec![0.0; n * obs_len],
             act: vec![0.0; n],
+            smooth: vec![0.0; n],
             rew: vec![0.0; n],
             term: vec![0.0; n],
         }

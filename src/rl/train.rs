@@ -6,7 +6,7 @@
 //! checkpointed between episodes and resumed is the same run, byte for byte.
 
 pub use super::config::{Schedule, StageConfig, TrainConfig};
-use super::ddpg::{Ddpg, UpdateStats};
+use super::ddpg::{Algo, Ddpg, UpdateStats};
 use super::noise::Noise;
 use super::replay::{Batch, Replay};
 use crate::config::Config;
@@ -148,6 +148,9 @@ impl Trainer {
         let t = &cfg.train;
         let mut init = seed::rng(seed, Stream::Init, 0, 0);
         let mut agent = Ddpg::new(t.actor, cfg.sim.beams, &t.net, &t.ddpg, &mut init);
+        if t.algo == Algo::Td3 {
+            agent = agent.with_td3(&t.td3, t.net.output_init as f32, &mut init);
+        }
         agent
             .set_precision(t.precision)
             .map_err(anyhow::Error::msg)?;
@@ -321,6 +324,14 @@ impl Trainer {
         // Learn: one update per environment step.
         if self.replay.len >= self.cfg.train.ddpg.warmup {
             self.replay.sample(&mut cur.replay_rng, &mut self.batch);
+            if self.agent.twin.is_some() {
+                // TD3's target smoothing, from the same per-episode stream as the sample.
+                let td3 = &self.cfg.train.td3;
+                for e in self.batch.smooth.iter_mut() {
+                    let z = td3.target_noise * super::noise::standard_normal(&mut cur.replay_rng);
+                    *e = z.clamp(-td3.noise_clip, td3.noise_clip) as f32;
+                }
+            }
             let UpdateStats {
                 critic_loss,
                 mean_q,
