@@ -179,12 +179,38 @@ pub struct TrainArgs {
 }
 
 #[derive(Debug, Args, Clone)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct MapsArgs {
+    #[command(subcommand)]
+    pub action: Option<MapsCommand>,
     /// Draw this map (a name or a file) as text.
     pub name: Option<String>,
     /// Columns of the drawing (rows are half as many: terminal cells are tall).
     #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u16).range(4..=1000))]
     pub width: u16,
+}
+
+#[derive(Debug, Subcommand, Clone)]
+pub enum MapsCommand {
+    /// Write a procedurally generated map (checked solvable) as a map file.
+    Generate(GenerateArgs),
+}
+
+#[derive(Debug, Args, Clone)]
+pub struct GenerateArgs {
+    /// rooms: walls with doors; clutter: scattered blocks and discs; corridors: long walls
+    /// with gaps; mixed: one of the three, chosen by the seed.
+    #[arg(long, value_enum)]
+    pub kind: crate::mapgen::Kind,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
+    pub seed: u64,
+    /// The map file to write (refused if it exists, unless --force); without it, the map is
+    /// printed.
+    #[arg(short = 'o', long)]
+    pub out: Option<PathBuf>,
+    /// Replace an existing --out file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 impl SessionArgs {

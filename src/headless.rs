@@ -234,6 +234,31 @@ pub fn render_map(map: &Map, random: &[crate::map::Obstacle], cols: usize) -> St
 
 pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
+    if let Some(crate::cli::MapsCommand::Generate(g)) = &args.action {
+        let map = crate::mapgen::generate(g.kind, g.seed, &Default::default())
+            .map_err(anyhow::Error::msg)?;
+        let text = crate::mapgen::to_toml(
+            &map,
+            &format!(
+                "navtui maps generate --kind {} --seed {} ({} obstacles, checked solvable)",
+                g.kind.name(),
+                g.seed,
+                map.obstacles.len()
+            ),
+        );
+        match &g.out {
+            Some(path) => {
+                if !g.force && std::fs::symlink_metadata(path).is_ok() {
+                    bail!("{}: exists (give --force to replace it)", path.display());
+                }
+                crate::fsio::write_atomic(path, text.as_bytes())
+                    .with_context(|| format!("{}: cannot write", path.display()))?;
+                eprintln!("wrote {} ({} obstacles)", path.display(), map.obstacles.len());
+            }
+            None => out.write_all(text.as_bytes())?,
+        }
+        return Ok(());
+    }
     match &args.name {
         Some(name) => {
             let m = Map::resolve(name)?;

@@ -5,6 +5,7 @@
 //! The rooms, in the direction data flows (nothing lower imports anything higher):
 //! - [`map`]: map files (TOML schema, validation, the bundled maps).
 //! - [`sim`]: the world: geometry, agent kinematics, lidar, reward, episode draws, `Env`.
+//! - [`mapgen`]: procedural maps (rooms, clutter, corridors), checked solvable; `gen:KIND`.
 //! - [`seed`]: named random streams from one `--seed`.
 //! - [`controller`]: the observation → action interface, and the classical controllers.
 //! - [`planner`]: the privileged planner (sees the whole map), the ceiling of an episode set.
@@ -25,6 +26,7 @@ pub mod eval;
 pub mod fsio;
 pub mod headless;
 pub mod map;
+pub mod mapgen;
 pub mod nn;
 pub mod planner;
 pub mod policy;

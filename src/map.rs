@@ -142,6 +142,14 @@ impl Map {
         if let Some((name, text)) = BUNDLED.iter().find(|(n, _)| *n == name_or_path) {
             return Map::parse(text, &format!("<bundled {name}>"));
         }
+        if name_or_path.starts_with("gen:") && !Path::new(name_or_path).exists() {
+            return Err(MapError {
+                path: name_or_path.to_string(),
+                line: 0,
+                col: 0,
+                what: "a map generator, not one map: training stages, train.select_map and `eval --map` take it; `navtui maps generate` writes one of its maps as a file".into(),
+            });
+        }
         Map::load(Path::new(name_or_path))
     }
 

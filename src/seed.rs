@@ -24,6 +24,12 @@ pub enum Stream {
     Replay = 5,
     /// Network initialisation.
     Init = 6,
+    /// Procedural map generation (its kind and attempt).
+    MapGen = 7,
+    /// The seed of evaluation episode k's generated map.
+    EvalMap = 8,
+    /// The seed of a training stage's j-th generated map.
+    TrainMap = 9,
 }
 
 fn splitmix64(mut x: u64) -> u64 {

@@ -97,6 +97,43 @@ impl Grid {
         self.blocked.iter().filter(|b| !**b).count()
     }
 
+    /// For each of `points`, whether a collision-free path joins it to `a` (one flood fill).
+    pub fn reachable(&mut self, a: Vec2, points: &[Vec2]) -> Vec<bool> {
+        let Some(s) = self.index(a).filter(|s| !self.blocked[*s as usize]) else {
+            return vec![false; points.len()];
+        };
+        self.stamp = self.stamp.wrapping_add(1);
+        if self.stamp == 0 {
+            self.seen.fill(0);
+            self.stamp = 1;
+        }
+        self.queue.clear();
+        self.queue.push_back(s);
+        self.seen[s as usize] = self.stamp;
+        let nx = self.nx as u32;
+        let n = (self.nx * self.ny) as u32;
+        while let Some(c) = self.queue.pop_front() {
+            let x = c % nx;
+            let next = [
+                (x > 0).then(|| c - 1),
+                (x + 1 < nx).then(|| c + 1),
+                (c >= nx).then(|| c - nx),
+                (c + nx < n).then(|| c + nx),
+            ];
+            for m in next.into_iter().flatten() {
+                let m_us = m as usize;
+                if !self.blocked[m_us] && self.seen[m_us] != self.stamp {
+                    self.seen[m_us] = self.stamp;
+                    self.queue.push_back(m);
+                }
+            }
+        }
+        points
+            .iter()
+            .map(|p| self.index(*p).is_some_and(|i| self.seen[i as usize] == self.stamp))
+            .collect()
+    }
+
     /// Whether a collision-free path for the inflated agent joins `a` and `b`.
     pub fn connected(&mut self, a: Vec2, b: Vec2) -> bool {
         let (Some(s), Some(t)) = (self.index(a), self.index(b)) else {
