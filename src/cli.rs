@@ -90,6 +90,10 @@ pub struct ReproduceArgs {
     /// Train nothing: evaluate and tabulate the finished runs DIR holds.
     #[arg(long)]
     pub collect: bool,
+    /// Add the held-out generated maps (`gen:mixed`, 500 episodes each on its own map, seed
+    /// 0) as a column: maps no run trained or was selected on.
+    #[arg(long)]
+    pub held_out: bool,
 }
 
 #[derive(Debug, Args, Clone)]

@@ -111,6 +111,8 @@ impl Config {
                 .or_insert_with(|| self.train.precision.to_string().into());
             t.entry("algo")
                 .or_insert_with(|| self.train.algo.name().into());
+            t.entry("gen_every")
+                .or_insert_with(|| (self.train.gen_every as i64).into());
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
                 t.insert("td3".into(), td3.into());

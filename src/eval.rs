@@ -4,6 +4,7 @@
 
 use crate::controller::Controller;
 use crate::map::{Map, Obstacle};
+use crate::mapgen::MapSource;
 use crate::planner::Verdict;
 use crate::sim::{Drawer, Env, EpisodeSpec, Event, SimConfig};
 use rayon::prelude::*;
@@ -195,11 +196,76 @@ pub fn evaluate_with(
     ctrl: &dyn Controller,
     episodes: u64,
     seed: u64,
-    mut trace: Option<&mut dyn Write>,
+    trace: Option<&mut dyn Write>,
     done: &dyn Fn(u64),
 ) -> anyhow::Result<MapReport> {
     let drawer = Drawer::new(map, cfg)?;
     let env = Env::new(map, cfg);
+    let results = run_chunks(
+        episodes,
+        || (drawer.clone(), env.clone(), ctrl.clone_box()),
+        |(drawer, env, ctrl), k, buf| {
+            let spec = drawer.eval_episode(seed, k)?;
+            let t = buf.map(|b| (b, map.name.as_str(), seed, k));
+            Ok(run_episode(env, &spec, ctrl.as_mut(), t))
+        },
+        trace,
+        done,
+    )?;
+    Ok(MapReport::from_results(
+        &map.name,
+        &ctrl.name(),
+        seed,
+        &results,
+    ))
+}
+
+/// Evaluates `ctrl` on `episodes` episodes of `src`: a map's fixed set, or for a generator
+/// episode 0 of its own generated map per episode (map k's seed drawn from `seed` and k).
+pub fn evaluate_source(
+    src: &MapSource,
+    cfg: &SimConfig,
+    ctrl: &dyn Controller,
+    episodes: u64,
+    seed: u64,
+    trace: Option<&mut dyn Write>,
+    done: &dyn Fn(u64),
+) -> anyhow::Result<MapReport> {
+    let kind = match src {
+        MapSource::Fixed(map) => return evaluate_with(map, cfg, ctrl, episodes, seed, trace, done),
+        MapSource::Generated(kind) => *kind,
+    };
+    let results = run_chunks(
+        episodes,
+        || ctrl.clone_box(),
+        |ctrl, k, buf| {
+            let map = crate::mapgen::generate(kind, MapSource::eval_map_seed(kind, seed, k), cfg)
+                .map_err(anyhow::Error::msg)?;
+            let spec = Drawer::new(&map, cfg)?.eval_episode(seed, 0)?;
+            let mut env = Env::new(&map, cfg);
+            let t = buf.map(|b| (b, map.name.as_str(), seed, k));
+            Ok(run_episode(&mut env, &spec, ctrl.as_mut(), t))
+        },
+        trace,
+        done,
+    )?;
+    Ok(MapReport::from_results(
+        &src.name(),
+        &ctrl.name(),
+        seed,
+        &results,
+    ))
+}
+
+/// Plays episodes `0..episodes` in parallel chunks, each worker with its own `init()` state,
+/// and gathers results (and trace lines) in episode order.
+fn run_chunks<S>(
+    episodes: u64,
+    init: impl Fn() -> S + Sync + Send,
+    play: impl Fn(&mut S, u64, Option<&mut Vec<u8>>) -> anyhow::Result<EpisodeResult> + Sync + Send,
+    mut trace: Option<&mut dyn Write>,
+    done: &dyn Fn(u64),
+) -> anyhow::Result<Vec<EpisodeResult>> {
     let tracing = trace.is_some();
     // Grown as episodes finish, never reserved up front from a number given from outside.
     let mut results = Vec::with_capacity(episodes.min(CHUNK) as usize);
@@ -208,15 +274,11 @@ pub fn evaluate_with(
         let end = (start + CHUNK).min(episodes);
         let chunk: Vec<anyhow::Result<(EpisodeResult, Vec<u8>)>> = (start..end)
             .into_par_iter()
-            .map_init(
-                || (drawer.clone(), env.clone(), ctrl.clone_box()),
-                |(drawer, env, ctrl), k| {
-                    let spec = drawer.eval_episode(seed, k)?;
-                    let mut buf = Vec::new();
-                    let t = tracing.then_some((&mut buf, map.name.as_str(), seed, k));
-                    Ok((run_episode(env, &spec, ctrl.as_mut(), t), buf))
-                },
-            )
+            .map_init(&init, |state, k| {
+                let mut buf = Vec::new();
+                let r = play(state, k, tracing.then_some(&mut buf))?;
+                Ok((r, buf))
+            })
             .collect();
         for r in chunk {
             let (res, buf) = r?;
@@ -228,10 +290,5 @@ pub fn evaluate_with(
         done(end - start);
         start = end;
     }
-    Ok(MapReport::from_results(
-        &map.name,
-        &ctrl.name(),
-        seed,
-        &results,
-    ))
+    Ok(results)
 }

@@ -8,23 +8,25 @@ use crate::config::Config;
 use crate::controller::{self, Controller};
 use crate::eval::{self, MapReport};
 use crate::map::{self, Map};
+use crate::mapgen::MapSource;
 use crate::sim::{Vec2, world::World};
 use anyhow::{Context, bail};
 use std::io::Write;
 
 /// The maps `--map` names, with their default episode counts. `all` is env1–env4 (500 each)
-/// and random20 (1000), the paper's Table 2 protocol.
-pub fn resolve_maps(arg: &str) -> anyhow::Result<Vec<(Map, u64)>> {
+/// and random20 (1000), the paper's Table 2 protocol; `gen:KIND` is 500 episodes, each on
+/// its own generated map.
+pub fn resolve_maps(arg: &str) -> anyhow::Result<Vec<(MapSource, u64)>> {
     if arg == "all" {
         return map::BUNDLED
             .iter()
             .map(|(name, _)| {
                 let n = if *name == "random20" { 1000 } else { 500 };
-                Ok((Map::resolve(name)?, n))
+                Ok((MapSource::Fixed(Map::resolve(name)?), n))
             })
             .collect();
     }
-    Ok(vec![(Map::resolve(arg)?, 500)])
+    Ok(vec![(MapSource::resolve(arg)?, 500)])
 }
 
 /// The controller `--controller` or `--policy` names (`--policy` wins when both are given is
@@ -121,7 +123,7 @@ impl<W: Write> Write for Named<W> {
 
 /// Evaluates `ctrl` on each map (`episodes` per map, else the map's protocol count).
 pub fn evaluate_maps(
-    maps: &[(Map, u64)],
+    maps: &[(MapSource, u64)],
     sim: &crate::sim::SimConfig,
     ctrl: &dyn Controller,
     episodes: Option<u64>,
@@ -138,9 +140,9 @@ pub fn evaluate_maps(
     );
     for (map, default_n) in maps {
         let n = episodes.unwrap_or(*default_n);
-        bar.set_message(map.name.clone());
+        bar.set_message(map.name());
         let t: Option<&mut dyn Write> = trace.as_mut().map(|w| &mut **w as &mut dyn Write);
-        reports.push(eval::evaluate_with(map, sim, ctrl, n, seed, t, &|k| {
+        reports.push(eval::evaluate_source(map, sim, ctrl, n, seed, t, &|k| {
             bar.inc(k)
         })?);
     }
@@ -167,8 +169,15 @@ fn opt(x: Option<f64>, digits: usize) -> String {
 }
 
 pub fn table(reports: &[MapReport]) -> String {
+    // As wide as the longest name (map names are at most 64 characters).
+    let w = reports
+        .iter()
+        .map(|r| r.map.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(10);
     let mut s = format!(
-        "{:<10} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
+        "{:<w$} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
         "map",
         "episodes",
         "success",
@@ -180,7 +189,7 @@ pub fn table(reports: &[MapReport]) -> String {
     );
     for r in reports {
         s += &format!(
-            "{:<10} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
+            "{:<w$} {:>8} {:>8} {:>9} {:>8} {:>10} {:>10} {:>10}\n",
             r.map,
             r.episodes,
             pct(r.success),
@@ -253,7 +262,11 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
                 }
                 crate::fsio::write_atomic(path, text.as_bytes())
                     .with_context(|| format!("{}: cannot write", path.display()))?;
-                eprintln!("wrote {} ({} obstacles)", path.display(), map.obstacles.len());
+                eprintln!(
+                    "wrote {} ({} obstacles)",
+                    path.display(),
+                    map.obstacles.len()
+                );
             }
             None => out.write_all(text.as_bytes())?,
         }

@@ -154,7 +154,14 @@ fn rect(x: f64, y: f64, w: f64, h: f64) -> Obstacle {
 
 /// A wall from `a` to `b` along one axis (horizontal when `horizontal`), at cross coordinate
 /// `at`, with a gap of `gap` width starting at `gap_at` (none when `gap` is 0).
-fn wall_with_gap(horizontal: bool, at: f64, a: f64, b: f64, gap_at: f64, gap: f64) -> Vec<Obstacle> {
+fn wall_with_gap(
+    horizontal: bool,
+    at: f64,
+    a: f64,
+    b: f64,
+    gap_at: f64,
+    gap: f64,
+) -> Vec<Obstacle> {
     let mut out = Vec::new();
     let mut piece = |from: f64, to: f64| {
         if to - from > 1.0 {
@@ -176,7 +183,15 @@ fn wall_with_gap(horizontal: bool, at: f64, a: f64, b: f64, gap_at: f64, gap: f6
 
 /// A few blocks and discs in the box (x0, y0)–(x1, y1), at least `space` apart from each other
 /// and from the box's sides.
-fn scatter(rng: &mut ChaCha8Rng, n: usize, x0: f64, y0: f64, x1: f64, y1: f64, space: f64) -> Vec<Obstacle> {
+fn scatter(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    x0: f64,
+    y0: f64,
+    x1: f64,
+    y1: f64,
+    space: f64,
+) -> Vec<Obstacle> {
     let mut placed: Vec<(Vec2, f64)> = Vec::new();
     let mut out = Vec::new();
     for _ in 0..n * 30 {
@@ -279,7 +294,11 @@ fn corridors(rng: &mut ChaCha8Rng) -> Vec<Obstacle> {
         } else {
             // A wall from one side, leaving a passage at the other end.
             let open = rng.random_range(MIN_GAP + 10.0..160.0);
-            if rng.random_bool(0.5) { (open, SIZE) } else { (0.0, SIZE - open) }
+            if rng.random_bool(0.5) {
+                (open, SIZE)
+            } else {
+                (0.0, SIZE - open)
+            }
         };
         let gap = rng.random_range(MIN_GAP..120.0);
         let gap_at = rng.random_range(a + 30.0..b - 30.0 - gap);

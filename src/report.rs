@@ -360,8 +360,8 @@ impl Table2 {
                 "| paper, experiment {} | – | 40 000 episodes |",
                 p.experiment
             );
-            for v in p.success_pct.iter().take(maps.len()) {
-                s += &match v {
+            for i in 0..maps.len() {
+                s += &match p.success_pct.get(i).copied().flatten() {
                     Some(v) => format!(" {v:.1} |"),
                     None => " – |".to_string(),
                 };

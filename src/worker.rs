@@ -551,7 +551,11 @@ impl Worker {
             (Mode::Train, Some(t)) => {
                 let (ret, sigma) = t.episode_progress().unwrap_or((0.0, 0.0));
                 (
-                    format!("DDPG {} actor", t.cfg.train.actor),
+                    format!(
+                        "{} {} actor",
+                        t.cfg.train.algo.name().to_uppercase(),
+                        t.cfg.train.actor
+                    ),
                     Some(TrainView {
                         sigma,
                         critic_loss: self.last_stats.map(|s| s.0),

@@ -196,3 +196,90 @@ fn apf_beats_straight_on_every_map() {
         assert!(a > s, "apf {apf:?} vs straight {straight:?}");
     }
 }
+
+#[test]
+fn generated_maps_are_written_as_files_and_evaluated_one_map_per_episode() {
+    let dir = std::env::temp_dir().join(format!("navtui-gen-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("rooms.toml");
+    let f = file.to_str().unwrap();
+    navtui(
+        &[
+            "maps", "generate", "--kind", "rooms", "--seed", "11", "-o", f,
+        ],
+        "1",
+    );
+    let first = std::fs::read_to_string(&file).unwrap();
+    assert!(first.starts_with("# navtui maps generate --kind rooms --seed 11"));
+    // Never replaced unasked; the same seed prints the same map.
+    let again = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "maps", "generate", "--kind", "rooms", "--seed", "11", "-o", f,
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("exists (give --force"));
+    let printed = navtui(
+        &["maps", "generate", "--kind", "rooms", "--seed", "11"],
+        "1",
+    );
+    assert_eq!(String::from_utf8_lossy(&printed.stdout), first);
+    // The file is a map like any other.
+    navtui(
+        &[
+            "eval",
+            "--no-ui",
+            "--map",
+            f,
+            "--controller",
+            "apf",
+            "--episodes",
+            "5",
+        ],
+        "1",
+    );
+    // A held-out set: one generated map per episode, the same for any thread count.
+    let set = |threads| {
+        let out = navtui(
+            &[
+                "eval",
+                "--no-ui",
+                "--map",
+                "gen:mixed",
+                "--seed",
+                "0",
+                "--controller",
+                "apf",
+                "--episodes",
+                "40",
+                "--trace",
+                "/dev/stdout",
+            ],
+            threads,
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let (one, two) = (set("1"), set("2"));
+    assert_eq!(one, two);
+    let names: std::collections::BTreeSet<String> = one
+        .lines()
+        .filter(|l| l.contains("\"type\":\"episode\""))
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["map"].to_string())
+        .collect();
+    assert_eq!(names.len(), 40, "every episode on its own map");
+    let bad = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "eval",
+            "--no-ui",
+            "--map",
+            "gen:maze",
+            "--controller",
+            "apf",
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown map generator `maze`"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -927,3 +927,63 @@ fn td3_repeats_resumes_byte_identically_and_ignores_the_thread_count() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+#[test]
+fn a_generator_stage_trains_on_a_new_map_every_gen_every_episodes_and_resumes_identically() {
+    let dir = tmp("gen-stage");
+    let mut cfg = small(0);
+    cfg.train.stages = vec![
+        StageConfig {
+            map: "env1".into(),
+            episodes: 2,
+        },
+        StageConfig {
+            map: "gen:mixed".into(),
+            episodes: 6,
+        },
+    ];
+    cfg.train.gen_every = 2;
+    cfg.train.select_map = "gen:clutter".into();
+    cfg.sim.max_steps = 60;
+    let full = {
+        let mut t = Trainer::new(cfg.clone(), 4).unwrap();
+        let out = Outputs {
+            stem: dir.join("full"),
+        };
+        run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
+        t
+    };
+    let csv = std::fs::read_to_string(dir.join("full.csv")).unwrap();
+    let maps: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(&maps[..2], ["Env-1", "Env-1"]);
+    assert!(
+        maps[2..].iter().all(|m| m.starts_with("gen:mixed#")),
+        "{maps:?}"
+    );
+    for pair in maps[2..].chunks(2) {
+        assert_eq!(pair[0], pair[1], "one map for gen_every episodes");
+    }
+    assert!(
+        maps[2] != maps[4] && maps[4] != maps[6],
+        "a new map every 2 episodes: {maps:?}"
+    );
+    // Selection on a generator reports it by name.
+    assert_eq!(full.last_selection.as_ref().unwrap().map, "gen:clutter");
+    let out = Outputs {
+        stem: dir.join("part"),
+    };
+    let mut t = Trainer::new(cfg, 4).unwrap();
+    run(&mut t, &out, Some(5), &AtomicBool::new(false), false).unwrap();
+    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+    same_state(&full, &resumed);
+    assert!(
+        std::fs::read(dir.join("full.csv")).unwrap()
+            == std::fs::read(dir.join("part.csv")).unwrap()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

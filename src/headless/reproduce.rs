@@ -391,7 +391,10 @@ fn finished_runs(dir: &Path) -> anyhow::Result<Vec<RunSpec>> {
 /// Evaluates (or reuses the evaluation of) every run and the baselines, then writes the
 /// tables and pictures.
 fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result<()> {
-    let maps = super::resolve_maps("all")?;
+    let mut maps = super::resolve_maps("all")?;
+    if args.held_out {
+        maps.extend(super::resolve_maps("gen:mixed")?);
+    }
     check_eval_episodes(args)?;
     let n = args.eval_episodes;
     // The runs' sim config (all runs of a study share it); baselines run under the same.
@@ -462,6 +465,9 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         .outputs(dir);
         let ctrl = crate::policy::load_controller(&out.policy().display().to_string(), &sim)?;
         for (map, _) in &maps {
+            let crate::mapgen::MapSource::Fixed(map) = map else {
+                continue;
+            };
             let mut buf = Vec::new();
             crate::eval::evaluate(map, &sim, ctrl.as_ref(), 10, 0, Some(&mut buf))?;
             let episodes = plot::parse_trace(&String::from_utf8_lossy(&buf), "trace")?;
@@ -514,7 +520,7 @@ fn curriculum_switch(cfg: &Config) -> Option<u64> {
 /// navtui version, with the same episode counts; else run and written there with that key.
 fn cached_eval(
     path: &Path,
-    maps: &[(crate::map::Map, u64)],
+    maps: &[(crate::mapgen::MapSource, u64)],
     sim: &crate::sim::SimConfig,
     episodes: Option<u64>,
     what: &[u8],

@@ -11,6 +11,13 @@ use serde::{Deserialize, Serialize};
 /// Episodes a run (or a stage, or a period) may have at most: 25 000 times the paper's run.
 pub const MAX_EPISODES: u64 = 1_000_000_000;
 
+/// Episodes on each generated map of a `gen:KIND` stage, by default.
+pub const DEFAULT_GEN_EVERY: u64 = 10;
+
+fn is_default_gen_every(v: &u64) -> bool {
+    *v == DEFAULT_GEN_EVERY
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Schedule {
@@ -40,8 +47,13 @@ pub struct TrainConfig {
     pub schedule: Schedule,
     /// Episodes over all stages (the paper: 40 000).
     pub episodes: u64,
-    /// When non-empty, these stages replace the schedule (maps by name or path).
+    /// When non-empty, these stages replace the schedule (maps by name or path, or
+    /// `gen:KIND` for procedurally generated maps).
     pub stages: Vec<StageConfig>,
+    /// A generator stage draws a new map every this many episodes. Not written at its
+    /// default.
+    #[serde(skip_serializing_if = "is_default_gen_every")]
+    pub gen_every: u64,
     /// Run the two halves of each update on two threads.
     pub parallel_update: bool,
     /// The update's products: "f32" (the paper's; byte-identical on every x86-64) or
@@ -71,6 +83,7 @@ impl Default for TrainConfig {
             schedule: Schedule::Curriculum,
             episodes: 40_000,
             stages: Vec::new(),
+            gen_every: DEFAULT_GEN_EVERY,
             parallel_update: false,
             precision: Precision::F32,
             select_every: 500,
@@ -128,6 +141,12 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), String> {
         // Counts are bounded so that sums cannot wrap and every value fits TOML's integers
         // (a policy or config holding 2^64 − 1 could be written but never read back).
+        if !(1..=MAX_EPISODES).contains(&self.gen_every) {
+            return Err(format!(
+                "train.gen_every must be between 1 and {MAX_EPISODES}, got {}",
+                self.gen_every
+            ));
+        }
         for (key, v) in [
             ("train.episodes", self.episodes),
             ("train.select_every", self.select_every),

@@ -12,9 +12,10 @@ use super::replay::{Batch, Replay};
 use crate::config::Config;
 use crate::eval::{self, MapReport};
 use crate::map::Map;
+use crate::mapgen::{Kind, MapSource};
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
-use crate::sim::{Drawer, Env, Event};
+use crate::sim::{Drawer, Env, Event, SimConfig};
 use rand_chacha::ChaCha8Rng;
 
 /// One finished training episode, as the CSV log and the UI see it.
@@ -66,12 +67,40 @@ impl EpisodeSummary {
 }
 
 struct Stage {
+    /// A generator (`gen:KIND`): `map` is its `loaded`-th map, replaced every
+    /// `train.gen_every` episodes.
+    generator: Option<(Kind, u64)>,
     map: Map,
     drawer: Drawer,
     env: Env,
     /// Global index of the stage's first episode, and its length.
     first: u64,
     episodes: u64,
+}
+
+impl Stage {
+    fn of_map(map: Map, sim: &SimConfig, first: u64, episodes: u64) -> anyhow::Result<Stage> {
+        Ok(Stage {
+            generator: None,
+            drawer: Drawer::new(&map, sim)?,
+            env: Env::new(&map, sim),
+            map,
+            first,
+            episodes,
+        })
+    }
+
+    /// Stage `index`'s generated map `j` of a run seeded `seed`.
+    fn generated(
+        kind: Kind,
+        j: u64,
+        index: usize,
+        seed: u64,
+        sim: &SimConfig,
+    ) -> anyhow::Result<Map> {
+        let map_seed = MapSource::train_map_seed(kind, seed, index, j);
+        crate::mapgen::generate(kind, map_seed, sim).map_err(anyhow::Error::msg)
+    }
 }
 
 /// The episode under way.
@@ -120,7 +149,7 @@ pub struct Trainer {
     /// Wall seconds spent before this process (from a checkpoint).
     pub prior_seconds: f64,
     pool: Option<rayon::ThreadPool>,
-    select_map: Map,
+    select_map: MapSource,
     /// A stage chosen by hand (the interactive session's map keys), replacing the schedule's
     /// map for the episodes that follow. Its index in `stages`.
     map_override: Option<usize>,
@@ -131,18 +160,20 @@ impl Trainer {
         cfg.validate().map_err(anyhow::Error::msg)?;
         let mut stages = Vec::new();
         let mut first = 0;
-        for s in cfg.train.stage_plan() {
-            let map = Map::resolve(&s.map)
+        for (i, s) in cfg.train.stage_plan().iter().enumerate() {
+            let source = MapSource::resolve(&s.map)
                 .map_err(|e| anyhow::anyhow!("train.stages (or the schedule): {e}"))?;
-            let drawer = Drawer::new(&map, &cfg.sim)?;
-            let env = Env::new(&map, &cfg.sim);
-            stages.push(Stage {
-                map,
-                drawer,
-                env,
-                first,
-                episodes: s.episodes,
-            });
+            let stage = match source {
+                MapSource::Fixed(map) => Stage::of_map(map, &cfg.sim, first, s.episodes)?,
+                MapSource::Generated(kind) => {
+                    let map = Stage::generated(kind, 0, i, seed, &cfg.sim)?;
+                    Stage {
+                        generator: Some((kind, 0)),
+                        ..Stage::of_map(map, &cfg.sim, first, s.episodes)?
+                    }
+                }
+            };
+            stages.push(stage);
             first += s.episodes;
         }
         let t = &cfg.train;
@@ -175,7 +206,7 @@ impl Trainer {
             last_selection: None,
             prior_seconds: 0.0,
             pool,
-            select_map: Map::resolve(&t.select_map)
+            select_map: MapSource::resolve(&t.select_map)
                 .map_err(|e| anyhow::anyhow!("train.select_map: {e}"))?,
             map_override: None,
             cfg,
@@ -196,15 +227,7 @@ impl Trainer {
     /// Trains on `map` from the next episode on, whatever the schedule says (the session's
     /// map keys). Not part of a headless run: it changes what the run learns from.
     pub fn set_map(&mut self, map: Map) -> anyhow::Result<()> {
-        let drawer = Drawer::new(&map, &self.cfg.sim)?;
-        let env = Env::new(&map, &self.cfg.sim);
-        let stage = Stage {
-            map,
-            drawer,
-            env,
-            first: 0,
-            episodes: 0,
-        };
+        let stage = Stage::of_map(map, &self.cfg.sim, 0, 0)?;
         match self.map_override {
             Some(i) => self.stages[i] = stage,
             None => {
@@ -269,6 +292,16 @@ impl Trainer {
         let stage = self.stage_of(e);
         let total = self.total_episodes();
         let s = &mut self.stages[stage];
+        if let Some((kind, loaded)) = s.generator {
+            let j = e.saturating_sub(s.first) / self.cfg.train.gen_every;
+            if j != loaded {
+                let map = Stage::generated(kind, j, stage, self.seed, &self.cfg.sim)?;
+                *s = Stage {
+                    generator: Some((kind, j)),
+                    ..Stage::of_map(map, &self.cfg.sim, s.first, s.episodes)?
+                };
+            }
+        }
         let spec = s
             .drawer
             .train_episode(self.seed, e.saturating_sub(s.first))?;
@@ -451,13 +484,14 @@ impl Trainer {
     pub fn select(&mut self, seconds: f64) -> anyhow::Result<(MapReport, bool)> {
         let t = &self.cfg.train;
         let ctrl = self.controller();
-        let report = eval::evaluate(
+        let report = eval::evaluate_source(
             &self.select_map,
             &self.cfg.sim,
             &ctrl,
             t.select_episodes,
             t.select_seed,
             None,
+            &|_| {},
         )?;
         let better = self
             .best

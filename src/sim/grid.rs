@@ -130,7 +130,10 @@ impl Grid {
         }
         points
             .iter()
-            .map(|p| self.index(*p).is_some_and(|i| self.seen[i as usize] == self.stamp))
+            .map(|p| {
+                self.index(*p)
+                    .is_some_and(|i| self.seen[i as usize] == self.stamp)
+            })
             .collect()
     }
 
