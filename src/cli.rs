@@ -65,9 +65,9 @@ pub struct ReproduceArgs {
     /// The study's directory: runs DIR/expE-seedS.*, evaluations, tables, pictures.
     #[arg(long)]
     pub out: PathBuf,
-    /// Experiments (1-4), comma-separated.
+    /// Experiments (1-4: the paper's; 5: navtui's recipe), comma-separated.
     #[arg(long, value_delimiter = ',', default_values_t = [1u8, 2, 3, 4],
-          value_parser = clap::value_parser!(u8).range(1..=4))]
+          value_parser = clap::value_parser!(u8).range(1..=5))]
     pub experiments: Vec<u8>,
     /// Seeds, comma-separated (each at most 2^63 − 1).
     #[arg(long, value_delimiter = ',', default_values_t = [1u64, 2, 3],
@@ -151,9 +151,10 @@ pub struct EvalArgs {
 pub struct TrainArgs {
     #[arg(long)]
     pub no_ui: bool,
-    /// Paper preset: 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
-    /// 4 hierarchical+curriculum.
-    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=4))]
+    /// Preset: the paper's 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
+    /// 4 hierarchical+curriculum; 5 navtui's recipe (4 with the changes the README's study
+    /// measured to help: egocentric observation, a larger replay memory, ...; see README).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
     pub experiment: Option<u8>,
     /// Seeds everything (default 1; at most 2^63 − 1, so that files can record it).
     #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]

@@ -1,10 +1,19 @@
 //! The one configuration of a run: `[sim]` (the world) and `[train]` (learning), each with
 //! the paper's values as defaults. A TOML file overrides any of it; unknown keys are errors.
 
-use crate::rl::config::TrainConfig;
+use crate::nn::ActorKind;
+use crate::rl::config::{Schedule, TrainConfig};
 use crate::sim::SimConfig;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+/// Experiment 5, navtui's recipe: what the study in the README measured to help, as the
+/// `--set` values it applies over experiment 4. Like every preset it replaces a config file's
+/// values for the keys it names; `--set` is applied after it and wins.
+pub const RECIPE: [&str; 2] = [
+    "sim.observation=egocentric",
+    "train.ddpg.replay_capacity=100000",
+];
 
 /// Bytes the replay memory may take (a checkpoint holds it whole and must stay under its
 /// 4 GiB read limit with the networks beside it).
@@ -20,6 +29,29 @@ pub struct Config {
 }
 
 impl Config {
+    /// The presets of `--experiment`. 1–4 are the paper's (Table 2 is authoritative): 1 flat
+    /// + simple, 2 hierarchical + simple, 3 flat + curriculum, 4 hierarchical + curriculum;
+    /// they set the actor and the schedule only. 5 is navtui's recipe, measured in the README
+    /// ("A recipe that beats the paper"): experiment 4's actor and curriculum with
+    /// [`RECIPE`]'s changes.
+    pub fn apply_experiment(&mut self, n: u8) -> Result<(), String> {
+        let (actor, schedule) = match n {
+            1 => (ActorKind::Flat, Schedule::Simple),
+            2 => (ActorKind::Hierarchical, Schedule::Simple),
+            3 => (ActorKind::Flat, Schedule::Curriculum),
+            4 | 5 => (ActorKind::Hierarchical, Schedule::Curriculum),
+            _ => return Err(format!("--experiment must be 1, 2, 3, 4 or 5, got {n}")),
+        };
+        self.train.actor = actor;
+        self.train.schedule = schedule;
+        if n == 5 {
+            *self = std::mem::take(self)
+                .with_sets(&RECIPE.map(String::from))
+                .map_err(|e| format!("experiment 5's recipe: {e}"))?;
+        }
+        Ok(())
+    }
+
     pub fn load(path: &Path) -> anyhow::Result<Config> {
         let text = crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "a config")
             .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;

@@ -56,7 +56,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
             );
         }
         if let Some(n) = t.experiment {
-            cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
+            cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
         }
         if let Some(e) = t.episodes {
             cfg.train.episodes = e;

@@ -130,7 +130,8 @@ pub fn experiment_label(e: u8) -> &'static str {
         1 => "1 flat + simple",
         2 => "2 hierarchical + simple",
         3 => "3 flat + curriculum",
-        _ => "4 hierarchical + curriculum",
+        4 => "4 hierarchical + curriculum",
+        _ => "5 navtui's recipe",
     }
 }
 

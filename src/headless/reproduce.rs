@@ -60,7 +60,7 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
     let runs = runs(args)?;
     let cfg_of = |e: u8| -> anyhow::Result<Config> {
         let mut cfg = Config::load_or_default(session.config.as_deref())?;
-        cfg.train.apply_experiment(e).map_err(anyhow::Error::msg)?;
+        cfg.apply_experiment(e).map_err(anyhow::Error::msg)?;
         if let Some(n) = args.episodes {
             cfg.train.episodes = n;
         }
@@ -325,7 +325,10 @@ fn train_one(
             },
         )?,
     };
+    let started = std::time::Instant::now();
     let ended = run_with(&mut t, &out, None, interrupted, progress)?;
+    // The run's wall time, over this process and any it resumed from.
+    let seconds = t.prior_seconds + started.elapsed().as_secs_f64();
     if ended != super::train::Ended::Finished {
         return Ok(None);
     }
@@ -342,7 +345,7 @@ fn train_one(
         r.name(),
         t.episode,
         t.total_steps,
-        t.prior_seconds
+        seconds
     )))
 }
 

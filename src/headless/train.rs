@@ -117,7 +117,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     }
     let mut cfg = Config::load_or_default(session.config.as_deref())?;
     if let Some(n) = args.experiment {
-        cfg.train.apply_experiment(n).map_err(anyhow::Error::msg)?;
+        cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
     }
     if let Some(e) = args.episodes {
         cfg.train.episodes = e;

@@ -99,21 +99,6 @@ impl Default for TrainConfig {
 }
 
 impl TrainConfig {
-    /// The paper's experiments (Table 2 is authoritative): 1 flat + simple, 2 hierarchical +
-    /// simple, 3 flat + curriculum, 4 hierarchical + curriculum.
-    pub fn apply_experiment(&mut self, n: u8) -> Result<(), String> {
-        let (actor, schedule) = match n {
-            1 => (ActorKind::Flat, Schedule::Simple),
-            2 => (ActorKind::Hierarchical, Schedule::Simple),
-            3 => (ActorKind::Flat, Schedule::Curriculum),
-            4 => (ActorKind::Hierarchical, Schedule::Curriculum),
-            _ => return Err(format!("--experiment must be 1, 2, 3 or 4, got {n}")),
-        };
-        self.actor = actor;
-        self.schedule = schedule;
-        Ok(())
-    }
-
     /// The stages this run goes through.
     pub fn stage_plan(&self) -> Vec<StageConfig> {
         if !self.stages.is_empty() {
