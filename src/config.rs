@@ -30,8 +30,8 @@ pub struct Config {
 
 impl Config {
     /// The presets of `--experiment`. 1–4 are the paper's (Table 2 is authoritative): 1 flat
-    /// + simple, 2 hierarchical + simple, 3 flat + curriculum, 4 hierarchical + curriculum;
-    /// they set the actor and the schedule only. 5 is navtui's recipe, measured in the README
+    /// and simple, 2 hierarchical and simple, 3 flat and curriculum, 4 hierarchical and
+    /// curriculum; they set the actor and the schedule only. 5 is navtui's recipe, measured in the README
     /// ("A recipe that beats the paper"): experiment 4's actor and curriculum with
     /// [`RECIPE`]'s changes.
     pub fn apply_experiment(&mut self, n: u8) -> Result<(), String> {
