@@ -987,3 +987,59 @@ fn a_generator_stage_trains_on_a_new_map_every_gen_every_episodes_and_resumes_id
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn experiment_5_trains_saves_resumes_byte_identically_and_evaluates() {
+    let dir = tmp("exp5");
+    let cfg = dir.join("cfg.toml");
+    std::fs::write(&cfg, small(8).to_toml()).unwrap();
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    let train = |extra: &[&str]| {
+        succeeds(Command::new(bin).arg("train").arg("--no-ui").args(extra));
+    };
+    let c = cfg.to_str().unwrap();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let base = ["--experiment", "5", "--seed", "2", "--config", c, "--out"];
+    train(&[&base[..], &[a.to_str().unwrap()]].concat());
+    train(&[&base[..], &[b.to_str().unwrap(), "--stop-after", "3"]].concat());
+    train(&["--resume", dir.join("b.ckpt.safetensors").to_str().unwrap()]);
+    for ext in [".safetensors", ".last.safetensors", ".csv"] {
+        let (x, y) = (dir.join(format!("a{ext}")), dir.join(format!("b{ext}")));
+        assert!(
+            std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
+            "{ext} differs"
+        );
+    }
+    // The recipe is what the policy records (and what loading it checks).
+    let meta = std::fs::read_to_string(dir.join("a.toml")).unwrap();
+    for want in navtui::config::RECIPE {
+        let (key, value) = want.split_once('=').unwrap();
+        let last = key.rsplit('.').next().unwrap();
+        let value = if value.parse::<f64>().is_ok() {
+            value.to_string()
+        } else {
+            format!("\"{value}\"")
+        };
+        assert!(
+            meta.contains(&format!("{last} = {value}")),
+            "{want} not in the policy's config"
+        );
+    }
+    let out = succeeds(
+        Command::new(bin)
+            .args([
+                "eval",
+                "--no-ui",
+                "--episodes",
+                "5",
+                "--map",
+                "all",
+                "--json",
+                "--policy",
+            ])
+            .arg(dir.join("a.safetensors")),
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(doc["maps"].as_array().unwrap().len(), 5);
+    let _ = std::fs::remove_dir_all(&dir);
+}
