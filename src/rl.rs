@@ -6,4 +6,5 @@ pub mod config;
 pub mod ddpg;
 pub mod noise;
 pub mod replay;
+pub mod run;
 pub mod train;

@@ -176,7 +176,7 @@ fn reproduce_refuses_what_it_cannot_use() {
         (vec!["--policy", "default"], "does not use --policy"),
         (vec!["--experiments", "1,1"], "listed twice"),
         (vec!["--jobs", "0"], "--jobs must be between 1 and 64"),
-        (vec!["--experiments", "5"], "5 is not in 1..=4"),
+        (vec!["--experiments", "6"], "6 is not in 1..=5"),
     ] {
         let r = Command::new(BIN)
             .args(["reproduce", "--out", o])

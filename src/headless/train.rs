@@ -3,14 +3,13 @@
 
 use crate::cli::{SessionArgs, TrainArgs};
 use crate::config::Config;
-use crate::fsio::{with_suffix, write_atomic};
 use crate::rl::checkpoint;
-use crate::rl::train::{CSV_HEADER, Trainer};
+pub use crate::rl::run::{Outputs, RunLog, save_policies};
+use crate::rl::train::Trainer;
 use crate::sim::Event;
 use anyhow::{Context, bail};
 use std::collections::VecDeque;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -23,43 +22,6 @@ pub enum Ended {
     Stopped,
     /// Ctrl-C: checkpoint saved.
     Interrupted,
-}
-
-/// The output files of a run with stem `policies/NAME`.
-pub struct Outputs {
-    pub stem: PathBuf,
-}
-
-impl Outputs {
-    pub fn policy(&self) -> PathBuf {
-        with_suffix(&self.stem, ".safetensors")
-    }
-    pub fn last(&self) -> PathBuf {
-        with_suffix(&self.stem, ".last.safetensors")
-    }
-    pub fn csv(&self) -> PathBuf {
-        with_suffix(&self.stem, ".csv")
-    }
-    pub fn checkpoint(&self) -> PathBuf {
-        with_suffix(&self.stem, ".ckpt.safetensors")
-    }
-    pub fn config(&self) -> PathBuf {
-        with_suffix(&self.stem, ".config.toml")
-    }
-
-    /// Every file a run writes.
-    pub fn all(&self) -> Vec<PathBuf> {
-        let meta = |p: PathBuf| p.with_extension("toml");
-        vec![
-            self.csv(),
-            self.checkpoint(),
-            self.policy(),
-            meta(self.policy()),
-            self.last(),
-            meta(self.last()),
-            self.config(),
-        ]
-    }
 }
 
 /// The trainer a command line asks for: fresh from flags and config, or resumed.
@@ -171,58 +133,6 @@ pub fn precision(flag: &str) -> anyhow::Result<crate::nn::Precision> {
     }
 }
 
-/// Saves the best actor (or the current one before any selection) as the policy, and the
-/// current one as `.last`.
-pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
-    let last = t.to_policy(t.agent.actor_p.clone(), seconds, false);
-    last.save(&out.last())?;
-    match &t.best {
-        Some(b) => t
-            .to_policy(b.params.clone(), seconds, true)
-            .save(&out.policy())?,
-        None => last.save(&out.policy())?,
-    }
-    Ok(())
-}
-
-/// Opens the CSV log: fresh with its header, or (resuming) cut back to the checkpoint's
-/// episodes so that the log matches the state. Returns the kept outcomes, newest last.
-fn open_csv(
-    path: &Path,
-    keep: u64,
-) -> anyhow::Result<(std::io::BufWriter<std::fs::File>, Vec<Event>)> {
-    let mut outcomes = Vec::new();
-    let mut text = format!("{CSV_HEADER}\n");
-    if keep > 0 {
-        let old = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, "a training log")
-            .with_context(|| format!("{}: the run's log is needed to resume", path.display()))?;
-        let rows: Vec<&str> = old.lines().skip(1).take(keep as usize).collect();
-        if rows.len() as u64 != keep {
-            bail!(
-                "{}: has {} episodes, the checkpoint {keep}",
-                path.display(),
-                rows.len()
-            );
-        }
-        for r in rows {
-            text.push_str(r);
-            text.push('\n');
-            outcomes.push(match r.split(',').nth(5) {
-                Some("reach") => Event::Reach,
-                Some("collision") => Event::Collision,
-                _ => Event::Timeout,
-            });
-        }
-    }
-    write_atomic(path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write the training log", path.display()))?;
-    let f = std::fs::OpenOptions::new()
-        .append(true)
-        .open(path)
-        .with_context(|| format!("{}: cannot open the training log", path.display()))?;
-    Ok((std::io::BufWriter::new(f), outcomes))
-}
-
 pub fn train(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<Ended> {
     let (mut t, out) = build(session, args)?;
     let interrupted = interrupt_flag()?;
@@ -283,6 +193,18 @@ pub fn run(
     run_with(t, out, stop_after, interrupted, &Progress::single(progress))
 }
 
+/// "episode N: selection on MAP (K episodes, seed S): success X%", as the log prints it.
+pub fn selection_line(episode: u64, r: &crate::eval::MapReport, better: bool) -> String {
+    format!(
+        "episode {episode}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
+        r.map,
+        r.episodes,
+        r.seed,
+        100.0 * r.success,
+        if better { "  (best so far, saved)" } else { "" }
+    )
+}
+
 /// The loop with a given display (`reproduce` runs several at once).
 pub fn run_with(
     t: &mut Trainer,
@@ -291,10 +213,8 @@ pub fn run_with(
     interrupted: &AtomicBool,
     progress: &Progress,
 ) -> anyhow::Result<Ended> {
-    write_atomic(&out.config(), t.cfg.to_toml().as_bytes())
-        .with_context(|| format!("{}: cannot write the run's config", out.config().display()))?;
-    let (mut csv, outcomes) = open_csv(&out.csv(), t.episode)?;
-    let mut recent: VecDeque<Event> = outcomes.into_iter().rev().take(100).rev().collect();
+    let mut log = RunLog::open(t, out.clone())?;
+    let mut recent: VecDeque<Event> = log.outcomes.iter().rev().take(100).rev().copied().collect();
     let total = t.total_episodes();
     let pb = &progress.bar;
     pb.set_length(total);
@@ -305,8 +225,6 @@ pub fn run_with(
     let mut ended = Ended::Finished;
     while !t.finished() {
         let s = t.run_episode()?;
-        writeln!(csv, "{}", s.csv_row())?;
-        csv.flush()?;
         recent.push_back(s.event);
         if recent.len() > 100 {
             recent.pop_front();
@@ -322,17 +240,8 @@ pub fn run_with(
             100.0 * success,
             sps
         ));
-        if t.selection_due() {
-            let (r, better) = t.select(seconds(t))?;
-            let line = format!(
-                "episode {}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
-                t.episode,
-                r.map,
-                r.episodes,
-                r.seed,
-                100.0 * r.success,
-                if better { "  (best so far, saved)" } else { "" }
-            );
+        if let Some((r, better)) = log.episode_done(t, &s, seconds(t))? {
+            let line = selection_line(t.episode, &r, better);
             // A hidden bar (stderr not a terminal) drops `println`; logs still want the line.
             if !progress.lines {
             } else if pb.is_hidden() {
@@ -340,12 +249,6 @@ pub fn run_with(
             } else {
                 pb.println(line);
             }
-            if better {
-                save_policies(t, out, seconds(t))?;
-            }
-        }
-        if t.checkpoint_due() {
-            checkpoint::save(t, &out.checkpoint(), seconds(t))?;
         }
         if interrupted.load(Ordering::SeqCst) {
             ended = Ended::Interrupted;
@@ -357,8 +260,7 @@ pub fn run_with(
         }
     }
     pb.finish_and_clear();
-    checkpoint::save(t, &out.checkpoint(), seconds(t))?;
-    save_policies(t, out, seconds(t))?;
+    log.close(t, seconds(t))?;
     if !progress.lines {
         return Ok(ended);
     }
