@@ -46,14 +46,17 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
 fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
     let mut cfg = Config::load_or_default(s.config.as_deref())?;
     let mut seed = 0;
+    let mut out = None;
     if let Some(t) = train {
         if t.resume.is_some() || t.stop_after.is_some() {
             anyhow::bail!("--resume and --stop-after are for headless runs: add --no-ui");
         }
-        if t.out.is_some() {
-            anyhow::bail!(
-                "--out is for headless runs (add --no-ui); in the session `s` saves the policy to policies/"
-            );
+        if let Some(stem) = &t.out {
+            // The live run writes what `train --no-ui --out` would, and as carefully.
+            headless::train::check_stem(stem)?;
+            out = Some(headless::train::claim(stem.clone(), t.force)?.stem);
+        } else if t.force {
+            anyhow::bail!("--force replaces an existing run at --out: give --out");
         }
         if let Some(n) = t.experiment {
             cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
@@ -90,6 +93,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         policies_dir: navtui::policy::POLICY_DIR.into(),
         speed: Speed::RealTime,
         paused: false,
+        out,
     };
     // Checked last, after every flag and file, so that those errors come first. Exit 2: a
     // usage error, like clap's.

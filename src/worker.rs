@@ -7,7 +7,8 @@ use crate::config::Config;
 use crate::controller::{self, Controller};
 use crate::map::{self, Map, Obstacle};
 use crate::policy::Policy;
-use crate::rl::train::Trainer;
+use crate::rl::run::{Outputs, RunLog, selection_line};
+use crate::rl::train::{EpisodeSummary, Trainer};
 use crate::sim::{Drawer, Env, EpisodeSpec, Event, Pose, Vec2};
 use std::collections::VecDeque;
 use std::path::PathBuf;
@@ -107,6 +108,19 @@ pub enum Report {
 /// Training numbers for the side panel.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TrainView {
+    /// "4 hierarchical + curriculum" style: the actor and the schedule's stages.
+    pub run: String,
+    /// The stage under way (0-based), the number of stages, and its map.
+    pub stage: usize,
+    pub stages: usize,
+    pub stage_map: String,
+    /// Episodes finished, of the run's total.
+    pub episode: u64,
+    pub episodes: u64,
+    /// The last selection evaluation: episode, success, map.
+    pub last_selection: Option<(u64, f64, String)>,
+    /// Set once the run has had all its episodes.
+    pub done: Option<String>,
     pub sigma: f64,
     pub critic_loss: Option<f64>,
     pub mean_q: Option<f64>,
@@ -161,6 +175,9 @@ pub struct WorkerConfig {
     pub policies_dir: PathBuf,
     pub speed: Speed,
     pub paused: bool,
+    /// The live run's output stem (`navtui train --out`): its log, policies and checkpoints,
+    /// the same files `train --no-ui` writes.
+    pub out: Option<PathBuf>,
 }
 
 pub struct WorkerHandle {
@@ -219,6 +236,13 @@ struct Worker {
     driver: Driver,
     evaluator: Evaluator,
     trainer: Option<Trainer>,
+    out: Option<PathBuf>,
+    /// The live run's files, open while it trains with an output stem.
+    log: Option<RunLog>,
+    /// "training done — …" once the run has had all its episodes.
+    done: Option<String>,
+    /// The last selection evaluation: episode, success, map.
+    last_selection: Option<(u64, f64, String)>,
     /// Seconds spent in training steps, for the wall time a saved policy reports.
     train_seconds: f64,
     last_stats: Option<(f64, f64, f64)>,
@@ -287,8 +311,11 @@ impl Worker {
 
     fn trainer(&mut self) -> anyhow::Result<&mut Trainer> {
         if self.trainer.is_none() {
-            let mut t = Trainer::new(self.cfg.clone(), self.seed)?;
-            t.set_map(self.map.clone())?;
+            // The run's own schedule (stages, curriculum): the run `train --no-ui` makes.
+            let t = Trainer::new(self.cfg.clone(), self.seed)?;
+            if let Some(stem) = &self.out {
+                self.log = Some(RunLog::open(&t, Outputs { stem: stem.clone() })?);
+            }
             self.trainer = Some(t);
         }
         Ok(self.trainer.as_mut().expect("just made"))
@@ -328,6 +355,10 @@ impl Worker {
         self.total_steps += 1;
         match self.mode {
             Mode::Train => {
+                if self.done.is_some() {
+                    self.paused = true;
+                    return Ok(());
+                }
                 let started = Instant::now();
                 let t = self.trainer()?;
                 let summary = t.step()?;
@@ -343,6 +374,7 @@ impl Worker {
                     self.trail.push([p.pos.x, p.pos.y]);
                     self.end_episode(s.event, s.ret);
                     self.trail.clear();
+                    self.after_training_episode(&s)?;
                 } else {
                     self.trail.push(self.pos());
                 }
@@ -372,6 +404,42 @@ impl Worker {
                     self.trail.pop();
                 }
             }
+        }
+        Ok(())
+    }
+
+    /// What `train --no-ui` does after an episode: the log row, a selection when due (the
+    /// best actor saved), a checkpoint when due, and the end of the run.
+    fn after_training_episode(&mut self, s: &EpisodeSummary) -> anyhow::Result<()> {
+        let seconds = self.train_seconds;
+        let t = self.trainer.as_mut().expect("training");
+        let selection = match self.log.as_mut() {
+            Some(log) => log.episode_done(t, s, seconds)?,
+            None if t.selection_due() => Some(t.select(seconds)?),
+            None => None,
+        };
+        if let Some((r, better)) = selection {
+            let line = selection_line(t.episode, &r, better);
+            self.last_selection = Some((t.episode, r.success, r.map.clone()));
+            self.report(Report::Info(line));
+        }
+        let t = self.trainer.as_ref().expect("training");
+        if t.finished() {
+            if let Some(log) = self.log.as_mut() {
+                log.close(t, seconds)?;
+            }
+            let done = match &t.best {
+                Some(b) => format!(
+                    "training done — best at episode {}: {:.1} % on {}",
+                    b.episode,
+                    100.0 * b.report.success,
+                    b.report.map
+                ),
+                None => format!("training done after {} episodes", t.episode),
+            };
+            self.report(Report::Info(done.clone()));
+            self.done = Some(done);
+            self.paused = true;
         }
         Ok(())
     }
@@ -557,6 +625,20 @@ impl Worker {
                         t.cfg.train.actor
                     ),
                     Some(TrainView {
+                        run: format!(
+                            "{} {}, {} stage{}",
+                            t.cfg.train.algo.name().to_uppercase(),
+                            t.cfg.train.actor,
+                            t.n_stages(),
+                            if t.n_stages() == 1 { "" } else { "s" }
+                        ),
+                        stage: t.current_stage(),
+                        stages: t.n_stages(),
+                        stage_map: t.stage_map(t.current_stage()).name.clone(),
+                        episode: t.episode,
+                        episodes: t.total_episodes(),
+                        last_selection: self.last_selection.clone(),
+                        done: self.done.clone(),
                         sigma,
                         critic_loss: self.last_stats.map(|s| s.0),
                         mean_q: self.last_stats.map(|s| s.1),
@@ -581,8 +663,11 @@ impl Worker {
             mode: self.mode,
             paused: self.paused,
             speed: self.speed,
-            map_name: self.map.name.clone(),
-            map_size: self.map.size,
+            map_name: match (self.mode, &self.trainer) {
+                (Mode::Train, Some(t)) => t.stage_map(t.current_stage()).name.clone(),
+                _ => self.map.name.clone(),
+            },
+            map_size: env.world().size,
             obstacles: env.world().obstacles.clone(),
             pose: [pose.pos.x, pose.pos.y, pose.heading],
             agent_size: [cfg.agent_length, cfg.agent_width],
@@ -687,6 +772,10 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         driver,
         evaluator,
         trainer: None,
+        out: w.out,
+        log: None,
+        done: None,
+        last_selection: None,
         train_seconds: 0.0,
         last_stats: None,
         trail: Vec::new(),

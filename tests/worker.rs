@@ -25,6 +25,7 @@ fn start(dir: &std::path::Path) -> WorkerHandle {
         policies_dir: dir.to_path_buf(),
         speed: Speed::Max,
         paused: true,
+        out: None,
     })
     .unwrap()
 }
@@ -123,5 +124,108 @@ fn worker_obeys_its_commands() {
 
     h.commands.send(Command::Quit).unwrap();
     h.thread.join().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_live_run_is_the_headless_run() {
+    // A tiny curriculum (3 episodes on Env-1, 3 on Env-2) with selections: the live worker at
+    // speed max switches stage at episode 3, ends the run by itself, and writes the files
+    // `train --no-ui` writes with the same seed and config, byte for byte.
+    let dir = std::env::temp_dir().join(format!("navtui-live-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cfg = small_config();
+    cfg.train.episodes = 6;
+    cfg.train.select_every = 2;
+    cfg.train.select_episodes = 4;
+    cfg.train.checkpoint_every = 0;
+    cfg.sim.max_steps = 120;
+    let headless = {
+        let mut t = navtui::rl::train::Trainer::new(cfg.clone(), 5).unwrap();
+        let out = navtui::headless::train::Outputs {
+            stem: dir.join("headless"),
+        };
+        navtui::headless::train::run(
+            &mut t,
+            &out,
+            None,
+            &std::sync::atomic::AtomicBool::new(false),
+            false,
+        )
+        .unwrap();
+        t
+    };
+    let h = spawn(WorkerConfig {
+        cfg,
+        seed: 5,
+        map: "env3".into(),
+        mode: Mode::Train,
+        policy: None,
+        controller: None,
+        policies_dir: dir.clone(),
+        speed: Speed::Max,
+        paused: true,
+        out: Some(dir.join("live")),
+    })
+    .unwrap();
+    let first = wait_for(&h, "the first snapshot", |_| true);
+    let t = first.train.as_ref().expect("training");
+    assert_eq!((t.stage, t.stages, t.episodes), (0, 2, 6));
+    assert_eq!(t.stage_map, "Env-1", "the schedule, not the session's map");
+    assert_eq!(first.map_name, "Env-1");
+    h.commands.send(Command::TogglePause).unwrap();
+    let mut stage_two = None;
+    let mut selections = 0;
+    let done = loop {
+        match report(&h) {
+            Report::Info(m) if m.starts_with("training done") => break m,
+            Report::Info(m) if m.contains("selection on") => selections += 1,
+            Report::Fatal(e) | Report::Error(e) => panic!("{e}"),
+            _ => {}
+        }
+        if let Some(s) = h.slot.lock().unwrap().take()
+            && let Some(t) = &s.train
+            && t.stage == 1
+            && stage_two.is_none()
+        {
+            stage_two = Some((t.episode, t.stage_map.clone()));
+        }
+    };
+    assert_eq!(selections, 3);
+    let best = headless.best.as_ref().unwrap();
+    assert!(
+        done.contains(&format!("best at episode {}", best.episode)),
+        "{done}"
+    );
+    let s = wait_for(&h, "the end", |s| {
+        s.paused && s.train.as_ref().is_some_and(|t| t.done.is_some())
+    });
+    assert_eq!(s.train.as_ref().unwrap().episode, 6);
+    if let Some((episode, map)) = stage_two {
+        assert!(
+            episode >= 3 && map == "Env-2",
+            "stage 2 from episode 3: {episode} {map}"
+        );
+    }
+    h.commands.send(Command::Quit).unwrap();
+    h.thread.join().unwrap();
+    for ext in ["csv", "safetensors", "last.safetensors"] {
+        let (a, b) = (
+            dir.join(format!("headless.{ext}")),
+            dir.join(format!("live.{ext}")),
+        );
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{ext} differs between the live and the headless run"
+        );
+    }
+    let csv = std::fs::read_to_string(dir.join("live.csv")).unwrap();
+    let maps: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap())
+        .collect();
+    assert_eq!(maps, ["Env-1", "Env-1", "Env-1", "Env-2", "Env-2", "Env-2"]);
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -4,7 +4,7 @@
 use crate::cli::{SessionArgs, TrainArgs};
 use crate::config::Config;
 use crate::rl::checkpoint;
-pub use crate::rl::run::{Outputs, RunLog, save_policies};
+pub use crate::rl::run::{Outputs, RunLog, save_policies, selection_line};
 use crate::rl::train::Trainer;
 use crate::sim::Event;
 use anyhow::{Context, bail};
@@ -29,23 +29,8 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if args.stop_after == Some(0) {
         bail!("--stop-after must be at least 1 episode");
     }
-    if let Some(out) = &args.out
-        && (out.as_os_str().is_empty()
-            || out.file_name().is_none()
-            || matches!(
-                out.components().next_back(),
-                Some(std::path::Component::CurDir | std::path::Component::ParentDir)
-            )
-            || out.as_os_str().to_string_lossy().ends_with("/.")
-            || out
-                .as_os_str()
-                .to_string_lossy()
-                .ends_with(std::path::MAIN_SEPARATOR))
-    {
-        bail!(
-            "--out {}: give a file stem (e.g. runs/exp4), not a directory",
-            out.display()
-        );
+    if let Some(out) = &args.out {
+        check_stem(out)?;
     }
     if let Some(ckpt) = &args.resume {
         if args.experiment.is_some()
@@ -105,6 +90,34 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             args.seed.unwrap_or(1)
         ))
     });
+    let out = claim(stem, args.force)?;
+    Ok((Trainer::new(cfg, args.seed.unwrap_or(1))?, out))
+}
+
+/// Refuses an `--out` that names a directory rather than a file stem.
+pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
+    if out.as_os_str().is_empty()
+        || out.file_name().is_none()
+        || matches!(
+            out.components().next_back(),
+            Some(std::path::Component::CurDir | std::path::Component::ParentDir)
+        )
+        || out.as_os_str().to_string_lossy().ends_with("/.")
+        || out
+            .as_os_str()
+            .to_string_lossy()
+            .ends_with(std::path::MAIN_SEPARATOR)
+    {
+        bail!(
+            "--out {}: give a file stem (e.g. runs/exp4), not a directory",
+            out.display()
+        );
+    }
+    Ok(())
+}
+
+/// The outputs of a new run at `stem`, refused when a run is there already (unless `force`).
+pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
     let out = Outputs { stem };
     let existing: Vec<String> = out
         .all()
@@ -112,7 +125,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         .filter(|p| p.exists())
         .map(|p| p.display().to_string())
         .collect();
-    if !existing.is_empty() && !args.force {
+    if !existing.is_empty() && !force {
         // A run can hold hours of training: never replace one unasked.
         bail!(
             "{}: a run with this stem exists ({}); continue it with --resume {} or replace it with --force",
@@ -121,7 +134,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             out.checkpoint().display()
         );
     }
-    Ok((Trainer::new(cfg, args.seed.unwrap_or(1))?, out))
+    Ok(out)
 }
 
 /// The `--precision` flag's value as the config's.
@@ -191,18 +204,6 @@ pub fn run(
     progress: bool,
 ) -> anyhow::Result<Ended> {
     run_with(t, out, stop_after, interrupted, &Progress::single(progress))
-}
-
-/// "episode N: selection on MAP (K episodes, seed S): success X%", as the log prints it.
-pub fn selection_line(episode: u64, r: &crate::eval::MapReport, better: bool) -> String {
-    format!(
-        "episode {episode}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
-        r.map,
-        r.episodes,
-        r.seed,
-        100.0 * r.success,
-        if better { "  (best so far, saved)" } else { "" }
-    )
 }
 
 /// The loop with a given display (`reproduce` runs several at once).

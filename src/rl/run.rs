@@ -153,3 +153,15 @@ impl RunLog {
         save_policies(t, &self.out, seconds)
     }
 }
+
+/// "episode N: selection on MAP (K episodes, seed S): success X%", as the log prints it.
+pub fn selection_line(episode: u64, r: &MapReport, better: bool) -> String {
+    format!(
+        "episode {episode}: selection on {} ({} episodes, seed {}): success {:.1}%{}",
+        r.map,
+        r.episodes,
+        r.seed,
+        100.0 * r.success,
+        if better { "  (best so far, saved)" } else { "" }
+    )
+}

@@ -254,6 +254,11 @@ impl Trainer {
             .unwrap_or(self.stages.len() - 1)
     }
 
+    /// Stages of the schedule (a map chosen by hand is not counted).
+    pub fn n_stages(&self) -> usize {
+        self.n_scheduled()
+    }
+
     pub fn stage_map(&self, stage: usize) -> &Map {
         &self.stages[stage].map
     }

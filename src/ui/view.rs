@@ -371,6 +371,24 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         Line::from(format!("steps/s  {:.0}", s.steps_per_second)),
     ];
     if let Some(t) = &s.train {
+        lines.push(Line::from(format!("run      {}", t.run)));
+        lines.push(Line::from(format!(
+            "stage    {}/{} {}   episode {}/{}",
+            t.stage + 1,
+            t.stages,
+            t.stage_map,
+            t.episode,
+            t.episodes
+        )));
+        if let Some((e, success, map)) = &t.last_selection {
+            lines.push(Line::from(format!(
+                "selected {:.0}% on {map} at ep {e}",
+                100.0 * success
+            )));
+        }
+        if let Some(done) = &t.done {
+            lines.push(Line::styled(done.clone(), bold));
+        }
         lines.push(Line::from(format!(
             "noise σ  {:.3}   updates {}",
             t.sigma, t.updates
