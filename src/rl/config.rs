@@ -25,6 +25,9 @@ pub enum Schedule {
     Simple,
     /// Env-1 for the first half, then Env-2.
     Curriculum,
+    /// Env-1 (30 % of the episodes), Env-2 (30 %), then generated maps (`gen:mixed`, 40 %):
+    /// the curriculum with a third stage for maps unlike the bundled ones.
+    Generalize,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,6 +123,23 @@ impl TrainConfig {
                     episodes: e - e / 2,
                 },
             ],
+            Schedule::Generalize => {
+                let third = e * 3 / 10;
+                vec![
+                    StageConfig {
+                        map: "env1".into(),
+                        episodes: third,
+                    },
+                    StageConfig {
+                        map: "env2".into(),
+                        episodes: third,
+                    },
+                    StageConfig {
+                        map: "gen:mixed".into(),
+                        episodes: e - 2 * third,
+                    },
+                ]
+            }
         }
     }
 
