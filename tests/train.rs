@@ -1012,18 +1012,17 @@ fn experiment_5_trains_saves_resumes_byte_identically_and_evaluates() {
     }
     // The recipe is what the policy records (and what loading it checks).
     let meta = std::fs::read_to_string(dir.join("a.toml")).unwrap();
+    let meta: toml::Table = meta.parse().unwrap();
     for want in navtui::config::RECIPE {
         let (key, value) = want.split_once('=').unwrap();
-        let last = key.rsplit('.').next().unwrap();
-        let value = if value.parse::<f64>().is_ok() {
-            value.to_string()
-        } else {
-            format!("\"{value}\"")
-        };
-        assert!(
-            meta.contains(&format!("{last} = {value}")),
-            "{want} not in the policy's config"
-        );
+        let mut at = &meta["config"];
+        for part in key.split('.') {
+            at = &at[part];
+        }
+        let value: toml::Value = format!("v = {value}")
+            .parse::<toml::Table>()
+            .map_or_else(|_| value.into(), |t| t["v"].clone());
+        assert_eq!(at, &value, "{want} in the policy's config");
     }
     let out = succeeds(
         Command::new(bin)
