@@ -538,18 +538,35 @@ fn cached_eval(
     .into_bytes();
     keyed.extend_from_slice(what);
     let key = format!("{:016x}", crate::seed::hash_bytes(&keyed));
+    // The maps an earlier invocation evaluated, in order, with the same episode counts, are
+    // kept: adding a map (`--held-out`) evaluates only that one.
+    let mut kept: Vec<MapReport> = Vec::new();
     if let Ok(text) =
         crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "an evaluation report")
         && let Ok(doc) = serde_json::from_str::<serde_json::Value>(&text)
         && doc["key"] == key.as_str()
         && let Ok(reports) = serde_json::from_value::<Vec<MapReport>>(doc["maps"].clone())
-        && reports.iter().map(|r| r.episodes).collect::<Vec<_>>() == want
-        && reports.iter().all(|r| r.seed == 0)
     {
-        return Ok(reports);
+        kept = reports
+            .into_iter()
+            .zip(maps.iter().zip(&want))
+            .take_while(|(r, ((m, _), n))| r.map == m.name() && r.episodes == **n && r.seed == 0)
+            .map(|(r, _)| r)
+            .collect();
+    }
+    if kept.len() == maps.len() {
+        return Ok(kept);
     }
     let ctrl = ctrl()?;
-    let reports = super::evaluate_maps(maps, sim, ctrl.as_ref(), episodes, 0, None)?;
+    let mut reports = kept;
+    reports.extend(super::evaluate_maps(
+        &maps[reports.len()..],
+        sim,
+        ctrl.as_ref(),
+        episodes,
+        0,
+        None,
+    )?);
     let mut doc = super::report_json(&ctrl.name(), 0, &reports);
     doc["key"] = key.into();
     write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
