@@ -73,7 +73,11 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let mut fatal = None;
     while !app.quit {
         let timeout = FRAME.saturating_sub(last_draw.elapsed());
-        if event::poll(timeout)? {
+        // Every event waiting is handled before the next frame (four quick `+` are four
+        // steps of speed, not one per frame).
+        let mut wait = timeout;
+        while event::poll(wait)? {
+            wait = Duration::ZERO;
             let msg = match event::read()? {
                 TermEvent::Key(k) => Some(Msg::Key(k)),
                 TermEvent::Mouse(m) => Some(Msg::Mouse(m)),
@@ -87,7 +91,11 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
                 }
                 dirty = true;
             }
+            if app.quit {
+                break;
+            }
         }
+        dirty |= app.expire_message(Instant::now());
         while let Ok(r) = handle.reports.try_recv() {
             if let worker::Report::Fatal(m) = &r {
                 fatal = Some(m.clone());

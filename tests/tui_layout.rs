@@ -155,3 +155,94 @@ fn overwrite_question_names_the_policy_and_the_keys() {
     );
     assert!(text.contains("y overwrites"), "{text}");
 }
+
+#[test]
+fn small_screens_keep_the_legend_and_the_stats_whole() {
+    for (w, h) in [(80u16, 24u16), (100, 30)] {
+        let t = draw(&app(), w, h);
+        let text = format!("{}", t.backend());
+        let rows: Vec<&str> = text.lines().collect();
+        let legend = rows[rows.len() - 1];
+        for key in ["q", "?", "spc", "1-5", "+/-", "e", "s", "l"] {
+            assert!(
+                legend.contains(key),
+                "{w}x{h}: legend {legend:?} lacks {key}"
+            );
+        }
+        // The success, collision and timeout shares all keep their `%`.
+        assert!(
+            rows.iter()
+                .any(|r| r.matches('%').count() >= 3 && r.contains("62%")),
+            "{w}x{h}: stats cut:\n{text}"
+        );
+        assert!(text.contains("steps/s  —"), "{w}x{h}: paused shows no rate");
+        match w {
+            80 => insta::assert_snapshot!("full_screen_80x24", t.backend()),
+            _ => insta::assert_snapshot!("full_screen_100x30", t.backend()),
+        }
+    }
+}
+
+#[test]
+fn four_quick_presses_move_the_speed_four_steps_and_messages_expire() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use navtui::worker::{Command, Report, Speed};
+    let mut a = app();
+    let mut s = snapshot();
+    s.speed = Speed::RealTime;
+    let mut a2 = App::new(PathBuf::from("policies"), false, false);
+    a2.update(Msg::Snapshot(Box::new(s.clone())));
+    // Four presses in one batch, no snapshot between them.
+    let plus = || Msg::Key(KeyEvent::new(KeyCode::Char('+'), KeyModifiers::NONE));
+    let sent: Vec<Command> = (0..4).flat_map(|_| a2.update(plus())).collect();
+    let mut want = Speed::RealTime;
+    let steps: Vec<Command> = (0..4)
+        .map(|_| {
+            want = want.faster();
+            Command::SetSpeed(want)
+        })
+        .collect();
+    assert_eq!(sent, steps);
+    // A snapshot still showing the old speed does not undo them.
+    a2.update(Msg::Snapshot(Box::new(s)));
+    assert_eq!(a2.speed, Some(want));
+    // Status messages expire: information after 5 s, errors after 10.
+    let now = std::time::Instant::now();
+    a.update(Msg::Report(Report::Info("saved x".into())));
+    assert!(!a.expire_message(now + std::time::Duration::from_secs(4)));
+    assert!(a.expire_message(now + std::time::Duration::from_secs(6)));
+    assert!(a.message.is_none());
+    a.update(Msg::Report(Report::Error("bad".into())));
+    assert!(!a.expire_message(now + std::time::Duration::from_secs(8)));
+    assert!(a.expire_message(now + std::time::Duration::from_secs(11)));
+}
+
+#[test]
+fn charts_end_with_the_newest_episode_and_draw_zero() {
+    let mut s = snapshot();
+    // 150 episodes: all successes but the newest, a 0 %.
+    s.success_curve = (0..150).map(|i| if i == 149 { 0.0 } else { 1.0 }).collect();
+    let mut a = app();
+    a.update(Msg::Snapshot(Box::new(s)));
+    let t = draw(&a, 120, 40);
+    let text = format!("{}", t.backend());
+    let rows: Vec<&str> = text.lines().collect();
+    // The success chart's bottom row: the last row above its lower border.
+    let title = rows
+        .iter()
+        .position(|r| r.contains("success, rolling"))
+        .unwrap();
+    let bottom = rows[title + 1..]
+        .iter()
+        .position(|r| r.contains('└'))
+        .map(|i| rows[title + i])
+        .unwrap();
+    let chart: Vec<char> = bottom.chars().collect();
+    let right = chart.iter().rposition(|c| *c == '│').unwrap();
+    assert_eq!(
+        chart[right - 1],
+        '▁',
+        "the newest (0 %) is drawn, at the right edge: {bottom}"
+    );
+    assert_eq!(chart[right - 2], '█', "{bottom}");
+}

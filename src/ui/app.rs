@@ -9,6 +9,7 @@ use crossterm::event::{
 use ratatui::layout::Rect;
 use ratatui::symbols::Marker;
 use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Overlay {
@@ -49,6 +50,9 @@ pub fn marker_name(m: Marker) -> &'static str {
     }
 }
 
+/// Seconds a status message stays (an error twice as long).
+pub const MESSAGE_SECONDS: f64 = 5.0;
+
 #[derive(Debug)]
 pub struct App {
     pub snapshot: Option<Snapshot>,
@@ -58,6 +62,11 @@ pub struct App {
     pub overlay: Overlay,
     /// The last message and whether it is an error.
     pub message: Option<(String, bool)>,
+    /// When `message` was set: it expires after [`MESSAGE_SECONDS`] (errors twice that).
+    pub message_at: Option<Instant>,
+    /// The speed the session asked for last (the worker's, until a key changes it): keys
+    /// pressed faster than snapshots arrive each count.
+    pub speed: Option<Speed>,
     pub quit: bool,
     /// The worker stopped: the message, shown until a key is pressed.
     pub fatal: Option<String>,
@@ -97,6 +106,8 @@ impl App {
             show_trails: true,
             overlay: Overlay::None,
             message: None,
+            message_at: None,
+            speed: None,
             quit: false,
             fatal: None,
             mouse,
@@ -116,8 +127,33 @@ impl App {
 
     /// Handles one message; returns the commands for the worker.
     pub fn update(&mut self, msg: Msg) -> Vec<Command> {
+        let before = self.message.clone();
+        let commands = self.handle(msg);
+        if self.message != before {
+            self.message_at = self.message.as_ref().map(|_| Instant::now());
+        }
+        commands
+    }
+
+    /// Clears a message that has been shown long enough; true when it did (the screen needs
+    /// drawing).
+    pub fn expire_message(&mut self, now: Instant) -> bool {
+        let Some((at, (_, error))) = self.message_at.zip(self.message.as_ref()) else {
+            return false;
+        };
+        let keep = MESSAGE_SECONDS * if *error { 2.0 } else { 1.0 };
+        if now.duration_since(at).as_secs_f64() < keep {
+            return false;
+        }
+        self.message = None;
+        self.message_at = None;
+        true
+    }
+
+    fn handle(&mut self, msg: Msg) -> Vec<Command> {
         match msg {
             Msg::Snapshot(s) => {
+                self.speed.get_or_insert(s.speed);
                 self.snapshot = Some(*s);
                 vec![]
             }
@@ -238,7 +274,10 @@ impl App {
         let Some(action) = action_for(&k) else {
             return vec![];
         };
-        let speed = self.snapshot.as_ref().map_or(Speed::RealTime, |s| s.speed);
+        let speed = self
+            .speed
+            .or(self.snapshot.as_ref().map(|s| s.speed))
+            .unwrap_or(Speed::RealTime);
         match action {
             Action::Quit => {
                 self.quit = true;
@@ -269,8 +308,14 @@ impl App {
                 self.show_trails = !self.show_trails;
                 vec![]
             }
-            Action::Faster => vec![Command::SetSpeed(speed.faster())],
-            Action::Slower => vec![Command::SetSpeed(speed.slower())],
+            Action::Faster => {
+                self.speed = Some(speed.faster());
+                vec![Command::SetSpeed(speed.faster())]
+            }
+            Action::Slower => {
+                self.speed = Some(speed.slower());
+                vec![Command::SetSpeed(speed.slower())]
+            }
             Action::Mode => vec![Command::ToggleMode],
             Action::Save => {
                 self.overlay = Overlay::Save {

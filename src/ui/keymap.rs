@@ -200,17 +200,41 @@ pub fn shown() -> impl Iterator<Item = &'static Binding> {
 
 /// The one-line legend (`key:word` entries), cut to `width` at a whole entry.
 pub fn legend(width: usize) -> String {
-    let mut s = String::new();
-    for b in shown() {
-        let entry = format!("{}:{}", b.label, b.short);
-        let sep = if s.is_empty() { "" } else { " " };
-        if s.chars().count() + sep.len() + entry.chars().count() > width {
-            break;
+    // The widest form that fits whole: every key with its word, with a short word, or the
+    // keys alone (the words are in `?`).
+    let tiers: [&dyn Fn(&Binding) -> String; 3] = [
+        &|b| format!("{}:{}", b.label, b.short),
+        &|b| format!("{}:{}", tiny_label(b.label), tiny(b.short)),
+        &|b| tiny_label(b.label).to_string(),
+    ];
+    for (i, form) in tiers.iter().enumerate() {
+        let mut s = shown().map(form).collect::<Vec<_>>().join(" ");
+        if i == 2 {
+            s.push_str("  ?:help");
         }
-        s.push_str(sep);
-        s.push_str(&entry);
+        if s.chars().count() <= width {
+            return s;
+        }
     }
-    s
+    // Narrower than any session allows: what fits of the keys.
+    tiers[2](&KEYMAP[0]).chars().take(width).collect()
+}
+
+fn tiny_label(label: &'static str) -> &'static str {
+    if label == "space" { "spc" } else { label }
+}
+
+/// At most four letters of a legend word.
+fn tiny(word: &'static str) -> &'static str {
+    match word {
+        "train/eval" => "mode",
+        "restart" => "rst",
+        "trails" => "trl",
+        "speed" => "spd",
+        "marker" => "mark",
+        "pause" => "paus",
+        w => &w[..w.len().min(4)],
+    }
 }
 
 #[cfg(test)]
@@ -263,7 +287,25 @@ mod tests {
         }
         // The whole legend fits the 120-column screen the smoke test uses.
         assert_eq!(legend(120), l);
-        assert!(legend(40).chars().count() <= 40);
-        assert!(legend(40).starts_with("q:quit ?:help"));
+        // Narrower screens get every key, with shorter words or none (never a cut legend).
+        for w in [100, 80, 60] {
+            let l = legend(w);
+            assert!(l.chars().count() <= w, "{w}: {l}");
+            for b in shown() {
+                assert!(
+                    l.contains(tiny_label(b.label)),
+                    "{w}: {l} lacks {}",
+                    b.label
+                );
+            }
+            assert!(l.contains("l"), "{w}: {l}");
+        }
+        assert!(
+            legend(100).contains("e:mode s:save l:load"),
+            "{}",
+            legend(100)
+        );
+        assert!(legend(80).ends_with("?:help"), "{}", legend(80));
+        assert!(legend(10).chars().count() <= 10);
     }
 }

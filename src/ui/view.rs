@@ -327,13 +327,6 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 }
 
 fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
-    let chart_h = 4;
-    let [info, returns, success] = Layout::vertical([
-        Constraint::Min(8),
-        Constraint::Length(chart_h),
-        Constraint::Length(chart_h),
-    ])
-    .areas(area);
     let bold = Style::new().add_modifier(Modifier::BOLD);
     let mode = match s.mode {
         Mode::Train => "train",
@@ -361,14 +354,29 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 .collect::<Vec<_>>()
                 .join("")
         )),
-        Line::from(format!(
-            "last {:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
-            s.window,
-            100.0 * s.ratios[0],
-            100.0 * s.ratios[1],
-            100.0 * s.ratios[2]
-        )),
-        Line::from(format!("steps/s  {:.0}", s.steps_per_second)),
+        // Narrow panels (80 columns) take the short form, so that no `%` is cut.
+        Line::from(if area.width >= 42 {
+            format!(
+                "last {:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
+                s.window,
+                100.0 * s.ratios[0],
+                100.0 * s.ratios[1],
+                100.0 * s.ratios[2]
+            )
+        } else {
+            format!(
+                "last {} R {:.0}% C {:.0}% T {:.0}%",
+                s.window,
+                100.0 * s.ratios[0],
+                100.0 * s.ratios[1],
+                100.0 * s.ratios[2]
+            )
+        }),
+        Line::from(if s.paused {
+            "steps/s  —".to_string()
+        } else {
+            format!("steps/s  {:.0}", s.steps_per_second)
+        }),
     ];
     if let Some(t) = &s.train {
         lines.push(Line::from(format!("run      {}", t.run)));
@@ -404,17 +412,37 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
             t.replay_len, t.replay_capacity
         )));
     }
+    // The numbers take the lines they need; the two charts share the rest, as tall as the
+    // panel allows.
+    let [info, returns, success] = Layout::vertical([
+        Constraint::Length(lines.len() as u16 + 2),
+        Constraint::Min(3),
+        Constraint::Min(3),
+    ])
+    .areas(area);
     f.render_widget(
         Paragraph::new(lines).block(Block::bordered().title(" navtui ")),
         info,
     );
-    // Sparklines take whole numbers: returns shifted to start at 0, success in percent.
-    let lo = s.returns.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = s.returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let ret_data: Vec<u64> = s
-        .returns
+    // The newest episodes, as many as the chart has columns, newest at the right edge.
+    let newest = |v: &[f64], a: Rect| {
+        v[v.len()
+            .saturating_sub(usize::from(a.width.saturating_sub(2)))..]
+            .to_vec()
+    };
+    let (rets, succs) = (
+        newest(&s.returns, returns),
+        newest(&s.success_curve, success),
+    );
+    // Sparklines take whole numbers: returns shifted to start at 0, success in percent; both
+    // one bar up, so that the lowest value still draws (an empty column reads as no data).
+    let lo = rets.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = rets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let ret_data: Vec<u64> = rets
         .iter()
-        .map(|r| ((r - lo) * 100.0).round() as u64)
+        .map(|r| {
+            ((r - lo) * 100.0).round() as u64 + ((hi - lo) * 100.0 / 15.0).ceil().max(1.0) as u64
+        })
         .collect();
     let ret_title = if s.returns.is_empty() {
         " episode return ".to_string()
@@ -428,19 +456,26 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
             .style(Style::new().fg(color(app, Color::Cyan))),
         returns,
     );
-    let succ: Vec<u64> = s
-        .success_curve
+    let zero = one_level(100, success);
+    let succ: Vec<u64> = succs
         .iter()
-        .map(|v| (v * 100.0).round() as u64)
+        .map(|v| (v * 100.0).round() as u64 + zero)
         .collect();
     f.render_widget(
         Sparkline::default()
             .block(Block::bordered().title(" success, rolling 100 (0–100%) "))
             .data(&succ)
-            .max(100)
+            .max(100 + zero)
             .style(Style::new().fg(color(app, Color::Green))),
         success,
     );
+}
+
+/// The offset that lifts a chart's lowest value to one eighth of a cell: a sparkline of
+/// `area`'s inner height has 8 levels a row, and values span `span`.
+fn one_level(span: u64, area: Rect) -> u64 {
+    let levels = u64::from(area.height.saturating_sub(2)).max(1) * 8;
+    span.max(1).div_ceil(levels - 1)
 }
 
 fn render_status(f: &mut Frame, app: &App, area: Rect) {
