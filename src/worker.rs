@@ -91,8 +91,37 @@ pub enum Command {
     Load(String),
     PlaceTarget(f64, f64),
     PlaceStart(f64, f64),
+    /// Cycle the field overlay: off → steering → value (training only) → off.
+    CycleField,
     Quit,
 }
+
+/// What the field overlay shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FieldKind {
+    #[default]
+    Off,
+    /// The action μ(s) in [−1, 1] (positive: turn left).
+    Steering,
+    /// The critic's Q(s, μ(s)).
+    Value,
+}
+
+/// The network's view of the map: what it would do (or how it values being) at each cell of
+/// a grid, for the current target and the agent's heading. `values[j * nx + i]` is cell
+/// (i, j) from the bottom-left; `None` where the agent does not fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Field {
+    pub kind: FieldKind,
+    pub nx: usize,
+    pub ny: usize,
+    pub values: Vec<Option<f32>>,
+}
+
+/// Cells of the field's grid along the map's longer side.
+pub const FIELD_CELLS: usize = 32;
+/// The field is recomputed at most this often.
+const FIELD_EVERY: Duration = Duration::from_millis(250);
 
 /// What the worker reports besides snapshots.
 #[derive(Debug, Clone, PartialEq)]
@@ -163,6 +192,7 @@ pub struct Snapshot {
     /// Returns and rolling success ratios of recent episodes, oldest first.
     pub returns: Vec<f64>,
     pub success_curve: Vec<f64>,
+    pub field: Option<Field>,
 }
 
 pub struct WorkerConfig {
@@ -243,6 +273,8 @@ struct Worker {
     done: Option<String>,
     /// The last selection evaluation: episode, success, map.
     last_selection: Option<(u64, f64, String)>,
+    field_kind: FieldKind,
+    field: Option<(Instant, Field)>,
     /// Seconds spent in training steps, for the wall time a saved policy reports.
     train_seconds: f64,
     last_stats: Option<(f64, f64, f64)>,
@@ -444,6 +476,77 @@ impl Worker {
         Ok(())
     }
 
+    fn cycle_field(&mut self) -> anyhow::Result<()> {
+        let training = self.mode == Mode::Train && self.trainer.is_some();
+        self.field_kind = match self.field_kind {
+            FieldKind::Off if self.driver.name() == "planner" && !training => anyhow::bail!(
+                "the field shows what a policy or controller does from its observation; the planner plans from the whole map"
+            ),
+            FieldKind::Off => FieldKind::Steering,
+            FieldKind::Steering if training => FieldKind::Value,
+            _ => FieldKind::Off,
+        };
+        self.field = None;
+        Ok(())
+    }
+
+    /// The field for the current target and heading, recomputed at most every
+    /// [`FIELD_EVERY`] (the worker keeps stepping between).
+    fn field(&mut self) -> Option<Field> {
+        if self.field_kind == FieldKind::Off {
+            return None;
+        }
+        if let Some((at, f)) = &self.field
+            && at.elapsed() < FIELD_EVERY
+        {
+            return Some(f.clone());
+        }
+        let kind = match (self.field_kind, self.mode) {
+            (FieldKind::Value, Mode::Eval) => FieldKind::Steering,
+            (k, _) => k,
+        };
+        let heading = self.env().pose().heading;
+        let env = self.env().clone();
+        let [w, h] = env.world().size;
+        let cell = w.max(h) / FIELD_CELLS as f64;
+        let (nx, ny) = (
+            ((w / cell).ceil() as usize).max(1),
+            ((h / cell).ceil() as usize).max(1),
+        );
+        let clearance = env.config().clearance();
+        let mut lidar = env.lidar().clone();
+        let mut ranges = vec![0.0; env.config().beams];
+        let mut obs = vec![0.0; env.observation().len()];
+        let mut ctrl = self.driver.ctrl.clone_box();
+        let mut values = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let pos = Vec2::new((i as f64 + 0.5) * cell, (j as f64 + 0.5) * cell);
+                if env.world().clearance_at(pos) <= clearance {
+                    values.push(None);
+                    continue;
+                }
+                env.observe_at(&Pose { pos, heading }, &mut lidar, &mut ranges, &mut obs);
+                let v = match (self.mode, self.trainer.as_mut()) {
+                    (Mode::Train, Some(t)) => {
+                        let (a, q) = t.agent.act_and_value(&obs);
+                        if kind == FieldKind::Value { q } else { a }
+                    }
+                    _ => ctrl.act(&obs) as f32,
+                };
+                values.push(Some(v));
+            }
+        }
+        let f = Field {
+            kind,
+            nx,
+            ny,
+            values,
+        };
+        self.field = Some((Instant::now(), f.clone()));
+        Some(f)
+    }
+
     fn report(&self, r: Report) {
         let _ = self.reports.send(r);
     }
@@ -584,6 +687,7 @@ impl Worker {
             }
             Command::Save(name) => self.save(&name).map(|p| self.report(Report::Saved(p))),
             Command::Load(name) => self.load(&name).map(|_| self.report(Report::Loaded(name))),
+            Command::CycleField => self.cycle_field(),
             Command::PlaceTarget(x, y) => self.place(Some(Vec2::new(x, y)), None),
             Command::PlaceStart(x, y) => self.place(None, Some(Vec2::new(x, y))),
         };
@@ -600,6 +704,7 @@ impl Worker {
         if dt >= 0.5 {
             self.rate = (now, self.total_steps, (self.total_steps - s0) as f64 / dt);
         }
+        let field = self.field();
         let env = self.env();
         let pose = env.pose();
         let cfg = env.config();
@@ -660,6 +765,7 @@ impl Worker {
         };
         let env = self.env();
         Snapshot {
+            field,
             mode: self.mode,
             paused: self.paused,
             speed: self.speed,
@@ -776,6 +882,8 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         log: None,
         done: None,
         last_selection: None,
+        field_kind: FieldKind::Off,
+        field: None,
         train_seconds: 0.0,
         last_stats: None,
         trail: Vec::new(),

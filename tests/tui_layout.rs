@@ -78,6 +78,7 @@ fn snapshot() -> Snapshot {
             .map(|i| (f64::from(i) * 0.3).sin() * 3.0 + f64::from(i) * 0.05)
             .collect(),
         success_curve: (0..100).map(|i| f64::from(i) / 160.0).collect(),
+        field: None,
     }
 }
 
@@ -245,4 +246,42 @@ fn charts_end_with_the_newest_episode_and_draw_zero() {
         "the newest (0 %) is drawn, at the right edge: {bottom}"
     );
     assert_eq!(chart[right - 2], '█', "{bottom}");
+}
+
+#[test]
+fn the_field_overlay_draws_the_networks_view() {
+    use navtui::worker::{Field, FieldKind};
+    for kind in [FieldKind::Steering, FieldKind::Value] {
+        let mut s = snapshot();
+        // 16 x 16 cells: steering sweeps from hard left (bottom) to hard right (top), a
+        // blocked cell at the origin.
+        let values = (0..256)
+            .map(|k| (k > 0).then(|| 1.0 - 2.0 * (k / 16) as f32 / 15.0))
+            .collect();
+        s.field = Some(Field {
+            kind,
+            nx: 16,
+            ny: 16,
+            values,
+        });
+        let mut a = app();
+        a.update(Msg::Snapshot(Box::new(s)));
+        let t = draw(&a, 120, 40);
+        let text = format!("{}", t.backend());
+        match kind {
+            FieldKind::Value => {
+                assert!(text.contains("field: Q(s, μ(s))"));
+                for g in ["░", "▒", "▓", "█"] {
+                    assert!(text.contains(g), "{g}");
+                }
+            }
+            _ => {
+                assert!(text.contains("field: steering"));
+                for g in ["L", "l", "·", "r", "R"] {
+                    assert!(text.contains(g), "{g}");
+                }
+                insta::assert_snapshot!("field_overlay_120x40", t.backend());
+            }
+        }
+    }
 }

@@ -76,5 +76,31 @@ else
   failed=$((failed + 1))
 fi
 
+# Live training is the headless run: a 6-episode curriculum (3 on Env-1, then 3 on Env-2) at
+# speed max reaches the second stage and ends by itself.
+tmux kill-session -t "$S" 2>/dev/null || true
+rm -f "$OUT/exit"
+tmux new-session -d -s "$S" -x 120 -y 40 "cd '$OUT' && '$BIN' train --experiment 4 --episodes 6 --set train.ddpg.actor_lr=3e-5 --out live; echo \$? > '$OUT/exit'; sleep 30"
+wait_for "live training opens on stage 1, Env-1" "stage +1/2 Env-1"
+tmux send-keys -t "$S" + + + +
+for _ in $(seq 1 60); do capture; grep -q "training done" "$OUT/pane" && break; sleep 1; done
+if grep -q "stage +2/2 Env-2" "$OUT/pane" || grep -q "2/2 Env-2" "$OUT/pane"; then
+  echo "ok: live training reaches the Env-2 stage"
+  passed=$((passed + 1))
+else
+  echo "FAILED: live training never showed stage 2/2 Env-2:"; cat "$OUT/pane"
+  failed=$((failed + 1))
+fi
+wait_for "live training ends with 'training done'" "training done"
+wait_for "the live run wrote its log" "episode 6/6"
+if [ "$(($(wc -l < "$OUT/live.csv") - 1))" = 6 ]; then
+  echo "ok: live.csv holds the 6 episodes"
+  passed=$((passed + 1))
+else
+  echo "FAILED: live.csv: $(wc -l < "$OUT/live.csv" 2>/dev/null) lines"
+  failed=$((failed + 1))
+fi
+tmux send-keys -t "$S" q
+
 echo "tui smoke: $passed passed, $failed failed"
 [ "$failed" = 0 ]

@@ -229,3 +229,52 @@ fn the_live_run_is_the_headless_run() {
     assert_eq!(maps, ["Env-1", "Env-1", "Env-1", "Env-2", "Env-2", "Env-2"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_field_is_the_controllers_view_and_the_critics_while_training() {
+    let dir = std::env::temp_dir().join(format!("navtui-field-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let h = start(&dir);
+    wait_for(&h, "the first snapshot", |_| true);
+    h.commands.send(Command::CycleField).unwrap();
+    let s = wait_for(&h, "a steering field", |s| s.field.is_some());
+    let f = s.field.unwrap();
+    assert_eq!(f.kind, navtui::worker::FieldKind::Steering);
+    assert_eq!(f.values.len(), f.nx * f.ny);
+    assert!(
+        f.values.iter().any(|v| v.is_none()),
+        "obstacles leave cells empty"
+    );
+    let actions: Vec<f32> = f.values.iter().flatten().copied().collect();
+    assert!(actions.iter().all(|a| (-1.0..=1.0).contains(a)));
+    assert!(
+        actions.iter().any(|a| *a > 0.5) && actions.iter().any(|a| *a < -0.5),
+        "apf turns both ways"
+    );
+    // Training: the steering field stays; the next press shows the critic's value, the one
+    // after turns it off.
+    h.commands.send(Command::ToggleMode).unwrap();
+    wait_for(&h, "train mode", |s| s.mode == Mode::Train);
+    h.commands.send(Command::CycleField).unwrap();
+    h.commands.send(Command::Step).unwrap();
+    let s = wait_for(&h, "a value field", |s| {
+        s.field
+            .as_ref()
+            .is_some_and(|f| f.kind == navtui::worker::FieldKind::Value)
+    });
+    assert!(
+        s.field
+            .unwrap()
+            .values
+            .iter()
+            .flatten()
+            .all(|q| q.is_finite())
+    );
+    h.commands.send(Command::CycleField).unwrap();
+    h.commands.send(Command::Step).unwrap();
+    wait_for(&h, "no field", |s| s.field.is_none());
+    h.commands.send(Command::Quit).unwrap();
+    h.thread.join().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}

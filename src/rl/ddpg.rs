@@ -154,6 +154,7 @@ struct Buffers {
     actor_c: ActorCache,
     actor_tc: ActorCache,
     actor_one: ActorCache,
+    critic_one: CriticCache,
     critic_c: CriticCache,
     critic_ac: CriticCache,
     critic_tc: CriticCache,
@@ -246,6 +247,7 @@ impl Ddpg {
             actor_c: actor.cache(n),
             actor_tc: actor.cache(n),
             actor_one: actor.cache(1),
+            critic_one: critic.cache(1),
             critic_c: critic.cache(n),
             critic_ac: critic.cache(n),
             critic_tc: critic.cache(n),
@@ -376,6 +378,15 @@ impl Ddpg {
     pub fn act(&mut self, obs: &[f32]) -> f32 {
         self.actor
             .forward(&self.actor_p, obs, 1, &mut self.buf.actor_one)[0]
+    }
+
+    /// μ(s) and the critic's value of it, Q(s, μ(s)), for one observation.
+    pub fn act_and_value(&mut self, obs: &[f32]) -> (f32, f32) {
+        let a = self.act(obs);
+        let q = self
+            .critic
+            .forward(&self.critic_p, obs, &[a], 1, &mut self.buf.critic_one)[0];
+        (a, q)
     }
 
     /// One update on `b` (DDPG, or TD3 when the twin is present).

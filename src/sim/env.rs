@@ -37,6 +37,15 @@ impl Step {
     }
 }
 
+fn fill_observation(cfg: &SimConfig, ranges: &[f64], target: Vec2, pose: &Pose, out: &mut [f32]) {
+    let n = cfg.beams;
+    for (o, r) in out.iter_mut().zip(ranges) {
+        *o = (r / cfg.max_range) as f32;
+    }
+    cfg.observation
+        .write_goal(target - pose.pos, pose.heading, &mut out[n..n + 3]);
+}
+
 #[derive(Debug, Clone)]
 pub struct Env {
     cfg: SimConfig,
@@ -98,15 +107,21 @@ impl Env {
 
     fn observe(&mut self) {
         self.lidar.scan(&self.world, &self.pose, &mut self.ranges);
-        let n = self.cfg.beams;
-        for (o, r) in self.obs.iter_mut().zip(&self.ranges) {
-            *o = (r / self.cfg.max_range) as f32;
-        }
-        self.cfg.observation.write_goal(
-            self.target - self.pose.pos,
-            self.pose.heading,
-            &mut self.obs[n..n + 3],
+        fill_observation(
+            &self.cfg,
+            &self.ranges,
+            self.target,
+            &self.pose,
+            &mut self.obs,
         );
+    }
+
+    /// The observation an agent at `pose` would get here, for this episode's target (the
+    /// session's view of what a policy would do elsewhere on the map). `lidar` is a copy of
+    /// [`Env::lidar`], `ranges` and `out` the observation's buffers.
+    pub fn observe_at(&self, pose: &Pose, lidar: &mut Lidar, ranges: &mut [f64], out: &mut [f32]) {
+        lidar.scan(&self.world, pose, ranges);
+        fill_observation(&self.cfg, ranges, self.target, pose, out);
     }
 
     /// One step with action `a` in [-1, 1] (clipped). Stepping a finished episode is a bug in

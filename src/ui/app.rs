@@ -323,6 +323,7 @@ impl App {
                 };
                 vec![]
             }
+            Action::Field => vec![Command::CycleField],
             Action::Load => {
                 let items = crate::policy::list(&self.policies_dir);
                 if items.is_empty() {
@@ -394,6 +395,7 @@ mod tests {
             train: None,
             returns: vec![],
             success_curve: vec![],
+            field: None,
         }
     }
 

@@ -21,6 +21,7 @@ pub enum Action {
     Mode,
     Save,
     Load,
+    Field,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -81,7 +82,7 @@ pub const KEYMAP: &[Binding] = &[
     Binding {
         keys: &[Char('r')],
         label: "r",
-        short: "restart",
+        short: "retry",
         help: "restart the episode (eval)",
         action: Action::Restart,
     },
@@ -123,7 +124,7 @@ pub const KEYMAP: &[Binding] = &[
     Binding {
         keys: &[Char('m')],
         label: "m",
-        short: "marker",
+        short: "style",
         help: "cycle Braille / HalfBlock / Block",
         action: Action::Marker,
     },
@@ -156,9 +157,16 @@ pub const KEYMAP: &[Binding] = &[
         action: Action::Slower,
     },
     Binding {
+        keys: &[Char('v')],
+        label: "v",
+        short: "field",
+        help: "the network's view: its steering on a grid (then Q while training), off",
+        action: Action::Field,
+    },
+    Binding {
         keys: &[Char('e')],
         label: "e",
-        short: "train/eval",
+        short: "mode",
         help: "toggle training and evaluation",
         action: Action::Mode,
     },
@@ -227,12 +235,15 @@ fn tiny_label(label: &'static str) -> &'static str {
 /// At most four letters of a legend word.
 fn tiny(word: &'static str) -> &'static str {
     match word {
-        "train/eval" => "mode",
-        "restart" => "rst",
+        "help" => "hlp",
+        "pause" => "run",
+        "step" => "stp",
+        "next" => "nxt",
+        "retry" => "rst",
+        "style" => "sty",
         "trails" => "trl",
         "speed" => "spd",
-        "marker" => "mark",
-        "pause" => "paus",
+        "field" => "fld",
         w => &w[..w.len().min(4)],
     }
 }

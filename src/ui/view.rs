@@ -4,7 +4,7 @@ use super::app::{App, Overlay, marker_name};
 use super::keymap::{legend, shown};
 use crate::map::Obstacle;
 use crate::sim::Event;
-use crate::worker::{Mode, Snapshot};
+use crate::worker::{FieldKind, Mode, Snapshot};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Flex, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -187,8 +187,42 @@ fn fill(o: &Obstacle, step: f64, out: &mut Vec<(f64, f64)>) {
     }
 }
 
+/// A field cell's glyph and colour: steering as L l · r R (strong and mild left, ahead, mild
+/// and strong right, relative to the heading), a value as one of four shades from the
+/// field's lowest to its highest.
+fn field_glyph(kind: FieldKind, v: f32, lo: f32, hi: f32) -> (&'static str, Color) {
+    match kind {
+        FieldKind::Value => {
+            let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
+            let shades = [
+                ("░", Color::Red),
+                ("▒", Color::Yellow),
+                ("▓", Color::LightGreen),
+                ("█", Color::Green),
+            ];
+            shades[((t * 4.0) as usize).min(3)]
+        }
+        _ => match v {
+            v if v >= 0.5 => ("L", Color::LightBlue),
+            v if v >= 0.15 => ("l", Color::Blue),
+            v if v > -0.15 => ("·", Color::DarkGray),
+            v if v > -0.5 => ("r", Color::Magenta),
+            _ => ("R", Color::LightMagenta),
+        },
+    }
+}
+
 fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
-    let title = format!(" {} ", s.map_name);
+    let title = match &s.field {
+        Some(fl) if fl.kind == FieldKind::Value => {
+            format!(" {} · field: Q(s, μ(s)) ░ low … █ high ", s.map_name)
+        }
+        Some(_) => format!(
+            " {} · field: steering L/l left · ahead r/R right ",
+            s.map_name
+        ),
+        None => format!(" {} ", s.map_name),
+    };
     let block = Block::bordered().title(title);
     let inner = block.inner(area);
     // One fill point per canvas dot (Braille has 2 x 4 dots a cell).
@@ -229,6 +263,22 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                         radius: r,
                         color: color(app, Color::White),
                     }),
+                }
+            }
+            if let Some(fl) = &s.field {
+                let known = fl.values.iter().flatten();
+                let lo = known.clone().copied().fold(f32::INFINITY, f32::min);
+                let hi = known.copied().fold(f32::NEG_INFINITY, f32::max);
+                let (cw, ch) = (s.map_size[0] / fl.nx as f64, s.map_size[1] / fl.ny as f64);
+                for (k, v) in fl.values.iter().enumerate() {
+                    let Some(v) = v else { continue };
+                    let (i, j) = (k % fl.nx, k / fl.nx);
+                    let (glyph, c) = field_glyph(fl.kind, *v, lo, hi);
+                    ctx.print(
+                        (i as f64 + 0.5) * cw,
+                        (j as f64 + 0.5) * ch,
+                        Span::styled(glyph, Style::new().fg(color(app, c))),
+                    );
                 }
             }
             ctx.layer();
