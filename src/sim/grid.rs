@@ -102,32 +102,7 @@ impl Grid {
         let Some(s) = self.index(a).filter(|s| !self.blocked[*s as usize]) else {
             return vec![false; points.len()];
         };
-        self.stamp = self.stamp.wrapping_add(1);
-        if self.stamp == 0 {
-            self.seen.fill(0);
-            self.stamp = 1;
-        }
-        self.queue.clear();
-        self.queue.push_back(s);
-        self.seen[s as usize] = self.stamp;
-        let nx = self.nx as u32;
-        let n = (self.nx * self.ny) as u32;
-        while let Some(c) = self.queue.pop_front() {
-            let x = c % nx;
-            let next = [
-                (x > 0).then(|| c - 1),
-                (x + 1 < nx).then(|| c + 1),
-                (c >= nx).then(|| c - nx),
-                (c + nx < n).then(|| c + nx),
-            ];
-            for m in next.into_iter().flatten() {
-                let m_us = m as usize;
-                if !self.blocked[m_us] && self.seen[m_us] != self.stamp {
-                    self.seen[m_us] = self.stamp;
-                    self.queue.push_back(m);
-                }
-            }
-        }
+        self.flood(s, None);
         points
             .iter()
             .map(|p| {
@@ -145,6 +120,12 @@ impl Grid {
         if self.blocked[s as usize] || self.blocked[t as usize] {
             return false;
         }
+        self.flood(s, Some(t))
+    }
+
+    /// Breadth-first search from the free cell `s` over free cells (4-connected), marking
+    /// what it reaches with a new stamp; true as soon as it reaches `stop`.
+    fn flood(&mut self, s: u32, stop: Option<u32>) -> bool {
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
             self.seen.fill(0);
@@ -156,7 +137,7 @@ impl Grid {
         let nx = self.nx as u32;
         let n = (self.nx * self.ny) as u32;
         while let Some(c) = self.queue.pop_front() {
-            if c == t {
+            if Some(c) == stop {
                 return true;
             }
             let x = c % nx;
