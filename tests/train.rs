@@ -477,7 +477,11 @@ fn set_flags_override_the_config_and_typos_are_refused() {
 fn headless_only_flags_are_refused_by_the_session_before_it_opens() {
     let bin = env!("CARGO_BIN_EXE_navtui");
     for (args, why) in [
-        (&["train", "--out", "x"][..], "--out is for headless runs"),
+        (
+            &["train", "--force"][..],
+            "--force replaces an existing run at --out",
+        ),
+        (&["train", "--out", "x/"][..], "give a file stem"),
         (&["train", "--stop-after", "3"][..], "are for headless runs"),
         (
             &["train", "--resume", "x.ckpt.safetensors"][..],
@@ -489,6 +493,14 @@ fn headless_only_flags_are_refused_by_the_session_before_it_opens() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(why), "{args:?}: {err}");
     }
+    // A live run may name its output stem; without a terminal the session then says so.
+    let out = Command::new(bin)
+        .args(["train", "--out", "live-run-never-written"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("needs a terminal"));
+    assert!(!std::path::Path::new("live-run-never-written.csv").exists());
 }
 
 #[test]
