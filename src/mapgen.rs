@@ -10,8 +10,6 @@
 
 use crate::map::{Map, Obstacle};
 use crate::seed::{self, Stream};
-use crate::sim::grid::Grid;
-use crate::sim::world::World;
 use crate::sim::{Drawer, SimConfig, Vec2};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -112,13 +110,12 @@ pub fn solvable(map: &Map, cfg: &SimConfig, seed: u64) -> bool {
     if (0..4).any(|k| drawer.eval_episode(seed, k).is_err()) {
         return false;
     }
-    let world = World::new(map);
-    let mut grid = Grid::new(&world, cfg.grid_cell, cfg.agent_width / 2.0);
+    // The drawer's own world and path grid (a generated map has no random obstacles).
     let mut rng = seed::rng(seed, Stream::MapGen, 0, 0);
     let r = cfg.clearance();
     let points: Vec<Vec2> = (0..2000)
         .map(|_| Vec2::new(rng.random_range(r..SIZE - r), rng.random_range(r..SIZE - r)))
-        .filter(|p| world.clearance_at(*p) > r)
+        .filter(|p| drawer.world().clearance_at(*p) > r)
         .take(24)
         .collect();
     if points.len() < 24 {
@@ -131,7 +128,7 @@ pub fn solvable(map: &Map, cfg: &SimConfig, seed: u64) -> bool {
         if counted[i] {
             continue;
         }
-        let reach = grid.reachable(points[i], &points);
+        let reach = drawer.reachable(points[i], &points);
         let size = reach.iter().filter(|r| **r).count();
         for (c, r) in counted.iter_mut().zip(&reach) {
             *c |= *r;

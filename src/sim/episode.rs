@@ -114,6 +114,17 @@ impl Drawer {
         self.map_key
     }
 
+    /// The world the draws test positions against (without random obstacles until a draw
+    /// places them).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// For each of `points`, whether the draws' path test joins it to `a`.
+    pub fn reachable(&mut self, a: Vec2, points: &[Vec2]) -> Vec<bool> {
+        self.grid.reachable(a, points)
+    }
+
     fn random_obstacles(&self, rng: &mut ChaCha8Rng) -> Vec<Obstacle> {
         let Some(spec) = self.random else {
             return Vec::new();
