@@ -406,6 +406,24 @@ pub fn load_controller(name: &str, sim: &SimConfig) -> anyhow::Result<Box<dyn Co
 }
 
 /// What `policies/` holds: the names of the policies with both files.
+/// One line on a listed policy for the load list: its actor, the episodes it trained and its
+/// selection result, or why its metadata cannot be read.
+pub fn about(dir: &Path, name: &str) -> String {
+    match PolicyMeta::read(&dir.join(format!("{name}.safetensors"))) {
+        Ok(m) => {
+            let mut s = format!("{}, {} ep", m.network, m.episodes_trained);
+            if m.obs_layout_version == crate::sim::Observation::Egocentric.layout_version() {
+                s.push_str(", egocentric");
+            }
+            if let Some(e) = &m.evaluation {
+                s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));
+            }
+            s
+        }
+        Err(_) => "unreadable metadata (navtui eval --policy NAME says why)".into(),
+    }
+}
+
 pub fn list(dir: &Path) -> Vec<String> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();

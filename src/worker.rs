@@ -17,6 +17,10 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+pub mod history;
+pub use history::Track;
+use history::map_label;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
     Train,
@@ -182,16 +186,10 @@ pub struct Snapshot {
     pub episode: u64,
     pub step: u32,
     pub ret: f64,
-    /// Newest last.
-    pub last_outcomes: Vec<Event>,
-    /// Success, collision and timeout ratios over the last `window` episodes.
-    pub ratios: [f64; 3],
-    pub window: usize,
     pub steps_per_second: f64,
     pub train: Option<TrainView>,
-    /// Returns and rolling success ratios of recent episodes, oldest first.
-    pub returns: Vec<f64>,
-    pub success_curve: Vec<f64>,
+    /// The current mode's finished episodes; its last segment is the current map's.
+    pub history: Track,
     pub field: Option<Field>,
 }
 
@@ -253,7 +251,6 @@ struct Evaluator {
 }
 
 const TRAILS_KEPT: usize = 5;
-const WINDOW: usize = 100;
 
 struct Worker {
     cfg: Config,
@@ -280,10 +277,8 @@ struct Worker {
     last_stats: Option<(f64, f64, f64)>,
     trail: Vec<[f64; 2]>,
     old_trails: VecDeque<Vec<[f64; 2]>>,
-    outcomes: VecDeque<Event>,
-    returns: VecDeque<f64>,
-    success_curve: VecDeque<f64>,
-    episodes_seen: u64,
+    /// Finished episodes, training's and evaluation's apart.
+    tracks: [Track; 2],
     rate: (Instant, u64, f64),
     total_steps: u64,
     reports: Sender<Report>,
@@ -353,28 +348,35 @@ impl Worker {
         Ok(self.trainer.as_mut().expect("just made"))
     }
 
-    fn end_episode(&mut self, event: Event, ret: f64) {
-        self.episodes_seen += 1;
-        self.outcomes.push_back(event);
-        if self.outcomes.len() > WINDOW {
-            self.outcomes.pop_front();
-        }
-        self.returns.push_back(ret);
-        if self.returns.len() > WINDOW {
-            self.returns.pop_front();
-        }
-        let s = self.outcomes.iter().filter(|e| **e == Event::Reach).count() as f64
-            / self.outcomes.len() as f64;
-        self.success_curve.push_back(s);
-        if self.success_curve.len() > WINDOW {
-            self.success_curve.pop_front();
-        }
+    /// `label` names what the episode ran on (its segment).
+    fn end_episode(&mut self, event: Event, ret: f64, steps: u32, label: &str) {
+        let x = match (self.mode, &self.trainer) {
+            (Mode::Train, Some(t)) => t.episode,
+            _ => self.tracks[1].count() + 1,
+        };
+        let track = self.track();
+        track.enter(label);
+        track.push(x, ret, event, steps);
         let trail = std::mem::take(&mut self.trail);
         self.old_trails.push_back(trail);
         if self.old_trails.len() > TRAILS_KEPT {
             self.old_trails.pop_front();
         }
         self.trail.push(self.pos());
+    }
+
+    /// The current mode's track.
+    fn track(&mut self) -> &mut Track {
+        &mut self.tracks[usize::from(self.mode == Mode::Eval)]
+    }
+
+    /// What the current mode's episodes are on: the stage's map while training, the chosen
+    /// map in eval mode.
+    fn segment_label(&self) -> String {
+        match (self.mode, &self.trainer) {
+            (Mode::Train, Some(t)) => map_label(&t.stage_map(t.current_stage()).name).to_string(),
+            _ => map_label(&self.map.name).to_string(),
+        }
     }
 
     fn pos(&self) -> [f64; 2] {
@@ -404,7 +406,7 @@ impl Worker {
                     // The trail of the finished episode ends at its last pose.
                     let p = self.trainer.as_ref().expect("training").env().pose();
                     self.trail.push([p.pos.x, p.pos.y]);
-                    self.end_episode(s.event, s.ret);
+                    self.end_episode(s.event, s.ret, s.steps, map_label(&s.map));
                     self.trail.clear();
                     self.after_training_episode(&s)?;
                 } else {
@@ -432,7 +434,8 @@ impl Worker {
                 let ret = e.ret;
                 self.trail.push(self.pos());
                 if s.done() {
-                    self.end_episode(s.event, ret);
+                    let (steps, label) = (self.evaluator.env.steps(), self.segment_label());
+                    self.end_episode(s.event, ret, steps, &label);
                     self.trail.pop();
                 }
             }
@@ -591,6 +594,9 @@ impl Worker {
         let policy = Policy::load(&arg, &self.cfg.sim)?;
         self.driver = Driver::of_policy(policy, format!("policy:{name}"), &self.cfg.sim);
         self.mode = Mode::Eval;
+        // Another driver: its numbers start afresh, even on the same map.
+        let label = self.segment_label();
+        self.tracks[1].restart(&label);
         let k = self.evaluator.k;
         self.evaluator.begin(k)?;
         self.trail.clear();
@@ -672,6 +678,8 @@ impl Worker {
                                 t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false);
                             self.driver =
                                 Driver::of_policy(policy, "training actor".into(), &self.cfg.sim);
+                            let label = map_label(&self.map.name).to_string();
+                            self.tracks[1].restart(&label);
                         }
                         let k = self.evaluator.k;
                         self.evaluator.begin(k)?;
@@ -705,6 +713,10 @@ impl Worker {
             self.rate = (now, self.total_steps, (self.total_steps - s0) as f64 / dt);
         }
         let field = self.field();
+        // A map switched to (or a stage begun) shows its own, still empty, numbers at once.
+        let label = self.segment_label();
+        self.track().enter(&label);
+        let history = self.track().clone();
         let env = self.env();
         let pose = env.pose();
         let cfg = env.config();
@@ -718,8 +730,6 @@ impl Worker {
             })
             .collect();
         let start = env.start();
-        let n = self.outcomes.len().max(1) as f64;
-        let ratio = |e: Event| self.outcomes.iter().filter(|o| **o == e).count() as f64 / n;
         let (controller, train, episode, ret) = match (self.mode, &self.trainer) {
             (Mode::Train, Some(t)) => {
                 let (ret, sigma) = t.episode_progress().unwrap_or((0.0, 0.0));
@@ -787,17 +797,9 @@ impl Worker {
             episode,
             step: env.steps(),
             ret,
-            last_outcomes: self.outcomes.iter().rev().take(10).rev().copied().collect(),
-            ratios: [
-                ratio(Event::Reach),
-                ratio(Event::Collision),
-                ratio(Event::Timeout),
-            ],
-            window: self.outcomes.len(),
             steps_per_second: rate,
             train,
-            returns: self.returns.iter().copied().collect(),
-            success_curve: self.success_curve.iter().copied().collect(),
+            history,
         }
     }
 
@@ -888,10 +890,7 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         last_stats: None,
         trail: Vec::new(),
         old_trails: VecDeque::new(),
-        outcomes: VecDeque::new(),
-        returns: VecDeque::new(),
-        success_curve: VecDeque::new(),
-        episodes_seen: 0,
+        tracks: Default::default(),
         rate: (Instant::now(), 0, 0.0),
         total_steps: 0,
         reports: rtx.clone(),

@@ -5,10 +5,27 @@ use navtui::map::Map;
 use navtui::sim::Event;
 use navtui::ui::app::{App, Msg, Overlay};
 use navtui::ui::view;
-use navtui::worker::{Mode, Snapshot, Speed, TrainView};
+use navtui::worker::{Mode, Snapshot, Speed, Track, TrainView};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use std::path::PathBuf;
+
+/// 1200 episodes on Env-1, then 34 on Env-2 (the last 400 kept): the curriculum's switch.
+fn history() -> Track {
+    let mut h = Track::default();
+    for x in 1..=1234u64 {
+        h.enter(if x <= 1200 { "Env-1" } else { "Env-2" });
+        let e = match x % 8 {
+            0 | 3 => Event::Collision,
+            5 if x > 1200 => Event::Timeout,
+            _ if x > 1220 && x % 2 == 0 => Event::Collision,
+            _ => Event::Reach,
+        };
+        let ret = (x as f64 * 0.3).sin() * 3.0 + (x % 100) as f64 * 0.05;
+        h.push(x, ret, e, 40 + (x % 50) as u32);
+    }
+    h
+}
 
 fn snapshot() -> Snapshot {
     let map = Map::resolve("env2").unwrap();
@@ -47,15 +64,6 @@ fn snapshot() -> Snapshot {
         episode: 1234,
         step: 31,
         ret: 1.234,
-        last_outcomes: vec![
-            Event::Reach,
-            Event::Collision,
-            Event::Reach,
-            Event::Timeout,
-            Event::Reach,
-        ],
-        ratios: [0.62, 0.3, 0.08],
-        window: 100,
         steps_per_second: 1480.0,
         train: Some(TrainView {
             run: "DDPG hierarchical, 2 stages".into(),
@@ -74,10 +82,7 @@ fn snapshot() -> Snapshot {
             replay_capacity: 7000,
             updates: 187_654,
         }),
-        returns: (0..100)
-            .map(|i| (f64::from(i) * 0.3).sin() * 3.0 + f64::from(i) * 0.05)
-            .collect(),
-        success_curve: (0..100).map(|i| f64::from(i) / 160.0).collect(),
+        history: history(),
         field: None,
     }
 }
@@ -107,6 +112,10 @@ fn help_overlay_120x40() {
     let mut a = app();
     a.overlay = Overlay::Help;
     insta::assert_snapshot!(draw(&a, 120, 40).backend());
+    // The smallest screen holds the whole help, its last line included.
+    let text = format!("{}", draw(&a, 80, 24).backend());
+    assert!(text.contains("any key closes this help"), "{text}");
+    assert!(text.contains("R reach, C collision, T timeout"), "{text}");
 }
 
 #[test]
@@ -126,10 +135,10 @@ fn screen_shows_the_numbers_of_the_snapshot() {
         "paused",
         "10x",
         "1234",
-        "62%",
+        "50%",
         "0.213",
         "7000/7000",
-        "RCRTR",
+        "RCCCTCRCRC",
         "T",
         "S",
     ] {
@@ -173,7 +182,7 @@ fn small_screens_keep_the_legend_and_the_stats_whole() {
         // The success, collision and timeout shares all keep their `%`.
         assert!(
             rows.iter()
-                .any(|r| r.matches('%').count() >= 3 && r.contains("62%")),
+                .any(|r| r.matches('%').count() >= 3 && r.contains("50%")),
             "{w}x{h}: stats cut:\n{text}"
         );
         assert!(text.contains("steps/s  —"), "{w}x{h}: paused shows no rate");
@@ -219,33 +228,59 @@ fn four_quick_presses_move_the_speed_four_steps_and_messages_expire() {
 }
 
 #[test]
-fn charts_end_with_the_newest_episode_and_draw_zero() {
+fn charts_end_with_the_newest_episode_and_mark_the_map_change() {
     let mut s = snapshot();
-    // 150 episodes: all successes but the newest, a 0 %.
-    s.success_curve = (0..150).map(|i| if i == 149 { 0.0 } else { 1.0 }).collect();
+    // 149 successes on Env-1, then Env-2's first episode, a collision: its own 0 %.
+    let mut h = Track::default();
+    h.enter("Env-1");
+    for x in 1..150 {
+        h.push(x, 1.0, Event::Reach, 60);
+    }
+    h.enter("Env-2");
+    h.push(150, -1.0, Event::Collision, 12);
+    s.history = h;
     let mut a = app();
+    a.color = true;
     a.update(Msg::Snapshot(Box::new(s)));
     let t = draw(&a, 120, 40);
     let text = format!("{}", t.backend());
+    assert!(text.contains("success %, last 100 · Env-2"), "{text}");
+    assert!(text.contains("last 1   success 0%  coll 100%"), "{text}");
+    assert!(text.contains("ended    collision at step 12"), "{text}");
     let rows: Vec<&str> = text.lines().collect();
-    // The success chart's bottom row: the last row above its lower border.
-    let title = rows
-        .iter()
-        .position(|r| r.contains("success, rolling"))
-        .unwrap();
-    let bottom = rows[title + 1..]
-        .iter()
-        .position(|r| r.contains('└'))
-        .map(|i| rows[title + i])
-        .unwrap();
-    let chart: Vec<char> = bottom.chars().collect();
-    let right = chart.iter().rposition(|c| *c == '│').unwrap();
-    assert_eq!(
-        chart[right - 1],
-        '▁',
-        "the newest (0 %) is drawn, at the right edge: {bottom}"
+    let title = rows.iter().position(|r| r.contains("success %")).unwrap();
+    // Under the plot: the axis, then its labels, the newest episode at the right.
+    let labels = title
+        + rows[title..]
+            .iter()
+            .position(|r| r.contains("ep "))
+            .unwrap();
+    assert!(
+        rows[labels]
+            .trim_end_matches(['"', '│'])
+            .trim_end()
+            .ends_with("150"),
+        "{}",
+        rows[labels]
     );
-    assert_eq!(chart[right - 2], '█', "{bottom}");
+    let plot: Vec<char> = rows[labels - 2].chars().collect();
+    let right = plot.iter().rposition(|c| *c == '│').unwrap();
+    assert!(
+        ('\u{2801}'..='\u{28ff}').contains(&plot[right - 1]),
+        "the newest (0 %) is drawn at the right edge's bottom: {}",
+        rows[labels - 2]
+    );
+    // The map change: a grey rule across the plot's rows, just before the newest episode.
+    let buf = t.backend().buffer();
+    let rule_rows = (title as u16 + 1..labels as u16 - 1)
+        .filter(|&y| {
+            (0..120).any(|x| {
+                let c = &buf[(x, y)];
+                c.fg == ratatui::style::Color::DarkGray && c.symbol() != " "
+            })
+        })
+        .count();
+    assert!(rule_rows >= 3, "{rule_rows} rows of the rule");
 }
 
 #[test]
@@ -284,4 +319,150 @@ fn the_field_overlay_draws_the_networks_view() {
             }
         }
     }
+}
+
+/// The cell a canvas label landed on: the one holding `glyph` inside the map block.
+fn label_cell(t: &Terminal<TestBackend>, glyph: &str) -> ratatui::buffer::Cell {
+    let buf = t.backend().buffer();
+    let a = view::layout(*buf.area());
+    let inner = a.map_inner;
+    (inner.y..inner.bottom())
+        .flat_map(|y| (inner.x..inner.right()).map(move |x| (x, y)))
+        .map(|p| buf[p].clone())
+        .find(|c| c.symbol() == glyph)
+        .unwrap_or_else(|| panic!("no {glyph} on the map"))
+}
+
+#[test]
+fn every_marker_keeps_the_labels_readable_and_the_target_square_drawn() {
+    use ratatui::style::{Color, Modifier};
+    use ratatui::symbols::Marker;
+    for color in [true, false] {
+        for marker in [Marker::Braille, Marker::HalfBlock, Marker::Block] {
+            let mut a = app();
+            a.color = color;
+            a.marker = marker;
+            let t = draw(&a, 120, 40);
+            for g in ["T", "S"] {
+                let c = label_cell(&t, g);
+                if color {
+                    // A dark letter on its colour: readable whatever the marker painted.
+                    assert_eq!(c.fg, Color::Black, "{marker:?} {g}");
+                    assert_ne!(c.bg, Color::Black, "{marker:?} {g}");
+                    assert_ne!(c.bg, Color::Reset, "{marker:?} {g}");
+                } else {
+                    assert!(c.modifier.contains(Modifier::REVERSED), "{marker:?} {g}");
+                }
+            }
+            // The reach square shows around the T, even a cell a dot (Block).
+            let text = format!("{}", t.backend());
+            let row = text
+                .lines()
+                .find(|r| r.contains('T') && r.contains("││"))
+                .unwrap();
+            let chars: Vec<char> = row.chars().collect();
+            let i = chars.iter().position(|c| *c == 'T').unwrap();
+            assert!(
+                chars[i + 1] != ' ' || chars[i - 1] != ' ',
+                "{marker:?}: no square beside T: {row}"
+            );
+            if color {
+                let name = format!("map_{marker:?}_120x40").to_lowercase();
+                insta::assert_snapshot!(name, t.backend());
+            }
+        }
+    }
+}
+
+#[test]
+fn obstacles_stay_whole_under_beams_and_trails() {
+    let bare = {
+        let mut s = snapshot();
+        s.beams.clear();
+        s.trail.clear();
+        s.old_trails.clear();
+        s
+    };
+    let mut s = snapshot();
+    // Beams that run across the Env-2 blocks, and a trail through one.
+    s.beams = (0..20)
+        .map(|i| [60.0 + 36.0 * f64::from(i), 780.0 - 30.0 * f64::from(i)])
+        .collect();
+    s.trail = (0..200).map(|i| [4.0 * f64::from(i), 400.0]).collect();
+    let render = |s: Snapshot| {
+        let mut a = app();
+        a.update(Msg::Snapshot(Box::new(s)));
+        draw(&a, 120, 40)
+    };
+    let (plain, busy) = (render(bare), render(s));
+    let (p, b) = (plain.backend().buffer(), busy.backend().buffer());
+    let inner = view::layout(*p.area()).map_inner;
+    let mut solid = 0;
+    for y in inner.y..inner.bottom() {
+        for x in inner.x..inner.right() {
+            if p[(x, y)].symbol() == "⣿" {
+                solid += 1;
+                assert_eq!(b[(x, y)].symbol(), "⣿", "obstacle cell ({x}, {y}) lost");
+            }
+        }
+    }
+    assert!(solid > 100, "{solid} solid cells");
+}
+
+#[test]
+fn without_colours_agent_beams_and_trails_differ_by_glyph() {
+    let mut a = app();
+    a.color = false;
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    let map: String = text
+        .lines()
+        .map(|r| r.chars().take(74).collect::<String>())
+        .collect();
+    for g in ['@', 'o', '·'] {
+        assert!(map.contains(g), "no {g} on the map:\n{text}");
+    }
+    // The map's key says which is which.
+    assert!(text.contains("@ agent") && text.contains("o trail (· earlier)"));
+}
+
+#[test]
+fn the_load_list_says_what_each_policy_is() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    let mut a = app();
+    a.update(Msg::Key(KeyEvent::new(
+        KeyCode::Char('l'),
+        KeyModifiers::NONE,
+    )));
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    let row = |name: &str| {
+        text.lines()
+            .find(|r| r.contains(&format!(" {name} ")) && r.contains(" ep"))
+            .unwrap_or_else(|| panic!("no {name} row:\n{text}"))
+            .to_string()
+    };
+    // The shipped recipe actor, and a paper-recipe one, read from their metadata.
+    let d = row("default");
+    assert!(
+        d.contains("hierarchical, ") && d.contains(" ep, egocentric, "),
+        "{d}"
+    );
+    assert!(d.contains("% Env-2"), "{d}");
+    let e = row("exp4");
+    assert!(
+        e.contains("hierarchical, ") && !e.contains("egocentric"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_save_field_scrolls_to_the_cursor() {
+    let mut a = app();
+    let long = format!("{}END", "x".repeat(70));
+    a.overlay = Overlay::Save { input: long };
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    let row = text.lines().find(|r| r.contains("name: ")).unwrap();
+    assert!(
+        row.contains("name: …xxx") && row.contains("xxxEND_│"),
+        "{row}"
+    );
 }

@@ -70,7 +70,8 @@ fn worker_obeys_its_commands() {
 
     // Resume at max speed: episodes go by.
     h.commands.send(Command::TogglePause).unwrap();
-    wait_for(&h, "episodes", |s| !s.paused && s.window >= 3);
+    let s = wait_for(&h, "episodes", |s| !s.paused && s.history.ratios().0 >= 3);
+    assert_eq!(s.history.label(), "Env-1");
     h.commands.send(Command::TogglePause).unwrap();
     wait_for(&h, "paused", |s| s.paused);
 
@@ -78,6 +79,9 @@ fn worker_obeys_its_commands() {
     h.commands.send(Command::SetMap("env3".into())).unwrap();
     let s = wait_for(&h, "Env-3", |s| s.map_name == "Env-3");
     assert_eq!(s.obstacles.len(), 10);
+    // Env-3's numbers are its own: none yet, Env-1's episodes kept apart for the charts.
+    assert_eq!((s.history.label(), s.history.ratios().0), ("Env-3", 0));
+    assert!(s.history.points.len() >= 3);
 
     // A classical controller is not a policy: saving says so.
     h.commands.send(Command::Save("nothing".into())).unwrap();

@@ -22,6 +22,8 @@ pub enum Overlay {
     /// Choosing a policy to load.
     Load {
         items: Vec<String>,
+        /// A line on each item: actor, episodes, selection result.
+        about: Vec<String>,
         selected: usize,
     },
     /// The name chosen to save under exists: overwrite it?
@@ -237,7 +239,9 @@ impl App {
                 }
                 return vec![];
             }
-            Overlay::Load { items, selected } => {
+            Overlay::Load {
+                items, selected, ..
+            } => {
                 match k.code {
                     KeyCode::Enter => {
                         let chosen = items.get(*selected).cloned();
@@ -332,7 +336,15 @@ impl App {
                         true,
                     ));
                 } else {
-                    self.overlay = Overlay::Load { items, selected: 0 };
+                    let about = items
+                        .iter()
+                        .map(|n| crate::policy::about(&self.policies_dir, n))
+                        .collect();
+                    self.overlay = Overlay::Load {
+                        items,
+                        about,
+                        selected: 0,
+                    };
                 }
                 vec![]
             }
@@ -388,13 +400,9 @@ mod tests {
             episode: 0,
             step: 0,
             ret: 0.0,
-            last_outcomes: vec![],
-            ratios: [0.0; 3],
-            window: 0,
             steps_per_second: 0.0,
             train: None,
-            returns: vec![],
-            success_curve: vec![],
+            history: Default::default(),
             field: None,
         }
     }
@@ -578,6 +586,7 @@ mod tests {
         assert!(a.message.as_ref().unwrap().0.contains("no policies"));
         a.overlay = Overlay::Load {
             items: vec!["a".into(), "b".into()],
+            about: vec![String::new(); 2],
             selected: 0,
         };
         press(&mut a, KeyCode::Down);
@@ -589,6 +598,7 @@ mod tests {
         // Ctrl-C in the list quits (it did nothing).
         a.overlay = Overlay::Load {
             items: vec!["a".into()],
+            about: vec![String::new()],
             selected: 0,
         };
         let quit = a.update(Msg::Key(KeyEvent::new(

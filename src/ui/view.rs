@@ -4,13 +4,15 @@ use super::app::{App, Overlay, marker_name};
 use super::keymap::{legend, shown};
 use crate::map::Obstacle;
 use crate::sim::Event;
-use crate::worker::{FieldKind, Mode, Snapshot};
+use crate::worker::history::{Point, WINDOW};
+use crate::worker::{FieldKind, Mode, Snapshot, Track};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Flex, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Context, Line as CLine, Points};
-use ratatui::widgets::{Block, Clear, Paragraph, Sparkline, Wrap};
+use ratatui::widgets::{Axis, Block, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
 
 pub const MIN_WIDTH: u16 = 80;
 pub const MIN_HEIGHT: u16 = 24;
@@ -100,7 +102,11 @@ pub fn render(f: &mut Frame, app: &App) {
         Overlay::None => {}
         Overlay::Help => render_help(f, area),
         Overlay::Save { input } => render_save(f, area, input),
-        Overlay::Load { items, selected } => render_load(f, area, items, *selected),
+        Overlay::Load {
+            items,
+            about,
+            selected,
+        } => render_load(f, area, items, about, *selected),
         Overlay::ConfirmOverwrite { name } => render_confirm(f, area, name),
     }
 }
@@ -212,6 +218,66 @@ fn field_glyph(kind: FieldKind, v: f32, lo: f32, hi: f32) -> (&'static str, Colo
     }
 }
 
+/// Markers with one dot a cell across (Block) or down too (HalfBlock): a shape smaller than a
+/// cell can vanish under a label, so the target square is drawn at least a cell wide.
+fn coarse(m: Marker) -> bool {
+    matches!(m, Marker::Block | Marker::HalfBlock | Marker::Bar)
+}
+
+/// The map's key, the widest that fits `width` columns: the colours where there are colours,
+/// the glyphs of `NO_COLOR` otherwise.
+fn map_legend(app: &App, width: u16) -> Line<'static> {
+    let c = |c: Color| Style::new().fg(color(app, c));
+    let items: [(&str, Style, &str, &str); 5] = if app.color {
+        [
+            ("T", label_style(app, Color::LightGreen), " target", ""),
+            ("S", label_style(app, Color::LightRed), " start", ""),
+            ("▮", c(Color::Red), " agent", ""),
+            ("─", c(Color::Yellow), " beams", ""),
+            ("•", c(Color::Green), " trail", " (grey: earlier)"),
+        ]
+    } else {
+        [
+            ("T", label_style(app, Color::LightGreen), " target", ""),
+            ("S", label_style(app, Color::LightRed), " start", ""),
+            ("@", Style::new().add_modifier(Modifier::BOLD), " agent", ""),
+            ("⠒", Style::new(), " beams", ""),
+            ("o", Style::new(), " trail", " (· earlier)"),
+        ]
+    };
+    for (long, sep) in [(true, "  "), (false, " "), (false, "")] {
+        let mut spans = vec![Span::raw(" ")];
+        for (glyph, style, word, extra) in items {
+            spans.push(Span::styled(glyph, style));
+            if sep.is_empty() {
+                spans.push(Span::raw(" "));
+                continue;
+            }
+            spans.push(Span::raw(word));
+            if long {
+                spans.push(Span::raw(extra));
+            }
+            spans.push(Span::raw(sep));
+        }
+        let line = Line::from(spans);
+        if line.width() + 2 <= usize::from(width) {
+            return line;
+        }
+    }
+    Line::from("")
+}
+
+/// A label's style: its colour behind a dark letter, so that it reads on any marker's cell
+/// (Block and HalfBlock paint the cell's background too); reversed without colours.
+fn label_style(app: &App, c: Color) -> Style {
+    let s = Style::new().add_modifier(Modifier::BOLD);
+    if app.color {
+        s.fg(Color::Black).bg(c)
+    } else {
+        s.add_modifier(Modifier::REVERSED)
+    }
+}
+
 fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
     let title = match &s.field {
         Some(fl) if fl.kind == FieldKind::Value => {
@@ -223,7 +289,9 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         ),
         None => format!(" {} ", s.map_name),
     };
-    let block = Block::bordered().title(title);
+    let block = Block::bordered()
+        .title(title)
+        .title_bottom(map_legend(app, area.width));
     let inner = block.inner(area);
     // One fill point per canvas dot (Braille has 2 x 4 dots a cell).
     let step = (s.map_size[0] / f64::from(inner.width.max(1)) / 2.0).max(1.0);
@@ -240,12 +308,67 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         Vec::new()
     };
     let trail: Vec<(f64, f64)> = s.trail.iter().map(|p| (p[0], p[1])).collect();
+    // Map units a terminal cell covers.
+    let cell = [
+        s.map_size[0] / f64::from(inner.width.max(1)),
+        s.map_size[1] / f64::from(inner.height.max(1)),
+    ];
     let canvas = Canvas::default()
         .block(block)
         .marker(app.marker)
         .x_bounds([0.0, s.map_size[0]])
         .y_bounds([0.0, s.map_size[1]])
         .paint(|ctx| {
+            if let Some(fl) = &s.field {
+                let known = fl.values.iter().flatten();
+                let lo = known.clone().copied().fold(f32::INFINITY, f32::min);
+                let hi = known.copied().fold(f32::NEG_INFINITY, f32::max);
+                let (cw, ch) = (s.map_size[0] / fl.nx as f64, s.map_size[1] / fl.ny as f64);
+                for (k, v) in fl.values.iter().enumerate() {
+                    let Some(v) = v else { continue };
+                    let (i, j) = (k % fl.nx, k / fl.nx);
+                    let (glyph, c) = field_glyph(fl.kind, *v, lo, hi);
+                    ctx.print(
+                        (i as f64 + 0.5) * cw,
+                        (j as f64 + 0.5) * ch,
+                        Span::styled(glyph, Style::new().fg(color(app, c))),
+                    );
+                }
+            }
+            // Back to front: trails, beams, then the obstacles over them (a beam ends on an
+            // obstacle's edge and must not erase it), then the markers. Without colours the
+            // trails take their own glyphs: `o` the current, `·` the earlier ones.
+            if !app.color {
+                ctx.marker(Marker::Custom('·'));
+            }
+            for t in &trails {
+                ctx.draw(&Points {
+                    coords: t,
+                    color: color(app, Color::DarkGray),
+                });
+            }
+            ctx.layer();
+            if !app.color {
+                ctx.marker(Marker::Custom('o'));
+            }
+            ctx.draw(&Points {
+                coords: &trail,
+                color: color(app, Color::Green),
+            });
+            ctx.layer();
+            ctx.marker(app.marker);
+            if app.show_beams {
+                for b in &s.beams {
+                    ctx.draw(&CLine::new(
+                        s.pose[0],
+                        s.pose[1],
+                        b[0],
+                        b[1],
+                        color(app, Color::Yellow),
+                    ));
+                }
+            }
+            ctx.layer();
             ctx.draw(&Points {
                 coords: &filled,
                 color: color(app, Color::Gray),
@@ -265,47 +388,14 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                     }),
                 }
             }
-            if let Some(fl) = &s.field {
-                let known = fl.values.iter().flatten();
-                let lo = known.clone().copied().fold(f32::INFINITY, f32::min);
-                let hi = known.copied().fold(f32::NEG_INFINITY, f32::max);
-                let (cw, ch) = (s.map_size[0] / fl.nx as f64, s.map_size[1] / fl.ny as f64);
-                for (k, v) in fl.values.iter().enumerate() {
-                    let Some(v) = v else { continue };
-                    let (i, j) = (k % fl.nx, k / fl.nx);
-                    let (glyph, c) = field_glyph(fl.kind, *v, lo, hi);
-                    ctx.print(
-                        (i as f64 + 0.5) * cw,
-                        (j as f64 + 0.5) * ch,
-                        Span::styled(glyph, Style::new().fg(color(app, c))),
-                    );
-                }
-            }
-            ctx.layer();
-            for t in &trails {
-                ctx.draw(&Points {
-                    coords: t,
-                    color: color(app, Color::DarkGray),
-                });
-            }
-            ctx.draw(&Points {
-                coords: &trail,
-                color: color(app, Color::Green),
-            });
-            if app.show_beams {
-                for b in &s.beams {
-                    ctx.draw(&CLine::new(
-                        s.pose[0],
-                        s.pose[1],
-                        b[0],
-                        b[1],
-                        color(app, Color::Yellow),
-                    ));
-                }
-            }
             ctx.layer();
             // Target: the reach square, labelled; start: a small square, labelled.
-            let (tx, ty, r) = (s.target[0], s.target[1], s.reach_radius / 2.0);
+            let (tx, ty) = (s.target[0], s.target[1]);
+            let r = if coarse(app.marker) {
+                (s.reach_radius / 2.0).max(cell[0]).max(cell[1])
+            } else {
+                s.reach_radius / 2.0
+            };
             outline(
                 ctx,
                 &[
@@ -327,7 +417,12 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 ],
                 color(app, Color::LightRed),
             );
-            // The agent: its rotated rectangle and a heading line to its nose.
+            ctx.layer();
+            // The agent: its rotated rectangle and a heading line to its nose (`@` without
+            // colours, so that it differs from the beams it sends).
+            if !app.color {
+                ctx.marker(Marker::Custom('@'));
+            }
             let [x, y, h] = s.pose;
             let [len, wid] = s.agent_size;
             let corners = rect_corners(x - len / 2.0, y - wid / 2.0, len, wid, h.to_degrees());
@@ -342,23 +437,9 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
             ctx.print(
                 tx,
                 ty,
-                Span::styled(
-                    "T",
-                    Style::new()
-                        .fg(color(app, Color::LightGreen))
-                        .add_modifier(Modifier::BOLD),
-                ),
+                Span::styled("T", label_style(app, Color::LightGreen)),
             );
-            ctx.print(
-                sx,
-                sy,
-                Span::styled(
-                    "S",
-                    Style::new()
-                        .fg(color(app, Color::LightRed))
-                        .add_modifier(Modifier::ITALIC),
-                ),
-            );
+            ctx.print(sx, sy, Span::styled("S", label_style(app, Color::LightRed)));
         });
     f.render_widget(canvas, area);
 }
@@ -369,6 +450,16 @@ fn outcome_letter(e: &Event) -> &'static str {
         Event::Collision => "C",
         Event::Timeout => "T",
         Event::None => "·",
+    }
+}
+
+/// How the newest episode of the current map ended, in words.
+fn ended(p: &Point) -> String {
+    match p.event {
+        Event::Reach => format!("reach in {} steps", p.steps),
+        Event::Collision => format!("collision at step {}", p.steps),
+        Event::Timeout => format!("timeout at step {}", p.steps),
+        Event::None => format!("stopped at step {}", p.steps),
     }
 }
 
@@ -383,6 +474,15 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         Mode::Eval => "eval",
     };
     let state = if s.paused { "paused" } else { "running" };
+    // The numbers are the current map's (the track's last segment), never pooled with
+    // another map's or mode's.
+    let h = &s.history;
+    let (n, ratios) = h.ratios();
+    let letters: Vec<&str> = h
+        .current()
+        .take(10)
+        .map(|p| outcome_letter(&p.event))
+        .collect();
     let mut lines = vec![
         Line::from(vec![
             Span::styled(mode, bold),
@@ -396,30 +496,35 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         Line::from(format!("driver   {}", s.controller)),
         Line::from(format!("episode  {}   step {}", s.episode, s.step)),
         Line::from(format!("return   {:+.3}", s.ret)),
-        Line::from(format!(
-            "last     {}",
-            s.last_outcomes
-                .iter()
-                .map(outcome_letter)
-                .collect::<Vec<_>>()
-                .join("")
-        )),
+        Line::from(if letters.is_empty() {
+            format!("last     none yet on {}", h.label())
+        } else {
+            let letters: String = letters.into_iter().rev().collect();
+            // The letters spelled out where the panel has room (they are in `?` too).
+            if area.width >= 46 {
+                format!("last     {letters:<10}   (R reach C coll T t/o)")
+            } else {
+                format!("last     {letters}")
+            }
+        }),
+        Line::from(match h.current().next() {
+            Some(p) => format!("ended    {}", ended(p)),
+            None => "ended    -".into(),
+        }),
         // Narrow panels (80 columns) take the short form, so that no `%` is cut.
         Line::from(if area.width >= 42 {
             format!(
-                "last {:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
-                s.window,
-                100.0 * s.ratios[0],
-                100.0 * s.ratios[1],
-                100.0 * s.ratios[2]
+                "last {n:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
+                100.0 * ratios[0],
+                100.0 * ratios[1],
+                100.0 * ratios[2]
             )
         } else {
             format!(
-                "last {} R {:.0}% C {:.0}% T {:.0}%",
-                s.window,
-                100.0 * s.ratios[0],
-                100.0 * s.ratios[1],
-                100.0 * s.ratios[2]
+                "last {n} R {:.0}% C {:.0}% T {:.0}%",
+                100.0 * ratios[0],
+                100.0 * ratios[1],
+                100.0 * ratios[2]
             )
         }),
         Line::from(if s.paused {
@@ -474,58 +579,151 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         Paragraph::new(lines).block(Block::bordered().title(" navtui ")),
         info,
     );
-    // The newest episodes, as many as the chart has columns, newest at the right edge.
-    let newest = |v: &[f64], a: Rect| {
-        v[v.len()
-            .saturating_sub(usize::from(a.width.saturating_sub(2)))..]
-            .to_vec()
+    let label = h.label();
+    let title = |what: &str| {
+        if label.is_empty() {
+            format!(" {what} ")
+        } else {
+            format!(" {what} · {label} ")
+        }
     };
-    let (rets, succs) = (
-        newest(&s.returns, returns),
-        newest(&s.success_curve, success),
-    );
-    // Sparklines take whole numbers: returns shifted to start at 0, success in percent; both
-    // one bar up, so that the lowest value still draws (an empty column reads as no data).
-    let lo = rets.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = rets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let ret_data: Vec<u64> = rets
-        .iter()
-        .map(|r| {
-            ((r - lo) * 100.0).round() as u64 + ((hi - lo) * 100.0 / 15.0).ceil().max(1.0) as u64
-        })
-        .collect();
-    let ret_title = if s.returns.is_empty() {
-        " episode return ".to_string()
-    } else {
-        format!(" episode return {lo:.1} … {hi:.1} ")
-    };
-    f.render_widget(
-        Sparkline::default()
-            .block(Block::bordered().title(ret_title))
-            .data(&ret_data)
-            .style(Style::new().fg(color(app, Color::Cyan))),
+    render_chart(
+        f,
+        app,
+        h,
+        |p| p.ret,
+        None,
+        Color::Cyan,
+        &title("return"),
         returns,
     );
-    let zero = one_level(100, success);
-    let succ: Vec<u64> = succs
-        .iter()
-        .map(|v| (v * 100.0).round() as u64 + zero)
-        .collect();
-    f.render_widget(
-        Sparkline::default()
-            .block(Block::bordered().title(" success, rolling 100 (0–100%) "))
-            .data(&succ)
-            .max(100 + zero)
-            .style(Style::new().fg(color(app, Color::Green))),
+    render_chart(
+        f,
+        app,
+        h,
+        |p| 100.0 * p.success,
+        Some([0.0, 100.0]),
+        Color::Green,
+        &title(&format!("success %, last {WINDOW}")),
         success,
     );
 }
 
-/// The offset that lifts a chart's lowest value to one eighth of a cell: a sparkline of
-/// `area`'s inner height has 8 levels a row, and values span `span`.
-fn one_level(span: u64, area: Rect) -> u64 {
-    let levels = u64::from(area.height.saturating_sub(2)).max(1) * 8;
-    span.max(1).div_ceil(levels - 1)
+/// A chart of the newest episodes (two a column, newest at the right edge) over an episode
+/// axis; a grey rule marks where the map (or the driver) changed, and the line starts anew
+/// there, as its numbers do.
+#[allow(clippy::too_many_arguments)]
+fn render_chart(
+    f: &mut Frame,
+    app: &App,
+    h: &Track,
+    value: impl Fn(&Point) -> f64,
+    y_bounds: Option<[f64; 2]>,
+    c: Color,
+    title: &str,
+    area: Rect,
+) {
+    let block = Block::bordered().title(title.to_string());
+    let inner = block.inner(area);
+    // Room for the axes: a label column and two rows (the axis and its labels).
+    let axes = inner.height >= 5 && inner.width >= 16;
+    let cols = usize::from(inner.width.saturating_sub(if axes { 6 } else { 0 }));
+    let shown: Vec<&Point> = {
+        let skip = h.points.len().saturating_sub(2 * cols.max(1));
+        h.points.iter().skip(skip).collect()
+    };
+    if shown.is_empty() {
+        f.render_widget(
+            Paragraph::new(Span::styled(
+                "no finished episode yet",
+                Style::new().add_modifier(Modifier::DIM),
+            ))
+            .block(block),
+            area,
+        );
+        return;
+    }
+    let (x0, x1) = (shown[0].x as f64, shown[shown.len() - 1].x as f64);
+    let x_bounds = [x0, if x1 > x0 { x1 } else { x0 + 1.0 }];
+    let y_bounds = y_bounds.unwrap_or_else(|| {
+        let lo = shown.iter().map(|p| value(p)).fold(f64::INFINITY, f64::min);
+        let hi = shown
+            .iter()
+            .map(|p| value(p))
+            .fold(f64::NEG_INFINITY, f64::max);
+        if hi > lo {
+            [lo, hi]
+        } else {
+            [lo - 1.0, hi + 1.0]
+        }
+    });
+    // One line per segment, and a rule at each segment's first episode but the leftmost.
+    let mut lines: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut rules: Vec<[(f64, f64); 2]> = Vec::new();
+    let mut last_segment = None;
+    for p in &shown {
+        if last_segment != Some(p.segment) {
+            if last_segment.is_some() {
+                let x = p.x as f64 - 0.5;
+                rules.push([(x, y_bounds[0]), (x, y_bounds[1])]);
+            }
+            lines.push(Vec::new());
+            last_segment = Some(p.segment);
+        }
+        lines
+            .last_mut()
+            .expect("pushed")
+            .push((p.x as f64, value(p)));
+    }
+    let mut datasets: Vec<Dataset> = rules
+        .iter()
+        .map(|r| {
+            Dataset::default()
+                .data(r)
+                // Without colours the rule is dotted, unlike the Braille line.
+                .marker(if app.color {
+                    Marker::Braille
+                } else {
+                    Marker::Dot
+                })
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(color(app, Color::DarkGray)))
+        })
+        .collect();
+    // A one-episode segment has no line to draw: its point, then.
+    datasets.extend(lines.iter().map(|l| {
+        Dataset::default()
+            .data(l)
+            .marker(Marker::Braille)
+            .graph_type(if l.len() == 1 {
+                GraphType::Scatter
+            } else {
+                GraphType::Line
+            })
+            .style(Style::new().fg(color(app, c)))
+    }));
+    let dim = Style::new().add_modifier(Modifier::DIM);
+    let mut x_axis = Axis::default().bounds(x_bounds).style(dim);
+    let mut y_axis = Axis::default().bounds(y_bounds).style(dim);
+    if axes {
+        x_axis = x_axis.labels([format!("ep {x0:.0}"), format!("{x1:.0}")]);
+        y_axis = y_axis.labels([fmt_tick(y_bounds[0]), fmt_tick(y_bounds[1])]);
+    }
+    f.render_widget(
+        Chart::new(datasets)
+            .block(block)
+            .x_axis(x_axis)
+            .y_axis(y_axis),
+        area,
+    );
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v.abs() >= 10.0 || v.fract() == 0.0 {
+        format!("{v:.0}")
+    } else {
+        format!("{v:.1}")
+    }
 }
 
 fn render_status(f: &mut Frame, app: &App, area: Rect) {
@@ -573,6 +771,12 @@ fn render_help(f: &mut Frame, area: Rect) {
         .collect();
     lines.push(Line::from(""));
     lines.push(Line::from(
+        "  map: T target, S start, @ agent (no colours), trail o, earlier ·",
+    ));
+    lines.push(Line::from(
+        "  last: R reach, C collision, T timeout (newest right, this map)",
+    ));
+    lines.push(Line::from(
         "  with --mouse: left click places the target, right the start",
     ));
     lines.push(Line::from("  any key closes this help"));
@@ -587,11 +791,20 @@ fn render_help(f: &mut Frame, area: Rect) {
 fn render_save(f: &mut Frame, area: Rect, input: &str) {
     let r = popup(area, 60, 5);
     f.render_widget(Clear, r);
+    // The field scrolls: a name longer than the box shows its end, where the cursor is.
+    let room = usize::from(r.width.saturating_sub(2 + 6 + 1)).max(2);
+    let n = input.chars().count();
+    let shown: String = if n > room {
+        let tail: String = input.chars().skip(n - (room - 1)).collect();
+        format!("…{tail}")
+    } else {
+        input.to_string()
+    };
     let p = Paragraph::new(vec![
         Line::from(vec![
             Span::raw("name: "),
             Span::styled(
-                format!("{input}_"),
+                format!("{shown}_"),
                 Style::new().add_modifier(Modifier::BOLD),
             ),
         ]),
@@ -620,32 +833,43 @@ fn render_confirm(f: &mut Frame, area: Rect, name: &str) {
     f.render_widget(p, r);
 }
 
-fn render_load(f: &mut Frame, area: Rect, items: &[String], selected: usize) {
+fn render_load(f: &mut Frame, area: Rect, items: &[String], about: &[String], selected: usize) {
     let h = (items.len() as u16 + 4).min(area.height.saturating_sub(2));
-    let r = popup(area, 50, h);
+    let r = popup(area, 76, h);
     f.render_widget(Clear, r);
     let visible = usize::from(h.saturating_sub(4)).max(1);
     let first = selected.saturating_sub(visible - 1);
+    let width = items
+        .iter()
+        .map(|n| n.chars().count())
+        .max()
+        .unwrap_or(0)
+        .min(24);
+    let dim = Style::new().add_modifier(Modifier::DIM);
     let mut lines: Vec<Line> = items
         .iter()
         .enumerate()
         .skip(first)
         .take(visible)
         .map(|(i, n)| {
+            let about = about.get(i).map_or("", String::as_str);
             if i == selected {
                 Line::from(Span::styled(
-                    format!("> {n}"),
+                    format!("> {n:<width$}  {about}"),
                     Style::new().add_modifier(Modifier::REVERSED),
                 ))
             } else {
-                Line::from(format!("  {n}"))
+                Line::from(vec![
+                    Span::raw(format!("  {n:<width$}  ")),
+                    Span::styled(about.to_string(), dim),
+                ])
             }
         })
         .collect();
     lines.push(Line::from(""));
     lines.push(Line::from(Span::styled(
         "↑/↓ choose, Enter loads, Esc cancels",
-        Style::new().add_modifier(Modifier::DIM),
+        dim,
     )));
     f.render_widget(
         Paragraph::new(lines).block(Block::bordered().title(" load policy ")),
