@@ -512,20 +512,20 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
             None => "ended    -".into(),
         }),
         // Narrow panels (80 columns) take the short form, so that no `%` is cut.
-        Line::from(if area.width >= 42 {
-            format!(
+        Line::from(match (n, area.width >= 42) {
+            (0, _) => "last 0   no finished episode on this map".to_string(),
+            (_, true) => format!(
                 "last {n:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
                 100.0 * ratios[0],
                 100.0 * ratios[1],
                 100.0 * ratios[2]
-            )
-        } else {
-            format!(
+            ),
+            (_, false) => format!(
                 "last {n} R {:.0}% C {:.0}% T {:.0}%",
                 100.0 * ratios[0],
                 100.0 * ratios[1],
                 100.0 * ratios[2]
-            )
+            ),
         }),
         Line::from(if s.paused {
             "steps/s  —".to_string()
