@@ -411,16 +411,20 @@ pub fn load_controller(name: &str, sim: &SimConfig) -> anyhow::Result<Box<dyn Co
 pub fn about(dir: &Path, name: &str) -> String {
     match PolicyMeta::read(&dir.join(format!("{name}.safetensors"))) {
         Ok(m) => {
-            let mut s = format!("{}, {} ep", m.network, m.episodes_trained);
-            if m.obs_layout_version == crate::sim::Observation::Egocentric.layout_version() {
-                s.push_str(", egocentric");
-            }
+            let obs = crate::sim::Observation::from_layout_version(m.obs_layout_version).map_or(
+                "unknown observation",
+                |o| match o {
+                    crate::sim::Observation::Paper => "paper obs",
+                    _ => o.name(),
+                },
+            );
+            let mut s = format!("{}, {} ep, {obs}", m.network, m.episodes_trained);
             if let Some(e) = &m.evaluation {
                 s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));
             }
             s
         }
-        Err(_) => "unreadable metadata (navtui eval --policy NAME says why)".into(),
+        Err(_) => format!("unreadable: `navtui eval --policy {name}` says why"),
     }
 }
 

@@ -116,6 +116,12 @@ fn help_overlay_120x40() {
     let text = format!("{}", draw(&a, 80, 24).backend());
     assert!(text.contains("any key closes this help"), "{text}");
     assert!(text.contains("R reach, C collision, T timeout"), "{text}");
+    // No line is cut: the box is as wide as its widest line.
+    for (w, h) in [(80, 24), (120, 40)] {
+        let text = format!("{}", draw(&a, w, h).backend());
+        assert!(text.contains("trail o, earlier ·"), "{w}x{h}:\n{text}");
+        assert!(text.contains("then off"), "{w}x{h}:\n{text}");
+    }
 }
 
 #[test]
@@ -465,4 +471,114 @@ fn the_save_field_scrolls_to_the_cursor() {
         row.contains("name: …xxx") && row.contains("xxxEND_│"),
         "{row}"
     );
+}
+
+#[test]
+fn a_switched_to_map_shows_its_rule_before_its_first_episode_ends() {
+    let mut s = snapshot();
+    let mut h = Track::default();
+    h.enter("Env-1");
+    for x in 1..=20 {
+        h.push(x, 1.0, Event::Reach, 60);
+    }
+    // Switched, nothing finished on Env-2 yet.
+    h.enter("Env-2");
+    s.history = h;
+    let mut a = app();
+    a.color = true;
+    a.update(Msg::Snapshot(Box::new(s)));
+    for (w, hgt) in [(120u16, 40u16), (80, 24)] {
+        let t = draw(&a, w, hgt);
+        let buf = t.backend().buffer();
+        let panel = view::layout(*buf.area()).panel;
+        // The rule: grey cells at the charts' right edge, even where a chart is one row tall.
+        let grey_at_right = (panel.y..panel.bottom())
+            .filter(|&y| {
+                let c = &buf[(panel.right() - 2, y)];
+                c.fg == ratatui::style::Color::DarkGray && c.symbol() != " "
+            })
+            .count();
+        assert!(
+            grey_at_right >= 2,
+            "{w}x{hgt}: {grey_at_right}\n{}",
+            t.backend()
+        );
+    }
+}
+
+#[test]
+fn one_episode_is_drawn_at_the_right_edge() {
+    let mut s = snapshot();
+    let mut h = Track::default();
+    h.enter("Env-2");
+    h.push(1, 0.5, Event::Reach, 60);
+    s.history = h;
+    let mut a = app();
+    a.update(Msg::Snapshot(Box::new(s)));
+    let t = draw(&a, 120, 40);
+    let text = format!("{}", t.backend());
+    let rows: Vec<&str> = text.lines().collect();
+    let title = rows.iter().position(|r| r.contains("success %")).unwrap();
+    let top: Vec<char> = rows[title + 1].chars().collect();
+    let right = top.iter().rposition(|c| *c == '│').unwrap();
+    assert!(
+        ('\u{2801}'..='\u{28ff}').contains(&top[right - 1]),
+        "100 % at the top right: {}",
+        rows[title + 1]
+    );
+}
+
+#[test]
+fn without_colours_beams_never_take_the_obstacles_glyphs() {
+    use ratatui::symbols::Marker;
+    for marker in [Marker::HalfBlock, Marker::Block] {
+        let mut a = app();
+        a.color = false;
+        a.marker = marker;
+        let mut s = snapshot();
+        s.obstacles.clear();
+        s.trail.clear();
+        s.old_trails.clear();
+        a.update(Msg::Snapshot(Box::new(s)));
+        let text = format!("{}", draw(&a, 120, 40).backend());
+        let map: String = text
+            .lines()
+            .map(|r| r.chars().skip(1).take(72).collect::<String>())
+            .collect();
+        // No obstacles: every block glyph left would be a beam (or a square) drawn as one.
+        for g in ['█', '▀', '▄'] {
+            assert!(!map.contains(g), "{marker:?}: {g} on an empty map:\n{text}");
+        }
+        assert!(map.chars().any(|c| ('\u{2801}'..='\u{28ff}').contains(&c)));
+    }
+}
+
+#[test]
+fn the_stage_line_names_generators_and_maps_off_the_schedule() {
+    let mut s = snapshot();
+    let t = s.train.as_mut().unwrap();
+    t.stage = 2;
+    t.stages = 3;
+    t.stage_map = "gen:mixed#4979012044563585962".into();
+    s.map_name = "gen:mixed#4979012044563585962".into();
+    let mut a = app();
+    a.update(Msg::Snapshot(Box::new(s.clone())));
+    for (w, h, want) in [
+        (120u16, 40u16, "stage    3/3 gen:mixed   episode 1234/2000"),
+        (80, 24, "stage 3/3 gen:mixed   ep 1234/2000"),
+    ] {
+        let text = format!("{}", draw(&a, w, h).backend());
+        assert!(text.contains(want), "{w}x{h}:\n{text}");
+    }
+    // A map key while training: an extra stage outside the schedule's count.
+    let t = s.train.as_mut().unwrap();
+    t.stage = 3;
+    t.stage_map = "Env-3".into();
+    a.update(Msg::Snapshot(Box::new(s)));
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    assert!(
+        text.contains("stage    off schedule: Env-3  ep 1234/2000"),
+        "{text}"
+    );
+    assert!(!text.contains("4/3"), "{text}");
 }

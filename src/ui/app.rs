@@ -170,7 +170,9 @@ impl App {
                     Report::Saved(p) => {
                         self.message = Some((format!("saved {}", p.display()), false))
                     }
-                    Report::Loaded(n) => self.message = Some((format!("loaded {n}"), false)),
+                    Report::Loaded(n) => {
+                        self.message = Some((format!("loaded {n}: evaluating it"), false))
+                    }
                     Report::Fatal(m) => self.fatal = Some(m),
                 }
                 vec![]
@@ -209,14 +211,18 @@ impl App {
                             return vec![];
                         }
                         // Refused with the reason, the prompt kept open with the text to mend.
-                        let why =
-                            if name.contains('/') || name.contains('\\') || name.starts_with('.') {
-                                Some("a name, not a path")
-                            } else if name.starts_with('-') {
-                                Some("a leading `-` would read as a flag to --policy")
-                            } else {
-                                None
-                            };
+                        let why = if name.contains('/')
+                            || name.contains('\\')
+                            || name.starts_with('.')
+                        {
+                            Some("a name, not a path")
+                        } else if name.starts_with('-') {
+                            Some("a leading `-` would read as a flag to --policy")
+                        } else if name.contains(".ckpt") {
+                            Some("`.ckpt` marks a run's checkpoint, which the load list leaves out")
+                        } else {
+                            None
+                        };
                         if let Some(why) = why {
                             self.message = Some((format!("`{name}`: {why}"), true));
                             return vec![];
@@ -531,6 +537,11 @@ mod tests {
         };
         assert!(press(&mut a, KeyCode::Enter).is_empty());
         assert!(a.message.as_ref().unwrap().0.contains("leading `-`"));
+        a.overlay = Overlay::Save {
+            input: "z.ckpt".into(),
+        };
+        assert!(press(&mut a, KeyCode::Enter).is_empty());
+        assert!(a.message.as_ref().unwrap().0.contains("checkpoint"));
         // A typed suffix is the stem.
         a.overlay = Overlay::Save {
             input: "exp4.safetensors".into(),

@@ -160,7 +160,7 @@ pub const KEYMAP: &[Binding] = &[
         keys: &[Char('v')],
         label: "v",
         short: "field",
-        help: "the network's view: its steering on a grid (then Q while training), off",
+        help: "the network's view: steering, then Q (training), then off",
         action: Action::Field,
     },
     Binding {

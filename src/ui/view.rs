@@ -4,7 +4,7 @@ use super::app::{App, Overlay, marker_name};
 use super::keymap::{legend, shown};
 use crate::map::Obstacle;
 use crate::sim::Event;
-use crate::worker::history::{Point, WINDOW};
+use crate::worker::history::{Point, WINDOW, map_label};
 use crate::worker::{FieldKind, Mode, Snapshot, Track};
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Flex, Layout, Rect};
@@ -279,14 +279,17 @@ fn label_style(app: &App, c: Color) -> Style {
 }
 
 fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
+    let wide = area.width >= 60;
     let title = match &s.field {
-        Some(fl) if fl.kind == FieldKind::Value => {
+        Some(fl) if fl.kind == FieldKind::Value && wide => {
             format!(" {} · field: Q(s, μ(s)) ░ low … █ high ", s.map_name)
         }
-        Some(_) => format!(
+        Some(fl) if fl.kind == FieldKind::Value => format!(" {} · Q ░▒▓█ ", s.map_name),
+        Some(_) if wide => format!(
             " {} · field: steering L/l left · ahead r/R right ",
             s.map_name
         ),
+        Some(_) => format!(" {} · steering L l · r R ", s.map_name),
         None => format!(" {} ", s.map_name),
     };
     let block = Block::bordered()
@@ -356,7 +359,13 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 color: color(app, Color::Green),
             });
             ctx.layer();
-            ctx.marker(app.marker);
+            // Without colours the beams are Braille lines whatever the marker, so that they
+            // never take the obstacles' block glyphs.
+            ctx.marker(if app.color {
+                app.marker
+            } else {
+                Marker::Braille
+            });
             if app.show_beams {
                 for b in &s.beams {
                     ctx.draw(&CLine::new(
@@ -369,6 +378,7 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 }
             }
             ctx.layer();
+            ctx.marker(app.marker);
             ctx.draw(&Points {
                 coords: &filled,
                 color: color(app, Color::Gray),
@@ -389,9 +399,13 @@ fn render_map(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 }
             }
             ctx.layer();
-            // Target: the reach square, labelled; start: a small square, labelled.
+            // Target: the reach square, labelled; start: a small square, labelled (Braille
+            // without colours, as the beams).
+            if !app.color {
+                ctx.marker(Marker::Braille);
+            }
             let (tx, ty) = (s.target[0], s.target[1]);
-            let r = if coarse(app.marker) {
+            let r = if coarse(app.marker) && app.color {
                 (s.reach_radius / 2.0).max(cell[0]).max(cell[1])
             } else {
                 s.reach_radius / 2.0
@@ -463,6 +477,17 @@ fn ended(p: &Point) -> String {
     }
 }
 
+/// `text` cut to `width` columns, with `…` where it was cut.
+fn fit(text: &str, width: u16) -> String {
+    let width = usize::from(width);
+    if text.chars().count() <= width {
+        return text.to_string();
+    }
+    let mut t: String = text.chars().take(width.saturating_sub(1)).collect();
+    t.push('…');
+    t
+}
+
 fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or("-".into(), |v| format!("{v:.digits$}"))
 }
@@ -492,7 +517,10 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 marker_name(app.marker)
             )),
         ]),
-        Line::from(format!("map      {}", s.map_name)),
+        Line::from(fit(
+            &format!("map      {}", s.map_name),
+            area.width.saturating_sub(2),
+        )),
         Line::from(format!("driver   {}", s.controller)),
         Line::from(format!("episode  {}   step {}", s.episode, s.step)),
         Line::from(format!("return   {:+.3}", s.ret)),
@@ -513,7 +541,7 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         }),
         // Narrow panels (80 columns) take the short form, so that no `%` is cut.
         Line::from(match (n, area.width >= 42) {
-            (0, _) => "last 0   no finished episode on this map".to_string(),
+            (0, _) => "last 0   none finished on this map".to_string(),
             (_, true) => format!(
                 "last {n:<3} success {:.0}%  coll {:.0}%  t/o {:.0}%",
                 100.0 * ratios[0],
@@ -535,14 +563,28 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
     ];
     if let Some(t) = &s.train {
         lines.push(Line::from(format!("run      {}", t.run)));
-        lines.push(Line::from(format!(
-            "stage    {}/{} {}   episode {}/{}",
-            t.stage + 1,
-            t.stages,
-            t.stage_map,
-            t.episode,
-            t.episodes
-        )));
+        // A generated stage is its generator here (the map line and the title have its seed);
+        // a map chosen with a key is outside the schedule's stages.
+        let stage_map = map_label(&t.stage_map);
+        let (lead, ep) = if area.width >= 46 {
+            ("stage    ", "episode")
+        } else {
+            ("stage ", "ep")
+        };
+        lines.push(Line::from(if t.stage < t.stages {
+            format!(
+                "{lead}{}/{} {stage_map}   {ep} {}/{}",
+                t.stage + 1,
+                t.stages,
+                t.episode,
+                t.episodes
+            )
+        } else {
+            format!(
+                "{lead}off schedule: {stage_map}  ep {}/{}",
+                t.episode, t.episodes
+            )
+        }));
         if let Some((e, success, map)) = &t.last_selection {
             lines.push(Line::from(format!(
                 "selected {:.0}% on {map} at ep {e}",
@@ -644,7 +686,16 @@ fn render_chart(
         return;
     }
     let (x0, x1) = (shown[0].x as f64, shown[shown.len() - 1].x as f64);
-    let x_bounds = [x0, if x1 > x0 { x1 } else { x0 + 1.0 }];
+    // A map switched to whose first episode is still running: its rule at the right edge
+    // now, so that the old map's line is not read as the new one's.
+    let pending = h.current().next().is_none();
+    let x_end = if pending { x1 + 1.0 } else { x1 };
+    // One episode sits at the right edge too.
+    let x_bounds = if x_end > x0 {
+        [x0, x_end]
+    } else {
+        [x0 - 1.0, x0]
+    };
     let y_bounds = y_bounds.unwrap_or_else(|| {
         let lo = shown.iter().map(|p| value(p)).fold(f64::INFINITY, f64::min);
         let hi = shown
@@ -660,12 +711,12 @@ fn render_chart(
     // One line per segment, and a rule at each segment's first episode but the leftmost.
     let mut lines: Vec<Vec<(f64, f64)>> = Vec::new();
     let mut rules: Vec<[(f64, f64); 2]> = Vec::new();
+    let rule = |x: f64| [(x, y_bounds[0]), (x, y_bounds[1])];
     let mut last_segment = None;
     for p in &shown {
         if last_segment != Some(p.segment) {
             if last_segment.is_some() {
-                let x = p.x as f64 - 0.5;
-                rules.push([(x, y_bounds[0]), (x, y_bounds[1])]);
+                rules.push(rule(p.x as f64 - 0.5));
             }
             lines.push(Vec::new());
             last_segment = Some(p.segment);
@@ -675,39 +726,48 @@ fn render_chart(
             .expect("pushed")
             .push((p.x as f64, value(p)));
     }
-    let mut datasets: Vec<Dataset> = rules
+    if pending {
+        rules.push(rule(x_end));
+    }
+    // A one-episode segment has no line to draw: its point, then. The rules go on top, so
+    // that a chart one row tall still shows them.
+    let mut datasets: Vec<Dataset> = lines
         .iter()
-        .map(|r| {
+        .map(|l| {
             Dataset::default()
-                .data(r)
-                // Without colours the rule is dotted, unlike the Braille line.
-                .marker(if app.color {
-                    Marker::Braille
+                .data(l)
+                .marker(Marker::Braille)
+                .graph_type(if l.len() == 1 {
+                    GraphType::Scatter
                 } else {
-                    Marker::Dot
+                    GraphType::Line
                 })
-                .graph_type(GraphType::Line)
-                .style(Style::new().fg(color(app, Color::DarkGray)))
+                .style(Style::new().fg(color(app, c)))
         })
         .collect();
-    // A one-episode segment has no line to draw: its point, then.
-    datasets.extend(lines.iter().map(|l| {
+    datasets.extend(rules.iter().map(|r| {
         Dataset::default()
-            .data(l)
-            .marker(Marker::Braille)
-            .graph_type(if l.len() == 1 {
-                GraphType::Scatter
+            .data(r)
+            // Without colours the rule is dotted, unlike the Braille line.
+            .marker(if app.color {
+                Marker::Braille
             } else {
-                GraphType::Line
+                Marker::Dot
             })
-            .style(Style::new().fg(color(app, c)))
+            .graph_type(GraphType::Line)
+            .style(Style::new().fg(color(app, Color::DarkGray)))
     }));
     let dim = Style::new().add_modifier(Modifier::DIM);
     let mut x_axis = Axis::default().bounds(x_bounds).style(dim);
     let mut y_axis = Axis::default().bounds(y_bounds).style(dim);
     if axes {
-        x_axis = x_axis.labels([format!("ep {x0:.0}"), format!("{x1:.0}")]);
-        y_axis = y_axis.labels([fmt_tick(y_bounds[0]), fmt_tick(y_bounds[1])]);
+        x_axis = x_axis.labels([
+            format!("ep {:.0}", x_bounds[0]),
+            format!("{:.0}", x_bounds[1]),
+        ]);
+        // Labels of one width in both charts, so that an episode has one column in both.
+        y_axis = y_axis
+            .labels([fmt_tick(y_bounds[0]), fmt_tick(y_bounds[1])].map(|l| format!("{l:>5}")));
     }
     f.render_widget(
         Chart::new(datasets)
@@ -780,7 +840,9 @@ fn render_help(f: &mut Frame, area: Rect) {
         "  with --mouse: left click places the target, right the start",
     ));
     lines.push(Line::from("  any key closes this help"));
-    let r = popup(area, 66, lines.len() as u16 + 2);
+    // As wide as its widest line (the screen permitting), so that no line is cut.
+    let w = lines.iter().map(Line::width).max().unwrap_or(0) as u16 + 2;
+    let r = popup(area, w, lines.len() as u16 + 2);
     f.render_widget(Clear, r);
     f.render_widget(
         Paragraph::new(lines).block(Block::bordered().title(" keys ")),
@@ -839,14 +901,42 @@ fn render_load(f: &mut Frame, area: Rect, items: &[String], about: &[String], se
     f.render_widget(Clear, r);
     let visible = usize::from(h.saturating_sub(4)).max(1);
     let first = selected.saturating_sub(visible - 1);
-    let width = items
+    // The names' column: as wide as the widest (in terminal columns), at most 20; a longer
+    // name is cut with `…`, its description kept.
+    const NAME_COLUMNS: usize = 20;
+    let cut = |n: &str| -> String {
+        let mut out = String::new();
+        for ch in n.chars() {
+            let next = format!("{out}{ch}");
+            if Span::raw(next.as_str()).width() > NAME_COLUMNS - 1 {
+                out.push('…');
+                return out;
+            }
+            out = next;
+        }
+        out
+    };
+    let names: Vec<String> = items
         .iter()
-        .map(|n| n.chars().count())
+        .map(|n| {
+            if Span::raw(n.as_str()).width() > NAME_COLUMNS {
+                cut(n)
+            } else {
+                n.clone()
+            }
+        })
+        .collect();
+    let width = names
+        .iter()
+        .map(|n| Span::raw(n.as_str()).width())
         .max()
-        .unwrap_or(0)
-        .min(24);
+        .unwrap_or(0);
+    let pad = |n: &str| {
+        let w = Span::raw(n).width();
+        format!("{n}{}", " ".repeat(width.saturating_sub(w)))
+    };
     let dim = Style::new().add_modifier(Modifier::DIM);
-    let mut lines: Vec<Line> = items
+    let mut lines: Vec<Line> = names
         .iter()
         .enumerate()
         .skip(first)
@@ -855,12 +945,12 @@ fn render_load(f: &mut Frame, area: Rect, items: &[String], about: &[String], se
             let about = about.get(i).map_or("", String::as_str);
             if i == selected {
                 Line::from(Span::styled(
-                    format!("> {n:<width$}  {about}"),
+                    format!("> {}  {about}", pad(n)),
                     Style::new().add_modifier(Modifier::REVERSED),
                 ))
             } else {
                 Line::from(vec![
-                    Span::raw(format!("  {n:<width$}  ")),
+                    Span::raw(format!("  {}  ", pad(n))),
                     Span::styled(about.to_string(), dim),
                 ])
             }
