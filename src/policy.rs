@@ -405,19 +405,17 @@ pub fn load_controller(name: &str, sim: &SimConfig) -> anyhow::Result<Box<dyn Co
     Ok(Box::new(p.controller(format!("policy:{name}"), sim)))
 }
 
-/// What `policies/` holds: the names of the policies with both files.
 /// One line on a listed policy for the load list: its actor, the episodes it trained and its
 /// selection result, or why its metadata cannot be read.
 pub fn about(dir: &Path, name: &str) -> String {
     match PolicyMeta::read(&dir.join(format!("{name}.safetensors"))) {
         Ok(m) => {
-            let obs = crate::sim::Observation::from_layout_version(m.obs_layout_version).map_or(
-                "unknown observation",
-                |o| match o {
-                    crate::sim::Observation::Paper => "paper obs",
-                    _ => o.name(),
-                },
-            );
+            use crate::sim::Observation;
+            let obs = match Observation::from_layout_version(m.obs_layout_version) {
+                Some(Observation::Paper) => "paper obs",
+                Some(Observation::Egocentric) => "egocentric",
+                None => "unknown observation",
+            };
             let mut s = format!("{}, {} ep, {obs}", m.network, m.episodes_trained);
             if let Some(e) = &m.evaluation {
                 s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));
@@ -428,6 +426,7 @@ pub fn about(dir: &Path, name: &str) -> String {
     }
 }
 
+/// What `policies/` holds: the names of the policies with both files.
 pub fn list(dir: &Path) -> Vec<String> {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return Vec::new();
