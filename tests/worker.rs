@@ -1,6 +1,8 @@
 //! The worker obeys its channel: pause, step, map switch, mode, save and load, placing the
 //! target, and a clean quit.
 
+mod common;
+
 use navtui::config::Config;
 use navtui::worker::{Command, Mode, Report, Snapshot, Speed, WorkerConfig, WorkerHandle, spawn};
 use std::time::{Duration, Instant};
@@ -52,9 +54,7 @@ fn report(h: &WorkerHandle) -> Report {
 
 #[test]
 fn worker_obeys_its_commands() {
-    let dir = std::env::temp_dir().join(format!("navtui-worker-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp_dir("worker", "session");
     let h = start(&dir);
     let first = wait_for(&h, "the first snapshot", |_| true);
     assert!(first.paused && first.step == 0 && first.map_name == "Env-1");
@@ -136,9 +136,7 @@ fn the_live_run_is_the_headless_run() {
     // A tiny curriculum (3 episodes on Env-1, 3 on Env-2) with selections: the live worker at
     // speed max switches stage at episode 3, ends the run by itself, and writes the files
     // `train --no-ui` writes with the same seed and config, byte for byte.
-    let dir = std::env::temp_dir().join(format!("navtui-live-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp_dir("worker", "live");
     let mut cfg = small_config();
     cfg.train.episodes = 6;
     cfg.train.select_every = 2;
@@ -236,9 +234,7 @@ fn the_live_run_is_the_headless_run() {
 
 #[test]
 fn the_field_is_the_controllers_view_and_the_critics_while_training() {
-    let dir = std::env::temp_dir().join(format!("navtui-field-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp_dir("worker", "field");
     let h = start(&dir);
     wait_for(&h, "the first snapshot", |_| true);
     h.commands.send(Command::CycleField).unwrap();

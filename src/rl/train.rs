@@ -214,13 +214,14 @@ impl Trainer {
     }
 
     pub fn total_episodes(&self) -> u64 {
-        self.stages[..self.n_scheduled()]
+        self.stages[..self.n_stages()]
             .iter()
             .map(|s| s.episodes)
             .sum()
     }
 
-    fn n_scheduled(&self) -> usize {
+    /// Stages of the schedule (a map chosen by hand is not counted).
+    pub fn n_stages(&self) -> usize {
         self.stages.len() - usize::from(self.map_override.is_some())
     }
 
@@ -252,11 +253,6 @@ impl Trainer {
             .iter()
             .position(|s| e < s.first + s.episodes)
             .unwrap_or(self.stages.len() - 1)
-    }
-
-    /// Stages of the schedule (a map chosen by hand is not counted).
-    pub fn n_stages(&self) -> usize {
-        self.n_scheduled()
     }
 
     pub fn stage_map(&self, stage: usize) -> &Map {

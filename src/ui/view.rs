@@ -477,13 +477,22 @@ fn ended(p: &Point) -> String {
     }
 }
 
-/// `text` cut to `width` columns, with `…` where it was cut.
-fn fit(text: &str, width: u16) -> String {
-    let width = usize::from(width);
-    if text.chars().count() <= width {
+/// `text` cut to `width` terminal columns (wide characters count two), with `…` where it
+/// was cut.
+fn fit(text: &str, width: usize) -> String {
+    if Span::raw(text).width() <= width {
         return text.to_string();
     }
-    let mut t: String = text.chars().take(width.saturating_sub(1)).collect();
+    let mut t = String::new();
+    let mut used = 0;
+    for ch in text.chars() {
+        let w = Span::raw(ch.to_string()).width();
+        if used + w + 1 > width {
+            break;
+        }
+        t.push(ch);
+        used += w;
+    }
     t.push('…');
     t
 }
@@ -519,7 +528,7 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         ]),
         Line::from(fit(
             &format!("map      {}", s.map_name),
-            area.width.saturating_sub(2),
+            usize::from(area.width.saturating_sub(2)),
         )),
         Line::from(format!("driver   {}", s.controller)),
         Line::from(format!("episode  {}   step {}", s.episode, s.step)),
@@ -904,28 +913,7 @@ fn render_load(f: &mut Frame, area: Rect, items: &[String], about: &[String], se
     // The names' column: as wide as the widest (in terminal columns), at most 20; a longer
     // name is cut with `…`, its description kept.
     const NAME_COLUMNS: usize = 20;
-    let cut = |n: &str| -> String {
-        let mut out = String::new();
-        for ch in n.chars() {
-            let next = format!("{out}{ch}");
-            if Span::raw(next.as_str()).width() > NAME_COLUMNS - 1 {
-                out.push('…');
-                return out;
-            }
-            out = next;
-        }
-        out
-    };
-    let names: Vec<String> = items
-        .iter()
-        .map(|n| {
-            if Span::raw(n.as_str()).width() > NAME_COLUMNS {
-                cut(n)
-            } else {
-                n.clone()
-            }
-        })
-        .collect();
+    let names: Vec<String> = items.iter().map(|n| fit(n, NAME_COLUMNS)).collect();
     let width = names
         .iter()
         .map(|n| Span::raw(n.as_str()).width())

@@ -74,13 +74,11 @@ impl Track {
             self.restart("");
         }
         let segment = self.segments.last().expect("entered").id;
-        let reached = self
+        let reach = |e: Event| usize::from(e == Event::Reach);
+        let (n, reached) = self
             .current()
             .take(WINDOW - 1)
-            .filter(|p| p.event == Event::Reach)
-            .count()
-            + usize::from(event == Event::Reach);
-        let n = self.current().take(WINDOW - 1).count() + 1;
+            .fold((1, reach(event)), |(n, r), p| (n + 1, r + reach(p.event)));
         self.points.push_back(Point {
             x,
             ret,
@@ -108,17 +106,18 @@ impl Track {
     /// The current segment's last [`WINDOW`] episodes: how many, and their success, collision
     /// and timeout shares.
     pub fn ratios(&self) -> (usize, [f64; 3]) {
-        let recent: Vec<Event> = self.current().take(WINDOW).map(|p| p.event).collect();
-        let n = recent.len();
-        let share = |e: Event| recent.iter().filter(|o| **o == e).count() as f64 / n.max(1) as f64;
-        (
-            n,
-            [
-                share(Event::Reach),
-                share(Event::Collision),
-                share(Event::Timeout),
-            ],
-        )
+        let mut counts = [0usize; 3];
+        let mut n = 0;
+        for p in self.current().take(WINDOW) {
+            n += 1;
+            match p.event {
+                Event::Reach => counts[0] += 1,
+                Event::Collision => counts[1] += 1,
+                Event::Timeout => counts[2] += 1,
+                Event::None => {}
+            }
+        }
+        (n, counts.map(|c| c as f64 / n.max(1) as f64))
     }
 
     fn prune(&mut self) {
