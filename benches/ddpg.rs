@@ -4,6 +4,7 @@
 //! the speed-ups are ratios measured side by side (rows skipped where AMX is missing).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use navtui::nn::aligned::Aligned;
 use navtui::nn::amx::{self, pad};
 use navtui::nn::gemm::{Strides, gemm, rm, tr};
 use navtui::nn::linear::Linear;
@@ -139,11 +140,21 @@ fn bench(c: &mut Criterion) {
         .map_err(|e| eprintln!("bf16 rows skipped: {e}"))
         .is_ok();
     if amx_ok {
-        let mut bufs16: Vec<(Vec<u16>, Vec<u16>, Vec<f32>)> = shapes
+        // On 64-byte lines, as the update's own operands are (`nn::aligned`).
+        let filled = |len: usize, v: u16| {
+            let mut a = Aligned::<u16>::zeroed(len);
+            a.fill(v);
+            a
+        };
+        let mut bufs16: Vec<(Aligned<u16>, Aligned<u16>, Aligned<f32>)> = shapes
             .iter()
             .map(|s| {
                 let (m, k, n) = s.amx;
-                (vec![0x3f00; m * k], vec![0x3e80; k * n], vec![0.0; m * n])
+                (
+                    filled(m * k, 0x3f00),
+                    filled(k * n, 0x3e80),
+                    Aligned::zeroed(m * n),
+                )
             })
             .collect();
         g.bench_function("gemm_shapes_alone_bf16", |bench| {

@@ -4,6 +4,7 @@
 
 pub mod actor;
 pub mod adam;
+pub mod aligned;
 pub mod amx;
 pub mod bf16;
 pub mod critic;

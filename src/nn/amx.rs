@@ -242,6 +242,9 @@ mod kernel {
         }
     }
 
+    #[repr(C, align(64))]
+    struct Scratch([f32; 32 * 32]);
+
     /// A block of C of `rows` × `cols` (each ≤ 32) at `c`, `ldc` elements per row: whole
     /// blocks go straight to C, edge blocks through a scratch on the stack.
     ///
@@ -261,14 +264,19 @@ mod kernel {
         rows: usize,
         cols: usize,
     ) {
+        // A tile row stored across two cache lines costs about twice one on a line, so C
+        // goes straight out only where its every row starts on one.
+        let on_lines = (c as usize).is_multiple_of(64) && ldc.is_multiple_of(16);
         unsafe {
-            if rows == 32 && cols == 32 {
+            if rows == 32 && cols == 32 && on_lines {
                 block(a, lda, b, ldb, kt, c, 4 * ldc);
             } else {
-                let mut s = [0.0f32; 32 * 32];
-                block(a, lda, b, ldb, kt, s.as_mut_ptr(), 128);
+                // Uninitialised: `block` stores all of it before it is read.
+                let mut s = std::mem::MaybeUninit::<Scratch>::uninit();
+                let s = s.as_mut_ptr().cast::<f32>();
+                block(a, lda, b, ldb, kt, s, 128);
                 for r in 0..rows {
-                    std::ptr::copy_nonoverlapping(s.as_ptr().add(32 * r), c.add(r * ldc), cols);
+                    std::ptr::copy_nonoverlapping(s.add(32 * r), c.add(r * ldc), cols);
                 }
             }
         }

@@ -12,6 +12,7 @@
 //! weight then needs two copies, not three.
 
 use super::adam::{Adam, StepCoef};
+use super::aligned::Aligned;
 use super::amx::{self, pad};
 use super::linear::Linear;
 
@@ -31,17 +32,17 @@ fn pair_row(even: &[f32], odd: Option<&[f32]>, dst: &mut [u16]) {
 /// pair rows × 2·pad(in): rows 2r and 2r + 1 of W interleaved). Padding stays zero.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LayerW16 {
-    pub w: Vec<u16>,
+    pub w: Aligned<u16>,
     /// Empty for networks that never backpropagate (the targets).
-    pub wpi: Vec<u16>,
+    pub wpi: Aligned<u16>,
 }
 
 impl LayerW16 {
     pub fn new(l: &Linear, with_pi: bool) -> LayerW16 {
         let (o, i) = (pad(l.out), pad(l.inp));
         LayerW16 {
-            w: vec![0; o * i],
-            wpi: if with_pi { vec![0; o * i] } else { Vec::new() },
+            w: Aligned::zeroed(o * i),
+            wpi: Aligned::zeroed(if with_pi { o * i } else { 0 }),
         }
     }
 
@@ -92,9 +93,30 @@ impl NetW16 {
     }
 }
 
+/// A layer's gradient as the fused step reads it from `Cache16`'s scratch: weight row `o` at
+/// `w[o · stride..][..inp]`, then the bias. The stride keeps every row on a 64-byte line, so
+/// the weight-gradient product (K = the batch: its cost is storing C) stores whole lines.
+#[derive(Debug, Clone, Copy)]
+pub struct LayerGrad<'a> {
+    pub w: &'a [f32],
+    pub stride: usize,
+    pub b: &'a [f32],
+}
+
+impl LayerGrad<'_> {
+    /// Row `o` of the weight gradient.
+    pub fn row(&self, o: usize, inp: usize) -> &[f32] {
+        &self.w[o * self.stride..o * self.stride + inp]
+    }
+}
+
+/// The weight-gradient row stride of the scratch: `inp` rounded up to 16 f32 (64 bytes).
+fn grad_stride(inp: usize) -> usize {
+    inp.div_ceil(16) * 16
+}
+
 /// One layer's share of an Adam step `k` with the soft update (exactly
-/// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad` (weights then bias),
-/// rewriting the layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes
+/// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad`, rewriting the layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes
 /// two weight rows at a time and packs them right after their update, while they are in L1:
 /// the step is memory-bound, and a separate packing sweep would read every weight again.
 #[allow(clippy::too_many_arguments)]
@@ -103,43 +125,39 @@ pub fn adam_layer_packed(
     k: &StepCoef,
     l: &Linear,
     p: &mut [f32],
-    grad: &[f32],
+    grad: LayerGrad,
     mut target: Option<(&mut [f32], &mut LayerW16)>,
     tau: f32,
     w: &mut LayerW16,
 ) {
-    assert_eq!(grad.len(), l.n_params());
+    assert_eq!(grad.b.len(), l.out);
     let (inp, at) = (l.inp, l.offset);
     for o0 in (0..l.out).step_by(2) {
         let o1 = (o0 + 2).min(l.out);
-        let rows = at + o0 * inp..at + o1 * inp;
-        adam.apply(
-            k,
-            rows,
-            p,
-            &grad[o0 * inp..o1 * inp],
-            target.as_mut().map(|(t, _)| &mut **t),
-            tau,
-        );
+        // Row by row: the gradient's rows are `stride` apart. Adam is elementwise, so the
+        // bits are those of one sweep.
+        for o in o0..o1 {
+            adam.apply(
+                k,
+                at + o * inp..at + (o + 1) * inp,
+                p,
+                grad.row(o, inp),
+                target.as_mut().map(|(t, _)| &mut **t),
+                tau,
+            );
+        }
         w.pack_rows(l, p, o0, o1);
         if let Some((target, t)) = target.as_mut() {
             t.pack_rows(l, target, o0, o1);
         }
     }
     let bias = at + l.out * inp..at + l.n_params();
-    adam.apply(
-        k,
-        bias,
-        p,
-        &grad[l.out * inp..],
-        target.map(|(t, _)| t),
-        tau,
-    );
+    adam.apply(k, bias, p, grad.b, target.map(|(t, _)| t), tau);
 }
 
 /// The per-layer step a fused backward calls: (layer index in parameter order, the layer,
 /// its bf16 weights, its gradient: weights then bias).
-pub type LayerStep<'a> = dyn FnMut(usize, &Linear, &mut LayerW16, &[f32]) + 'a;
+pub type LayerStep<'a> = dyn FnMut(usize, &Linear, &mut LayerW16, LayerGrad) + 'a;
 
 /// What a network's bf16 cache serves, which decides what its forward keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -156,14 +174,14 @@ pub enum Role {
 #[derive(Debug, Clone)]
 pub struct LayerBufs {
     /// The layer's input, paired along features (B of the forward): pad(in) · bp.
-    xf: Vec<u16>,
+    xf: Aligned<u16>,
     /// The layer's input, paired along the batch (B of the weight gradient): bp · pad(in).
     /// Empty where no weight gradient is taken.
-    xb: Vec<u16>,
+    xb: Aligned<u16>,
     /// dZ row-major (A of the data gradient): bp · pad(out).
-    dz: Vec<u16>,
+    dz: Aligned<u16>,
     /// dZᵀ row-major (A of the weight gradient): pad(out) · bp.
-    dzt: Vec<u16>,
+    dzt: Aligned<u16>,
 }
 
 /// The bf16 buffers of a chain of layers.
@@ -173,12 +191,12 @@ pub struct Cache16 {
     role: Role,
     layers: Vec<LayerBufs>,
     /// The forward's Yᵀ (out × batch) before its transpose.
-    c: Vec<f32>,
+    c: Aligned<f32>,
     /// Rows rounded to bf16 before they are rearranged (bp · pad(widest input)).
-    tmp: Vec<u16>,
+    tmp: Aligned<u16>,
     /// One layer's gradient (weights, bias) for a fused backward-and-step: small enough to
     /// stay in L2 from its product to its Adam step (empty without weight gradients).
-    g: Vec<f32>,
+    g: Aligned<f32>,
 }
 
 /// Where `backward` puts a layer's weight and bias gradient.
@@ -201,12 +219,12 @@ impl Cache16 {
                 let (o, i) = (pad(l.out), pad(l.inp));
                 c = c.max(l.out * bp);
                 widest = widest.max(i);
-                params = params.max(l.n_params());
-                let if_wg = |n: usize| if weight_grads { vec![0; n] } else { Vec::new() };
+                params = params.max(l.out * grad_stride(l.inp) + l.out);
+                let if_wg = |n: usize| Aligned::zeroed(if weight_grads { n } else { 0 });
                 LayerBufs {
-                    xf: vec![0; i * bp],
+                    xf: Aligned::zeroed(i * bp),
                     xb: if_wg(bp * i),
-                    dz: vec![0; bp * o],
+                    dz: Aligned::zeroed(bp * o),
                     dzt: if_wg(o * bp),
                 }
             })
@@ -215,15 +233,21 @@ impl Cache16 {
             bp,
             role,
             layers,
-            c: vec![0.0; c],
-            tmp: vec![0; bp * widest],
-            g: vec![0.0; if weight_grads { params } else { 0 }],
+            c: Aligned::zeroed(c),
+            tmp: Aligned::zeroed(bp * widest),
+            g: Aligned::zeroed(if weight_grads { params } else { 0 }),
         }
     }
 
     /// The gradient the last `backward` with `GradOut::Scratch` wrote for layer `l`.
-    pub fn grad(&self, l: &Linear) -> &[f32] {
-        &self.g[..l.n_params()]
+    pub fn grad(&self, l: &Linear) -> LayerGrad<'_> {
+        let stride = grad_stride(l.inp);
+        let (w, b) = self.g.split_at(l.out * stride);
+        LayerGrad {
+            w,
+            stride,
+            b: &b[..l.out],
+        }
     }
 
     /// Rounds a layer's input (batch × n, row-major f32) into its bf16 layouts.
@@ -337,17 +361,22 @@ pub fn backward(
     for (b, row) in dz.chunks_exact(out).enumerate() {
         amx::convert(row, &mut bufs.dz[b * op..b * op + out]);
     }
+    // The weight gradient's rows and their stride: a layer's own slice is dense, the
+    // scratch's rows start on lines.
     let g = match g {
         GradOut::None => None,
-        GradOut::Layer(g) => Some(g),
-        GradOut::Scratch => Some(&mut c.g[..l.n_params()]),
+        GradOut::Layer(g) => Some((&mut g[..l.n_params()], inp)),
+        GradOut::Scratch => {
+            let stride = grad_stride(inp);
+            Some((&mut c.g[..out * stride + out], stride))
+        }
     };
-    if let Some(g) = g {
+    if let Some((g, stride)) = g {
         assert!(!bufs.xb.is_empty(), "cache built without weight gradients");
         // dZᵀ, with the batch padding (summed over) zero.
         amx::convert_transposed(dz, batch, out, &mut bufs.dzt, bp);
-        let (gw, gb) = g[..l.n_params()].split_at_mut(out * inp);
-        amx::matmul(out, bp, inp, &bufs.dzt, bp, &bufs.xb, 2 * ip, gw, inp);
+        let (gw, gb) = g.split_at_mut(out * stride);
+        amx::matmul(out, bp, inp, &bufs.dzt, bp, &bufs.xb, 2 * ip, gw, stride);
         gb.fill(0.0);
         for row in dz.chunks_exact(out) {
             gb.iter_mut().zip(row).for_each(|(g, d)| *g += d);
@@ -510,6 +539,6 @@ mod tests {
         forward(&l, &p, &w, &mut c, 0, 2, &mut y, true);
         backward(&l, &w, GradOut::Scratch, &[1.0; 6], &mut c, 0, 2, None);
         let g = c.grad(&l);
-        assert_eq!(g[0], 2.0);
+        assert_eq!((g.w[0], g.b[0]), (2.0, 2.0));
     }
 }
