@@ -10,6 +10,11 @@
 //! - B (K × N): bf16 "pair rows": row r holds, for every column n, the two values of k = 2r
 //!   and k = 2r + 1 side by side (what `tdpbf16ps` reads), `ldb` elements per pair row.
 //! - C (M × N): f32 row-major, `ldc` elements per row, overwritten.
+//!
+//! Tile rows are 64 bytes: A and B should start on a 64-byte line with strides that keep
+//! every row on one (`nn::aligned`); an operand off the lines is still right, but each row
+//! then costs two lines (416 × 416 × 32: 6.9 µs on lines, 20.6 µs all 16 bytes off). C goes
+//! through an aligned scratch wherever its rows are off the lines.
 
 use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
