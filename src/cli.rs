@@ -154,7 +154,7 @@ pub struct TrainArgs {
     /// Preset: the paper's 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
     /// 4 hierarchical+curriculum; 5 navtui's recipe (4 with the changes the README's study
     /// measured to help: egocentric observation, a larger replay memory, a generated-maps
-    /// stage, γ 0.97, a collision reward of −5; see README).
+    /// stage with a new map every episode, γ 0.97, a collision reward of −5; see README).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
     pub experiment: Option<u8>,
     /// Seeds everything (default 1; at most 2^63 − 1, so that files can record it).
