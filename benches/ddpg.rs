@@ -224,5 +224,11 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+// No plots: criterion draws them with a font that headless machines (this project's CI and
+// its bench machine) lack, and panics there; the numbers are the report.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench
+}
 criterion_main!(benches);

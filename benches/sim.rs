@@ -99,5 +99,11 @@ fn planner(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, env_step, lidar_scan, draw, planner);
+// No plots: criterion draws them with a font that headless machines (this project's CI and
+// its bench machine) lack, and panics there; the numbers are the report.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = env_step, lidar_scan, draw, planner
+}
 criterion_main!(benches);
