@@ -11,8 +11,15 @@ use std::ops::{Deref, DerefMut};
 #[derive(Clone, Copy)]
 struct Line([u8; 64]);
 
-/// Element types for which every bit pattern is a value and all-zero bits are zero.
-pub trait Elem: Copy + 'static {}
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for u16 {}
+    impl Sealed for f32 {}
+}
+
+/// Element types for which every bit pattern is a value, all-zero bits are zero and the
+/// alignment is at most 64: `u16` and `f32`. Sealed, since the `unsafe` below relies on it.
+pub trait Elem: sealed::Sealed + Copy + 'static {}
 impl Elem for u16 {}
 impl Elem for f32 {}
 

@@ -251,7 +251,8 @@ mod kernel {
     struct Scratch([f32; 32 * 32]);
 
     /// A block of C of `rows` × `cols` (each ≤ 32) at `c`, `ldc` elements per row: whole
-    /// blocks go straight to C, edge blocks through a scratch on the stack.
+    /// blocks whose rows all start on 64-byte lines go straight to C, the others (edge
+    /// blocks, and rows off the lines) through an aligned scratch on the stack.
     ///
     /// # Safety
     /// As `block` for `a` and `b`; `c` addresses `rows` rows of `ldc` elements with `cols`

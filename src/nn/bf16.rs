@@ -116,8 +116,9 @@ fn grad_stride(inp: usize) -> usize {
 }
 
 /// One layer's share of an Adam step `k` with the soft update (exactly
-/// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad`, rewriting the layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes
-/// two weight rows at a time and packs them right after their update, while they are in L1:
+/// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad`, rewriting the
+/// layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes two weight
+/// rows at a time and packs them right after their update, while they are in L1:
 /// the step is memory-bound, and a separate packing sweep would read every weight again.
 #[allow(clippy::too_many_arguments)]
 pub fn adam_layer_packed(
@@ -156,7 +157,7 @@ pub fn adam_layer_packed(
 }
 
 /// The per-layer step a fused backward calls: (layer index in parameter order, the layer,
-/// its bf16 weights, its gradient: weights then bias).
+/// its bf16 weights, its gradient: strided weight rows and the bias, see `LayerGrad`).
 pub type LayerStep<'a> = dyn FnMut(usize, &Linear, &mut LayerW16, LayerGrad) + 'a;
 
 /// What a network's bf16 cache serves, which decides what its forward keeps.
@@ -194,8 +195,9 @@ pub struct Cache16 {
     c: Aligned<f32>,
     /// Rows rounded to bf16 before they are rearranged (bp · pad(widest input)).
     tmp: Aligned<u16>,
-    /// One layer's gradient (weights, bias) for a fused backward-and-step: small enough to
-    /// stay in L2 from its product to its Adam step (empty without weight gradients).
+    /// One layer's gradient for a fused backward-and-step, as `LayerGrad` reads it (weight
+    /// rows `grad_stride(inp)` apart, then the bias): small enough to stay in L2 from its
+    /// product to its Adam step (empty without weight gradients).
     g: Aligned<f32>,
 }
 
@@ -492,6 +494,13 @@ mod tests {
                     close(dx[b * inp + i], terms, out, "data gradient");
                 }
             }
+            // The fused step's scratch (rows on 64-byte lines) holds the same bits.
+            backward(&l, &w, GradOut::Scratch, &dz, &mut c, 0, batch, None);
+            let s = c.grad(&l);
+            for o in 0..out {
+                assert_eq!(s.row(o, inp), &g[o * inp..(o + 1) * inp], "scratch row {o}");
+            }
+            assert_eq!(s.b, &g[out * inp..], "scratch bias");
             for o in 0..out {
                 for i in 0..inp {
                     let terms = (0..batch).map(|b| r16(dz[b * out + o]) * r16(x[b * inp + i]));
