@@ -41,11 +41,6 @@ impl<T: Elem> Aligned<T> {
             _t: PhantomData,
         }
     }
-
-    /// An empty buffer (allocates nothing).
-    pub fn empty() -> Aligned<T> {
-        Aligned::zeroed(0)
-    }
 }
 
 impl<T: Elem> Deref for Aligned<T> {
