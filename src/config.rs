@@ -150,6 +150,11 @@ impl Config {
                 .or_insert_with(|| self.train.algo.name().into());
             t.entry("gen_every")
                 .or_insert_with(|| (self.train.gen_every as i64).into());
+            if let Some(toml::Value::Table(net)) = t.get_mut("net") {
+                net.entry("critic_activation").or_insert_with(|| {
+                    toml::Value::try_from(self.train.net.critic_activation).expect("a name")
+                });
+            }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
                 t.insert("td3".into(), td3.into());
@@ -307,6 +312,28 @@ mod tests {
             ),
             ("train.td3.noise_clip=-1", "noise_clip must be in [0, 2]"),
             ("sim.observation=polar", "unknown variant `polar`"),
+        ] {
+            let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
+            assert!(e.to_string().contains(why), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn critic_activation_takes_a_set_and_is_written_only_when_not_relu() {
+        use crate::nn::linear::Act;
+        assert!(!Config::default().to_toml().contains("critic_activation"));
+        let cfg =
+            Config::load_with_overrides(None, &sets(&["train.net.critic_activation=leaky_relu"]))
+                .unwrap();
+        assert_eq!(cfg.train.net.critic_activation, Act::LeakyRelu);
+        assert!(cfg.to_toml().contains("critic_activation = \"leaky_relu\""));
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        for (bad, why) in [
+            (
+                "train.net.critic_activation=identity",
+                "would make the critic linear",
+            ),
+            ("train.net.critic_activation=gelu", "unknown variant `gelu`"),
         ] {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");

@@ -33,6 +33,15 @@ pub struct NetConfig {
     /// from tanh's flat ends. 0 keeps PyTorch's default there too. The paper builds on that
     /// DDPG and says nothing of its own.
     pub output_init: f64,
+    /// The critic's hidden activation: the paper's ReLU, or `leaky_relu` (slope 0.01), whose
+    /// units cannot die for good. Left out of written files at its default, so the paper's
+    /// presets write what they always did.
+    #[serde(skip_serializing_if = "is_relu")]
+    pub critic_activation: linear::Act,
+}
+
+fn is_relu(a: &linear::Act) -> bool {
+    *a == linear::Act::Relu
 }
 
 impl Default for NetConfig {
@@ -43,6 +52,7 @@ impl Default for NetConfig {
             trunk: vec![300, 400, 300, 200, 200],
             critic: vec![300, 400, 400, 400, 400, 300, 10],
             output_init: 3e-3,
+            critic_activation: linear::Act::Relu,
         }
     }
 }
@@ -89,6 +99,12 @@ impl NetConfig {
         }
         if !(self.output_init.is_finite() && self.output_init >= 0.0) {
             return Err("train.net.output_init must be finite and >= 0".into());
+        }
+        if self.critic_activation == linear::Act::Identity {
+            return Err(
+                "train.net.critic_activation must be relu, leaky_relu or tanh (identity would make the critic linear)"
+                    .into(),
+            );
         }
         Ok(())
     }
@@ -200,7 +216,7 @@ mod tests {
 
     #[test]
     fn linear_layer_gradients_for_each_activation() {
-        for act in [Act::Relu, Act::Tanh, Act::Identity] {
+        for act in [Act::Relu, Act::LeakyRelu, Act::Tanh, Act::Identity] {
             let mut r = rng();
             let l = Linear {
                 name: "l".into(),
@@ -284,6 +300,7 @@ mod tests {
             trunk: vec![6, 4],
             critic: vec![8, 6, 3],
             output_init: 0.0,
+            ..NetConfig::default()
         }
     }
 
@@ -324,38 +341,50 @@ mod tests {
 
     #[test]
     fn critic_gradients_weights_and_action() {
-        let mut r = rng();
-        let net = CriticNet::new(8, &small());
-        let mut p = vec![0.0; net.n_params];
-        net.init(&mut p, &mut r, 0.0);
-        let batch = 6;
-        let obs = observations(batch, &mut r);
-        let act = random(batch, &mut r);
-        let w = random(batch, &mut r);
-        let mut c = net.cache(batch);
-        net.forward(&p, &obs, &act, batch, &mut c);
-        let mut g = vec![0.0; net.n_params];
-        net.backward_weights(&p, &mut g, &w, batch, &mut c);
-        let mut da = vec![0.0; batch];
-        net.forward(&p, &obs, &act, batch, &mut c);
-        net.backward_action(&p, &w, batch, &mut c, &mut da);
-        let loss = |p: &[f32], act: &[f32]| {
+        for activation in [Act::Relu, Act::LeakyRelu] {
+            let mut r = rng();
+            let net = CriticNet::new(
+                8,
+                &NetConfig {
+                    critic_activation: activation,
+                    ..small()
+                },
+            );
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r, 0.0);
+            let batch = 6;
+            let obs = observations(batch, &mut r);
+            let act = random(batch, &mut r);
+            let w = random(batch, &mut r);
             let mut c = net.cache(batch);
-            let q = net.forward(p, &obs, act, batch, &mut c);
-            q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
-        };
-        let acts = act.clone();
-        check(
-            "critic weights",
-            &mut p.clone(),
-            &g,
-            0..net.n_params,
-            &mut |p| loss(p, &acts),
-        );
-        let pc = p.clone();
-        check("critic action", &mut act.clone(), &da, 0..batch, &mut |a| {
-            loss(&pc, a)
-        });
+            net.forward(&p, &obs, &act, batch, &mut c);
+            let mut g = vec![0.0; net.n_params];
+            net.backward_weights(&p, &mut g, &w, batch, &mut c);
+            let mut da = vec![0.0; batch];
+            net.forward(&p, &obs, &act, batch, &mut c);
+            net.backward_action(&p, &w, batch, &mut c, &mut da);
+            let loss = |p: &[f32], act: &[f32]| {
+                let mut c = net.cache(batch);
+                let q = net.forward(p, &obs, act, batch, &mut c);
+                q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            let acts = act.clone();
+            check(
+                &format!("critic weights ({activation:?})"),
+                &mut p.clone(),
+                &g,
+                0..net.n_params,
+                &mut |p| loss(p, &acts),
+            );
+            let pc = p.clone();
+            check(
+                &format!("critic action ({activation:?})"),
+                &mut act.clone(),
+                &da,
+                0..batch,
+                &mut |a| loss(&pc, a),
+            );
+        }
     }
 
     /// The bf16 backward against central differences of the exact (f32) loss. Every
@@ -408,35 +437,49 @@ mod tests {
             };
             check_bf16(&format!("{kind} actor (bf16)"), &mut p, &g, &mut loss);
         }
-        let mut r = rng();
-        let net = CriticNet::new(8, &small());
-        let mut p = vec![0.0; net.n_params];
-        net.init(&mut p, &mut r, 0.0);
-        let batch = 6;
-        let obs = observations(batch, &mut r);
-        let act = random(batch, &mut r);
-        let w = random(batch, &mut r);
-        let w16 = net.w16(&p, true);
-        let mut c = net.cache_with(batch, Some(bf16::Role::Train));
-        net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
-        let mut g = vec![0.0; net.n_params];
-        net.backward_weights_with(&p, Some(&w16), &mut g, &w, batch, &mut c);
-        let mut da = vec![0.0; batch];
-        net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
-        net.backward_action_with(&p, Some(&w16), &w, batch, &mut c, &mut da);
-        let loss = |p: &[f32], act: &[f32]| {
-            let mut c = net.cache(batch);
-            let q = net.forward(p, &obs, act, batch, &mut c);
-            q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
-        };
-        let acts = act.clone();
-        check_bf16("critic weights (bf16)", &mut p.clone(), &g, &mut |p| {
-            loss(p, &acts)
-        });
-        let pc = p.clone();
-        check_bf16("critic action (bf16)", &mut act.clone(), &da, &mut |a| {
-            loss(&pc, a)
-        });
+        for activation in [Act::Relu, Act::LeakyRelu] {
+            let mut r = rng();
+            let net = CriticNet::new(
+                8,
+                &NetConfig {
+                    critic_activation: activation,
+                    ..small()
+                },
+            );
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r, 0.0);
+            let batch = 6;
+            let obs = observations(batch, &mut r);
+            let act = random(batch, &mut r);
+            let w = random(batch, &mut r);
+            let w16 = net.w16(&p, true);
+            let mut c = net.cache_with(batch, Some(bf16::Role::Train));
+            net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
+            let mut g = vec![0.0; net.n_params];
+            net.backward_weights_with(&p, Some(&w16), &mut g, &w, batch, &mut c);
+            let mut da = vec![0.0; batch];
+            net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
+            net.backward_action_with(&p, Some(&w16), &w, batch, &mut c, &mut da);
+            let loss = |p: &[f32], act: &[f32]| {
+                let mut c = net.cache(batch);
+                let q = net.forward(p, &obs, act, batch, &mut c);
+                q.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            let acts = act.clone();
+            check_bf16(
+                &format!("critic weights (bf16, {activation:?})"),
+                &mut p.clone(),
+                &g,
+                &mut |p| loss(p, &acts),
+            );
+            let pc = p.clone();
+            check_bf16(
+                &format!("critic action (bf16, {activation:?})"),
+                &mut act.clone(),
+                &da,
+                &mut |a| loss(&pc, a),
+            );
+        }
     }
 
     #[test]

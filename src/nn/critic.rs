@@ -1,5 +1,5 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
-//! ReLU layers to a linear Q value.
+//! ReLU layers (or leaky ones: `NetConfig::critic_activation`) to a linear Q value.
 
 use super::bf16::{LayerStep, NetW16, Role};
 use super::linear::{Act, Linear};
@@ -29,7 +29,7 @@ impl CriticNet {
             "critic.trunk",
             obs_len + 2,
             &sizes,
-            Act::Relu,
+            net.critic_activation,
             Act::Identity,
             &mut off,
         );

@@ -25,8 +25,21 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 #[serde(rename_all = "lowercase")]
 pub enum Act {
     Relu,
+    /// `max(z, LEAKY_SLOPE · z)`: a unit that is negative on every input still passes a
+    /// gradient, so it can come back (the README's dead-unit measurements of the critic).
+    #[serde(rename = "leaky_relu")]
+    LeakyRelu,
     Tanh,
     Identity,
+}
+
+/// The negative side's slope of `Act::LeakyRelu` (Maas et al. 2013; PyTorch's default).
+pub const LEAKY_SLOPE: f32 = 0.01;
+
+/// Leaky ReLU as a select, so that it vectorizes.
+#[inline(always)]
+fn leaky(z: f32) -> f32 {
+    if z > 0.0 { z } else { LEAKY_SLOPE * z }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -105,6 +118,7 @@ impl Linear {
                     .iter_mut()
                     .zip(b)
                     .for_each(|(v, b)| *v = (*v + b).max(0.0)),
+                Act::LeakyRelu => row.iter_mut().zip(b).for_each(|(v, b)| *v = leaky(*v + b)),
                 Act::Tanh => row
                     .iter_mut()
                     .zip(b)
@@ -120,6 +134,7 @@ impl Linear {
         for (row, b) in yt.chunks_exact_mut(batch).zip(b) {
             match self.act {
                 Act::Relu => row.iter_mut().for_each(|v| *v = (*v + b).max(0.0)),
+                Act::LeakyRelu => row.iter_mut().for_each(|v| *v = leaky(*v + b)),
                 Act::Tanh => row.iter_mut().for_each(|v| *v = (*v + b).tanh()),
                 Act::Identity => row.iter_mut().for_each(|v| *v += b),
             }
@@ -136,6 +151,11 @@ impl Linear {
                 .iter_mut()
                 .zip(y)
                 .for_each(|(d, y)| *d = if *y <= 0.0 { 0.0 } else { *d }),
+            // y has the sign of the pre-activation.
+            Act::LeakyRelu => d
+                .iter_mut()
+                .zip(y)
+                .for_each(|(d, y)| *d = if *y > 0.0 { *d } else { LEAKY_SLOPE * *d }),
             Act::Tanh => d.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y),
             Act::Identity => {}
         }

@@ -619,6 +619,7 @@ mod tests {
             trunk: vec![8, 6],
             critic: vec![10, 8],
             output_init: 3e-3,
+            ..NetConfig::default()
         }
     }
 
