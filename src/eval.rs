@@ -52,6 +52,56 @@ pub struct MapReport {
 }
 
 impl MapReport {
+    /// One report for several episode sets evaluated apart, as if their episodes were one
+    /// set: rates over all episodes, the per-success means over all successes.
+    pub fn merged(map: &str, parts: &[MapReport]) -> MapReport {
+        let episodes: u64 = parts.iter().map(|r| r.episodes).sum();
+        let n = episodes.max(1) as f64;
+        let over_all = |f: &dyn Fn(&MapReport) -> f64| {
+            parts.iter().map(|r| f(r) * r.episodes as f64).sum::<f64>() / n
+        };
+        let wins = |r: &MapReport| r.success * r.episodes as f64;
+        let total_wins: f64 = parts.iter().map(wins).sum();
+        let over_wins = |f: &dyn Fn(&MapReport) -> Option<f64>| {
+            (total_wins > 0.0).then(|| {
+                parts
+                    .iter()
+                    .filter_map(|r| f(r).map(|v| v * wins(r)))
+                    .sum::<f64>()
+                    / total_wins
+            })
+        };
+        MapReport {
+            map: map.to_string(),
+            controller: parts
+                .first()
+                .map_or_else(String::new, |r| r.controller.clone()),
+            episodes,
+            seed: parts.first().map_or(0, |r| r.seed),
+            success: over_all(&|r| r.success),
+            collision: over_all(&|r| r.collision),
+            timeout: over_all(&|r| r.timeout),
+            mean_steps: over_wins(&|r| r.mean_steps),
+            mean_path_length: over_wins(&|r| r.mean_path_length),
+            path_ratio: over_wins(&|r| r.path_ratio),
+            mean_return: over_all(&|r| r.mean_return),
+            ceiling: parts.iter().try_fold(
+                Ceiling {
+                    solved: 0,
+                    unsolvable: 0,
+                    undecided: 0,
+                },
+                |a, r| {
+                    r.ceiling.map(|c| Ceiling {
+                        solved: a.solved + c.solved,
+                        unsolvable: a.unsolvable + c.unsolvable,
+                        undecided: a.undecided + c.undecided,
+                    })
+                },
+            ),
+        }
+    }
+
     pub fn from_results(
         map: &str,
         controller: &str,
@@ -291,4 +341,57 @@ fn run_chunks<S>(
         start = end;
     }
     Ok(results)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn part(episodes: u64, success: f64, steps: Option<f64>, solved: u64) -> MapReport {
+        MapReport {
+            map: "m".into(),
+            controller: "c".into(),
+            episodes,
+            seed: 7,
+            success,
+            collision: 1.0 - success,
+            timeout: 0.0,
+            mean_steps: steps,
+            mean_path_length: steps.map(|s| 2.0 * s),
+            path_ratio: steps.map(|_| 1.5),
+            mean_return: success,
+            ceiling: Some(Ceiling {
+                solved,
+                unsolvable: 1,
+                undecided: 0,
+            }),
+        }
+    }
+
+    #[test]
+    fn merged_reports_weigh_rates_by_episodes_and_means_by_successes() {
+        // 100 episodes at 50 % (50 wins, 100 steps each), 300 at 10 % (30 wins, 20 steps).
+        let m = MapReport::merged(
+            "a+b",
+            &[
+                part(100, 0.5, Some(100.0), 90),
+                part(300, 0.1, Some(20.0), 250),
+            ],
+        );
+        assert_eq!((m.map.as_str(), m.episodes, m.seed), ("a+b", 400, 7));
+        assert!((m.success - 80.0 / 400.0).abs() < 1e-12);
+        assert!((m.collision - 320.0 / 400.0).abs() < 1e-12);
+        let steps = (50.0 * 100.0 + 30.0 * 20.0) / 80.0;
+        assert!((m.mean_steps.unwrap() - steps).abs() < 1e-9);
+        assert!((m.mean_path_length.unwrap() - 2.0 * steps).abs() < 1e-9);
+        assert!((m.path_ratio.unwrap() - 1.5).abs() < 1e-12);
+        let c = m.ceiling.unwrap();
+        assert_eq!((c.solved, c.unsolvable, c.undecided), (340, 2, 0));
+        // No successes anywhere: no per-success means; a part without a ceiling: none.
+        let mut none = part(10, 0.0, None, 0);
+        none.ceiling = None;
+        let m = MapReport::merged("a+b", &[part(10, 0.0, None, 3), none]);
+        assert_eq!((m.mean_steps, m.ceiling), (None, None));
+        assert_eq!(m.success, 0.0);
+    }
 }

@@ -1054,3 +1054,68 @@ fn experiment_5_trains_saves_resumes_byte_identically_and_evaluates() {
     assert_eq!(doc["maps"].as_array().unwrap().len(), 5);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
+    use navtui::eval::evaluate_source;
+    use navtui::mapgen::MapSource;
+    let dir = tmp("select-parts");
+    let mut cfg = small(4);
+    cfg.train.select_map = "env1 + gen:clutter".into();
+    cfg.sim.max_steps = 80;
+    let mut t = Trainer::new(cfg.clone(), 3).unwrap();
+    let out = Outputs {
+        stem: dir.join("run"),
+    };
+    run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
+    let rep = t.last_selection.clone().unwrap();
+    assert_eq!(rep.map, "env1 + gen:clutter");
+    assert_eq!(rep.episodes, 2 * cfg.train.select_episodes);
+    let ctrl = t.controller();
+    let parts: Vec<_> = ["env1", "gen:clutter"]
+        .iter()
+        .map(|m| {
+            let src = MapSource::resolve(m).unwrap();
+            let seed = cfg.train.select_seed;
+            evaluate_source(&src, &cfg.sim, &ctrl, 8, seed, None, &|_| {}).unwrap()
+        })
+        .collect();
+    for (what, got, a, b) in [
+        ("success", rep.success, parts[0].success, parts[1].success),
+        (
+            "collision",
+            rep.collision,
+            parts[0].collision,
+            parts[1].collision,
+        ),
+        ("timeout", rep.timeout, parts[0].timeout, parts[1].timeout),
+        (
+            "return",
+            rep.mean_return,
+            parts[0].mean_return,
+            parts[1].mean_return,
+        ),
+    ] {
+        assert!(
+            (got - (a + b) / 2.0).abs() < 1e-12,
+            "{what}: {got} vs {a}, {b}"
+        );
+    }
+    assert!((rep.success + rep.collision + rep.timeout - 1.0).abs() < 1e-12);
+    // Not a mean of equal numbers: the parts differ.
+    assert!(parts[0].collision != parts[1].collision, "{parts:?}");
+    for (bad, why) in [
+        ("env1++env2", "has an empty part around a `+`"),
+        ("env1+nope", "nope: no such map file"),
+    ] {
+        let mut c = cfg.clone();
+        c.train.select_map = bad.into();
+        let e = Trainer::new(c, 3).err().expect("refused").to_string();
+        assert!(e.contains(why), "{bad}: {e}");
+    }
+    let mut c = cfg.clone();
+    c.train.select_map = vec!["env1"; 17].join("+");
+    let e = Trainer::new(c, 3).err().expect("refused").to_string();
+    assert!(e.contains("17 maps joined by `+`, at most 16"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -66,7 +66,10 @@ pub struct TrainConfig {
     pub precision: Precision,
     /// Evaluate the noiseless actor every this many episodes and keep the best (0: never).
     pub select_every: u64,
+    /// Episodes per selection map.
     pub select_episodes: u64,
+    /// A map, a generator, or several joined by `+` (`env2+gen:mixed`): the actor is then
+    /// scored on `select_episodes` of each and kept on their mean.
     pub select_map: String,
     /// Seed of the selection episodes: not the seed-0 set the paper's table is reported on.
     pub select_seed: u64,

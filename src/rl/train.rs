@@ -149,10 +149,34 @@ pub struct Trainer {
     /// Wall seconds spent before this process (from a checkpoint).
     pub prior_seconds: f64,
     pool: Option<rayon::ThreadPool>,
-    select_map: MapSource,
+    /// The selection set's parts (`train.select_map` split at `+`).
+    select_maps: Vec<MapSource>,
     /// A stage chosen by hand (the interactive session's map keys), replacing the schedule's
     /// map for the episodes that follow. Its index in `stages`.
     map_override: Option<usize>,
+}
+
+/// Parts of a selection set at most (each costs `select_episodes` per selection).
+const MAX_SELECT_PARTS: usize = 16;
+
+/// `train.select_map`'s parts: one map or generator, or several joined by `+`.
+fn select_maps(spec: &str) -> anyhow::Result<Vec<MapSource>> {
+    let parts: Vec<&str> = spec.split('+').map(str::trim).collect();
+    if parts.len() > MAX_SELECT_PARTS {
+        anyhow::bail!(
+            "train.select_map: {} maps joined by `+`, at most {MAX_SELECT_PARTS}",
+            parts.len()
+        );
+    }
+    parts
+        .iter()
+        .map(|p| {
+            if p.is_empty() {
+                anyhow::bail!("train.select_map: `{spec}` has an empty part around a `+`");
+            }
+            MapSource::resolve(p).map_err(|e| anyhow::anyhow!("train.select_map: {e}"))
+        })
+        .collect()
 }
 
 impl Trainer {
@@ -206,8 +230,7 @@ impl Trainer {
             last_selection: None,
             prior_seconds: 0.0,
             pool,
-            select_map: MapSource::resolve(&t.select_map)
-                .map_err(|e| anyhow::anyhow!("train.select_map: {e}"))?,
+            select_maps: select_maps(&t.select_map)?,
             map_override: None,
             cfg,
         })
@@ -485,15 +508,22 @@ impl Trainer {
     pub fn select(&mut self, seconds: f64) -> anyhow::Result<(MapReport, bool)> {
         let t = &self.cfg.train;
         let ctrl = self.controller();
-        let report = eval::evaluate_source(
-            &self.select_map,
-            &self.cfg.sim,
-            &ctrl,
-            t.select_episodes,
-            t.select_seed,
-            None,
-            &|_| {},
-        )?;
+        let mut parts = Vec::with_capacity(self.select_maps.len());
+        for src in &self.select_maps {
+            parts.push(eval::evaluate_source(
+                src,
+                &self.cfg.sim,
+                &ctrl,
+                t.select_episodes,
+                t.select_seed,
+                None,
+                &|_| {},
+            )?);
+        }
+        let report = match &parts[..] {
+            [one] => one.clone(),
+            _ => MapReport::merged(&t.select_map, &parts),
+        };
         let better = self
             .best
             .as_ref()
