@@ -81,31 +81,53 @@ impl Adam {
     ) {
         assert!(p.len() == self.m.len() && g.len() == r.len() && r.end <= p.len());
         assert!(target.as_ref().is_none_or(|t| t.len() == p.len()));
-        let c = Coef {
+        let c = self.coef(k, tau);
+        let (p, m, v) = (
+            &mut p[r.clone()],
+            &mut self.m[r.clone()],
+            &mut self.v[r.clone()],
+        );
+        apply_to(&c, p, g, m, v, target.map(|t| &mut t[r]));
+    }
+
+    /// Step `k`'s constants with this optimiser's hyperparameters, for `apply_to`.
+    pub fn coef(&self, k: &StepCoef, tau: f32) -> Coef {
+        Coef {
             step_size: k.step_size,
             bc2_sqrt: k.bc2_sqrt,
             b1: self.beta1,
             b2: self.beta2,
             eps: self.eps,
             tau,
-        };
-        let (p, m, v) = (
-            &mut p[r.clone()],
-            &mut self.m[r.clone()],
-            &mut self.v[r.clone()],
-        );
-        let t = target.map(|t| &mut t[r]);
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F (checked just above).
-            unsafe { sweep_avx512(&c, p, g, m, v, t) };
-            return;
         }
-        sweep(&c, p, g, m, v, t);
     }
 }
 
-struct Coef {
+/// The step over slices of equal length: parameters `p`, gradient `g`, moments `m` and `v`
+/// (and `t`, the target, when given); what `Adam::apply` runs on its own moments' range.
+/// It lets disjoint ranges (one layer each) be stepped on different threads.
+pub fn apply_to(
+    c: &Coef,
+    p: &mut [f32],
+    g: &[f32],
+    m: &mut [f32],
+    v: &mut [f32],
+    t: Option<&mut [f32]>,
+) {
+    assert!(g.len() == p.len() && m.len() == p.len() && v.len() == p.len());
+    assert!(t.as_ref().is_none_or(|t| t.len() == p.len()));
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU has AVX-512F (checked just above).
+        unsafe { sweep_avx512(c, p, g, m, v, t) };
+        return;
+    }
+    sweep(c, p, g, m, v, t);
+}
+
+/// One step's constants (see `Adam::coef`).
+#[derive(Debug, Clone, Copy)]
+pub struct Coef {
     step_size: f32,
     bc2_sqrt: f32,
     b1: f32,

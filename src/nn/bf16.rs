@@ -11,7 +11,7 @@
 //! Forward is taken as Yᵀ so that W is an A operand in its own row-major layout: each
 //! weight then needs two copies, not three.
 
-use super::adam::{Adam, StepCoef};
+use super::adam::{Adam, Coef, StepCoef, apply_to};
 use super::aligned::Aligned;
 use super::amx::{self, pad};
 use super::linear::Linear;
@@ -46,12 +46,12 @@ impl LayerW16 {
         }
     }
 
-    /// Rewrites rows `o0..o1` of the copies from the f32 weight in `p`; `o0` even, and
-    /// `o1 - o0` at most 2 unless `o1` is `l.out` (whole layers are packed pair by pair).
-    pub fn pack_rows(&mut self, l: &Linear, p: &[f32], o0: usize, o1: usize) {
+    /// Rewrites rows `o0..o1` of the copies from the layer's f32 weight `wt` (out × in);
+    /// `o0` even, and `o1 - o0` at most 2 unless `o1` is `l.out` (whole layers are packed
+    /// pair by pair).
+    pub fn pack_rows(&mut self, l: &Linear, wt: &[f32], o0: usize, o1: usize) {
         debug_assert!(o0.is_multiple_of(2) && o1 <= l.out);
         let (inp, ip) = (l.inp, pad(l.inp));
-        let wt = l.weight(p);
         for o in o0..o1 {
             amx::convert(
                 &wt[o * inp..(o + 1) * inp],
@@ -88,7 +88,7 @@ impl NetW16 {
     /// Packs every layer from the f32 parameters (at start, after a load).
     pub fn pack_all<'a>(&mut self, layers: impl IntoIterator<Item = &'a Linear>, p: &[f32]) {
         for (w, l) in self.layers.iter_mut().zip(layers) {
-            w.pack_rows(l, p, 0, l.out);
+            w.pack_rows(l, l.weight(p), 0, l.out);
         }
     }
 }
@@ -115,11 +115,30 @@ fn grad_stride(inp: usize) -> usize {
     inp.div_ceil(16) * 16
 }
 
+/// A layer's region in a network's strided gradient buffer (`GradOut::Strided`): its
+/// weight rows `grad_stride(inp)` apart, then its bias, rounded up to a whole line so that
+/// the next layer's region starts on one.
+pub fn strided_len(l: &Linear) -> usize {
+    (l.out * grad_stride(l.inp) + l.out).div_ceil(16) * 16
+}
+
+impl<'a> LayerGrad<'a> {
+    /// Layer `l`'s gradient in its region of a strided buffer.
+    pub fn strided(g: &'a [f32], l: &Linear) -> LayerGrad<'a> {
+        let stride = grad_stride(l.inp);
+        let (w, b) = g.split_at(l.out * stride);
+        LayerGrad {
+            w,
+            stride,
+            b: &b[..l.out],
+        }
+    }
+}
+
 /// One layer's share of an Adam step `k` with the soft update (exactly
 /// `Adam::step_tracking`'s arithmetic) from the layer's gradient `grad`, rewriting the
-/// layer's bf16 copies in the online (`w`) and target (`t`) networks. It goes two weight
-/// rows at a time and packs them right after their update, while they are in L1:
-/// the step is memory-bound, and a separate packing sweep would read every weight again.
+/// layer's bf16 copies in the online (`w`) and target (`t`) networks: `step_layer_packed`
+/// on the layer's slices of the whole buffers.
 #[allow(clippy::too_many_arguments)]
 pub fn adam_layer_packed(
     adam: &mut Adam,
@@ -127,33 +146,113 @@ pub fn adam_layer_packed(
     l: &Linear,
     p: &mut [f32],
     grad: LayerGrad,
-    mut target: Option<(&mut [f32], &mut LayerW16)>,
+    target: Option<(&mut [f32], &mut LayerW16)>,
     tau: f32,
     w: &mut LayerW16,
 ) {
+    let r = l.offset..l.offset + l.n_params();
+    let c = adam.coef(k, tau);
+    let (t, t16) = match target {
+        Some((t, t16)) => (Some(&mut t[r.clone()]), Some(t16)),
+        None => (None, None),
+    };
+    let s = LayerParams {
+        p: &mut p[r.clone()],
+        m: &mut adam.m[r.clone()],
+        v: &mut adam.v[r],
+        t,
+    };
+    step_layer_packed(&c, l, s, grad, w, t16);
+}
+
+/// One layer's slices (its `n_params` elements each) of a network's parameters, Adam
+/// moments and, for a step that moves the target too, target parameters.
+pub struct LayerParams<'a> {
+    pub p: &'a mut [f32],
+    pub m: &'a mut [f32],
+    pub v: &'a mut [f32],
+    pub t: Option<&'a mut [f32]>,
+}
+
+/// A network's parameters, Adam moments and (when the step moves it) target with its bf16
+/// copies, for layers `0..n`: cut layer by layer from the top by `split_top`, so that each
+/// layer's step can own its slices on another thread.
+pub struct NetParams<'a> {
+    pub p: &'a mut [f32],
+    pub m: &'a mut [f32],
+    pub v: &'a mut [f32],
+    pub t: Option<(&'a mut [f32], &'a mut [LayerW16])>,
+}
+
+impl<'a> NetParams<'a> {
+    /// Splits off layer `i` (`l`), the last one held: what is below it, and its own slices
+    /// with its target copies.
+    pub fn split_top(
+        self,
+        i: usize,
+        l: &Linear,
+    ) -> (NetParams<'a>, LayerParams<'a>, Option<&'a mut LayerW16>) {
+        let (at, n) = (l.offset, l.n_params());
+        let (p, p_l) = self.p.split_at_mut(at);
+        let (m, m_l) = self.m.split_at_mut(at);
+        let (v, v_l) = self.v.split_at_mut(at);
+        let (t, t_l, t16) = match self.t {
+            Some((t, t16)) => {
+                let (t, t_l) = t.split_at_mut(at);
+                let (t16, t16_l) = t16.split_at_mut(i);
+                (Some((t, t16)), Some(&mut t_l[..n]), Some(&mut t16_l[0]))
+            }
+            None => (None, None, None),
+        };
+        let layer = LayerParams {
+            p: &mut p_l[..n],
+            m: &mut m_l[..n],
+            v: &mut v_l[..n],
+            t: t_l,
+        };
+        (NetParams { p, m, v, t }, layer, t16)
+    }
+}
+
+/// The fused step of one layer on its own slices, so that layers can be stepped on
+/// different threads. It goes two weight rows at a time and packs them right after their
+/// update, while they are in L1: the step is memory-bound, and a separate packing sweep
+/// would read every weight again. `t16` (the target's copies) is packed when `s.t` is given.
+pub fn step_layer_packed(
+    c: &Coef,
+    l: &Linear,
+    s: LayerParams,
+    grad: LayerGrad,
+    w: &mut LayerW16,
+    mut t16: Option<&mut LayerW16>,
+) {
     assert_eq!(grad.b.len(), l.out);
-    let (inp, at) = (l.inp, l.offset);
+    let LayerParams { p, m, v, mut t } = s;
+    assert!(p.len() == l.n_params() && t.is_some() == t16.is_some());
+    let (inp, nw) = (l.inp, l.out * l.inp);
     for o0 in (0..l.out).step_by(2) {
         let o1 = (o0 + 2).min(l.out);
         // Row by row: the gradient's rows are `stride` apart. Adam is elementwise, so the
         // bits are those of one sweep.
         for o in o0..o1 {
-            adam.apply(
-                k,
-                at + o * inp..at + (o + 1) * inp,
-                p,
+            let r = o * inp..(o + 1) * inp;
+            let t = t.as_mut().map(|t| &mut t[r.clone()]);
+            apply_to(
+                c,
+                &mut p[r.clone()],
                 grad.row(o, inp),
-                target.as_mut().map(|(t, _)| &mut **t),
-                tau,
+                &mut m[r.clone()],
+                &mut v[r],
+                t,
             );
         }
-        w.pack_rows(l, p, o0, o1);
-        if let Some((target, t)) = target.as_mut() {
-            t.pack_rows(l, target, o0, o1);
+        w.pack_rows(l, &p[..nw], o0, o1);
+        if let (Some(t), Some(t16)) = (t.as_deref(), t16.as_mut()) {
+            t16.pack_rows(l, &t[..nw], o0, o1);
         }
     }
-    let bias = at + l.out * inp..at + l.n_params();
-    adam.apply(k, bias, p, grad.b, target.map(|(t, _)| t), tau);
+    let t = t.map(|t| &mut t[nw..]);
+    apply_to(c, &mut p[nw..], grad.b, &mut m[nw..], &mut v[nw..], t);
 }
 
 /// The per-layer step a fused backward calls: (layer index in parameter order, the layer,
@@ -208,6 +307,9 @@ pub enum GradOut<'a> {
     Layer(&'a mut [f32]),
     /// The cache's scratch (`Cache16::grad`), for a step fused into the backward.
     Scratch,
+    /// This layer's region of a strided buffer (`strided_len`), on 64-byte lines if the
+    /// region is.
+    Strided(&'a mut [f32]),
 }
 
 impl Cache16 {
@@ -371,6 +473,10 @@ pub fn backward(
         GradOut::Scratch => {
             let stride = grad_stride(inp);
             Some((&mut c.g[..out * stride + out], stride))
+        }
+        GradOut::Strided(g) => {
+            let stride = grad_stride(inp);
+            Some((&mut g[..out * stride + out], stride))
         }
     };
     if let Some((g, stride)) = g {

@@ -1,7 +1,8 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers (or leaky ones: `NetConfig::critic_activation`) to a linear Q value.
 
-use super::bf16::{LayerStep, NetW16, Role};
+use super::adam::Coef;
+use super::bf16::{LayerStep, NetParams, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
 use super::{NetConfig, Tensor, tensors_of};
@@ -148,6 +149,28 @@ impl CriticNet {
     ) {
         self.trunk
             .backward_step(&mut w16.layers, 0, dq, batch, &mut c.trunk, None, step);
+    }
+
+    /// The length of the strided gradient buffer `backward_weights_step_parallel` takes.
+    pub fn strided_grad_len(&self) -> usize {
+        self.layers().map(super::bf16::strided_len).sum()
+    }
+
+    /// `backward_weights_step` for two threads, the layers' steps offered to the idle one
+    /// (`Mlp::backward_step_parallel`); gradients go through `g` (`strided_grad_len`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_weights_step_parallel(
+        &self,
+        w16: &mut NetW16,
+        dq: &[f32],
+        batch: usize,
+        c: &mut CriticCache,
+        g: &mut [f32],
+        net: NetParams,
+        coef: &Coef,
+    ) {
+        self.trunk
+            .backward_step_parallel(&mut w16.layers, dq, batch, &mut c.trunk, g, net, coef);
     }
 
     /// dQ/da·dq into `da` (batch × 1) for the last forward, touching no weight gradient:

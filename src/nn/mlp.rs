@@ -1,6 +1,7 @@
 //! A chain of dense layers and the activations a batch leaves behind for backward.
 
-use super::bf16::{self, Cache16, GradOut, LayerStep, LayerW16, Role};
+use super::adam::Coef;
+use super::bf16::{self, Cache16, GradOut, LayerGrad, LayerStep, LayerW16, NetParams, Role};
 use super::linear::{Act, Linear};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -229,5 +230,64 @@ impl Mlp {
             bf16::backward(l, &w16[i], GradOut::Scratch, dz, c16, i, batch, target);
             step(base + i, l, &mut w16[i], c16.grad(l));
         }
+    }
+    /// `backward_step` (without an input gradient) for two threads: each layer's step goes
+    /// to `rayon::join` beside the backward of the layers below it, for the other thread to
+    /// take once it is idle. The two-thread update's critic half runs this: its fused steps
+    /// outlast the actor half by ~30 %, and the actor's thread would otherwise wait. The
+    /// gradients go to `g`, a buffer of every layer's `bf16::strided_len` region in order
+    /// (on 64-byte lines), not to the L2 scratch, since a layer's step may now run after
+    /// the products below it. The bits are
+    /// `backward_step`'s: each layer's step is elementwise, whichever thread takes it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_step_parallel(
+        &self,
+        w16: &mut [LayerW16],
+        dy: &[f32],
+        batch: usize,
+        c: &mut MlpCache,
+        g: &mut [f32],
+        net: NetParams,
+        coef: &Coef,
+    ) {
+        let n = self.layers.len();
+        c.d[n - 1][..batch * self.out()].copy_from_slice(&dy[..batch * self.out()]);
+        self.step_down(n - 1, w16, batch, c, g, net, coef);
+    }
+
+    /// Layer `i`'s backward, then its step beside layers `0..i`'s (recursively).
+    #[allow(clippy::too_many_arguments)]
+    fn step_down(
+        &self,
+        i: usize,
+        w16: &mut [LayerW16],
+        batch: usize,
+        c: &mut MlpCache,
+        g: &mut [f32],
+        net: NetParams,
+        coef: &Coef,
+    ) {
+        let l = &self.layers[i];
+        let len = batch * l.out;
+        l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+        let (before, here) = c.d.split_at_mut(i);
+        let target = before.last_mut().map(|d| &mut d[..]);
+        let at = self.layers[..i].iter().map(bf16::strided_len).sum();
+        let (g_below, g_l) = g.split_at_mut(at);
+        let g_l = &mut g_l[..bf16::strided_len(l)];
+        let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
+        let dz = &here[0][..len];
+        bf16::backward(l, &w16[i], GradOut::Strided(g_l), dz, c16, i, batch, target);
+        let (below, layer, t16) = net.split_top(i, l);
+        let (w_below, w_l) = w16.split_at_mut(i);
+        let grad = LayerGrad::strided(g_l, l);
+        rayon::join(
+            || {
+                if i > 0 {
+                    self.step_down(i - 1, w_below, batch, c, g_below, below, coef);
+                }
+            },
+            || bf16::step_layer_packed(coef, l, layer, grad, &mut w_l[0], t16),
+        );
     }
 }

@@ -5,7 +5,8 @@
 //! exactly the same numbers, so results do not depend on the mode.
 
 use super::replay::Batch;
-use crate::nn::bf16::{Role, adam_layer_packed};
+use crate::nn::aligned::Aligned;
+use crate::nn::bf16::{NetParams, Role, adam_layer_packed};
 use crate::nn::{
     ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, NetW16, Precision,
 };
@@ -171,6 +172,9 @@ struct Buffers {
     twin_tc: CriticCache,
     q2: Vec<f32>,
     dq2: Vec<f32>,
+    /// bf16 on two threads: the critic's layer gradients, each on its own lines
+    /// (`CriticNet::strided_grad_len`; empty otherwise).
+    critic_gs: Aligned<f32>,
 }
 
 /// The bf16 copies of the four networks' weights (bf16 mode only). The targets only run
@@ -262,6 +266,7 @@ impl Ddpg {
             twin_tc: critic.cache(0),
             q2: Vec::new(),
             dq2: Vec::new(),
+            critic_gs: Aligned::zeroed(0),
         };
         Ddpg {
             cfg: cfg.clone(),
@@ -348,6 +353,7 @@ impl Ddpg {
             b.twin_c = c.cache_with(n, bf(Role::Train));
             b.twin_tc = c.cache_with(n, bf(Role::Forward));
         }
+        b.critic_gs = Aligned::zeroed(if bf16 { c.strided_grad_len() } else { 0 });
         self.w16 = bf16.then(|| Box::new(self.packed()));
         Ok(())
     }
@@ -450,6 +456,7 @@ impl Ddpg {
             twin_tc,
             q2,
             dq2,
+            critic_gs,
             ..
         } = buf;
         let (actor, critic) = (&*actor, &*critic);
@@ -464,58 +471,63 @@ impl Ddpg {
             let (critic_p, ascend, twin) = (&*critic_p, &*ascend, twin.as_ref());
             let (wa, wat, wc, wct) = (wa.as_deref(), wat.as_deref(), wc.as_deref(), wct.as_deref());
             let wtw = wtw.as_deref().map(|(w, t)| (w, t));
-            join(
-                parallel,
-                || {
-                    a_next.copy_from_slice(actor.forward_with(actor_t, wat, &b.next, n, actor_tc));
-                    if twin.is_some() {
-                        for (a, e) in a_next.iter_mut().zip(&b.smooth) {
-                            *a = (*a + e).clamp(-1.0, 1.0);
+            let target_half = || {
+                a_next.copy_from_slice(actor.forward_with(actor_t, wat, &b.next, n, actor_tc));
+                if twin.is_some() {
+                    for (a, e) in a_next.iter_mut().zip(&b.smooth) {
+                        *a = (*a + e).clamp(-1.0, 1.0);
+                    }
+                }
+                let q_next = critic.forward_with(critic_t, wct, &b.next, a_next, n, critic_tc);
+                match twin {
+                    None => {
+                        for i in 0..n {
+                            y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
                         }
                     }
-                    let q_next = critic.forward_with(critic_t, wct, &b.next, a_next, n, critic_tc);
-                    match twin {
-                        None => {
-                            for i in 0..n {
-                                y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
-                            }
+                    Some(tw) => {
+                        let q2_next = critic.forward_with(
+                            &tw.t,
+                            wtw.map(|(_, t)| t),
+                            &b.next,
+                            a_next,
+                            n,
+                            twin_tc,
+                        );
+                        for i in 0..n {
+                            let q_min = q_next[i].min(q2_next[i]);
+                            y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_min;
                         }
-                        Some(tw) => {
-                            let q2_next = critic.forward_with(
-                                &tw.t,
-                                wtw.map(|(_, t)| t),
-                                &b.next,
-                                a_next,
-                                n,
-                                twin_tc,
-                            );
-                            for i in 0..n {
-                                let q_min = q_next[i].min(q2_next[i]);
-                                y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_min;
-                            }
-                            q2.copy_from_slice(critic.forward_with(
-                                &tw.p,
-                                wtw.map(|(w, _)| w),
-                                &b.obs,
-                                &b.act,
-                                n,
-                                twin_c,
-                            ));
-                        }
+                        q2.copy_from_slice(critic.forward_with(
+                            &tw.p,
+                            wtw.map(|(w, _)| w),
+                            &b.obs,
+                            &b.act,
+                            n,
+                            twin_c,
+                        ));
                     }
-                    q.copy_from_slice(
-                        critic.forward_with(critic_p, wc, &b.obs, &b.act, n, critic_c),
-                    );
-                },
-                || {
-                    if actor_step {
-                        a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
-                        critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
-                        // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
-                        critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
-                    }
-                },
-            );
+                }
+                q.copy_from_slice(critic.forward_with(critic_p, wc, &b.obs, &b.act, n, critic_c));
+            };
+            let actor_half = || {
+                if actor_step {
+                    a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
+                    critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
+                    // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
+                    critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
+                }
+            };
+            // rayon::join runs its first half here and offers the second to the other
+            // thread, which is asleep after its shorter half of phase 2 and starts late
+            // (~80 µs measured): the longer half stays here. Measured: in bf16 the actor's
+            // when it steps (445 against 390 µs: its backward through the critic costs more
+            // than the third forward), in f32 the target's (1.82–1.92 against 1.72–1.79 ms).
+            if actor_step && wa.is_some() {
+                join(parallel, actor_half, target_half);
+            } else {
+                join(parallel, target_half, actor_half);
+            }
         }
 
         // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N. TD3 reports the first critic's.
@@ -543,6 +555,21 @@ impl Ddpg {
             parallel,
             || {
                 match (wc, wct) {
+                    // bf16 on two threads: the same steps, each offered to the other thread
+                    // beside the products below it (the actor half finishes first).
+                    (Some(w), Some(t)) if parallel => {
+                        let k = critic_adam.begin();
+                        let coef = critic_adam.coef(&k, tau);
+                        let net = NetParams {
+                            p: critic_p,
+                            m: &mut critic_adam.m,
+                            v: &mut critic_adam.v,
+                            t: actor_step.then(|| (&mut critic_t[..], &mut t.layers[..])),
+                        };
+                        critic.backward_weights_step_parallel(
+                            w, dq, n, critic_c, critic_gs, net, &coef,
+                        );
+                    }
                     // bf16: each layer's Adam step right after its gradient (in L2), with the
                     // repack of its bf16 copies; the flat gradient buffer is not used.
                     (Some(w), Some(t)) => {
