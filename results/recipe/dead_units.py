@@ -8,6 +8,9 @@ spaced) through the critic (its input: observation, action, 1) and the actor (ob
 and prints per layer how many units are active on no sample (dead), the mean share of
 units active, and the spread of the outputs over the samples. A critic whose Q is the same
 for every state (the flat actor's seed 2, README "Hierarchical against flat") shows there.
+A critic trained with `train.net.critic_activation = "leaky_relu"` (read from the
+checkpoint's config) runs with its leaky units; "dead" then means negative on every sample
+(such a unit still passes 1 % of its gradient, so it can come back).
 """
 import json
 import struct
@@ -51,7 +54,7 @@ def layers(head, prefix):
     return out
 
 
-def run(tensor, head, prefix, xs, last_act):
+def run(tensor, head, prefix, xs, last_act, slope=0.0):
     ks = layers(head, prefix)
     report = []
     for k in ks:
@@ -60,7 +63,7 @@ def run(tensor, head, prefix, xs, last_act):
         for x in xs:
             ys.append([sum(wi * xi for wi, xi in zip(row, x)) + bi for row, bi in zip(w, b)])
         if k + 1 < len(ks):
-            ys = [[max(0.0, v) for v in y] for y in ys]
+            ys = [[v if v > 0 else slope * v for v in y] for y in ys]
             units = len(b)
             alive = [any(y[u] > 0 for y in ys) for u in range(units)]
             share = sum(sum(v > 0 for v in y) for y in ys) / (units * len(ys))
@@ -89,9 +92,10 @@ def main():
     obs = tensor("replay.obs", rows)
     act = tensor("replay.act", rows)
     import math
-    crit = run(tensor, head, "critic.trunk", [o + a + [1.0] for o, a in zip(obs, act)], lambda v: v)
+    slope = 0.01 if "leaky_relu" in meta.get("navtui", "") else 0.0
+    crit = run(tensor, head, "critic.trunk", [o + a + [1.0] for o, a in zip(obs, act)], lambda v: v, slope)
     actor_prefixes = [p for p in ("actor.trunk",) if f"{p}.0.weight" in head]
-    print(f"{path}: {samples} replay transitions")
+    print(f"{path}: {samples} replay transitions" + (" (leaky critic)" if slope else ""))
     for name, units, dead, x in crit:
         if dead is None:
             print(f"  {name}: Q mean {x[0]:.4f} sd {x[1]:.5f} range {x[2]:.4f}..{x[3]:.4f}")
