@@ -57,16 +57,17 @@ impl MapReport {
     pub fn merged(map: &str, parts: &[MapReport]) -> MapReport {
         let episodes: u64 = parts.iter().map(|r| r.episodes).sum();
         let n = episodes.max(1) as f64;
-        let over_all = |f: &dyn Fn(&MapReport) -> f64| {
-            parts.iter().map(|r| f(r) * r.episodes as f64).sum::<f64>() / n
-        };
-        let wins = |r: &MapReport| r.success * r.episodes as f64;
-        let total_wins: f64 = parts.iter().map(wins).sum();
+        // Rates come back as counts first, so that the same outcomes split differently
+        // between the parts give the same bits (a selection compares them with `>`).
+        let count = |rate: f64, r: &MapReport| (rate * r.episodes as f64).round();
+        let rate =
+            |f: &dyn Fn(&MapReport) -> f64| parts.iter().map(|r| count(f(r), r)).sum::<f64>() / n;
+        let total_wins: f64 = parts.iter().map(|r| count(r.success, r)).sum();
         let over_wins = |f: &dyn Fn(&MapReport) -> Option<f64>| {
             (total_wins > 0.0).then(|| {
                 parts
                     .iter()
-                    .filter_map(|r| f(r).map(|v| v * wins(r)))
+                    .filter_map(|r| f(r).map(|v| v * count(r.success, r)))
                     .sum::<f64>()
                     / total_wins
             })
@@ -78,13 +79,17 @@ impl MapReport {
                 .map_or_else(String::new, |r| r.controller.clone()),
             episodes,
             seed: parts.first().map_or(0, |r| r.seed),
-            success: over_all(&|r| r.success),
-            collision: over_all(&|r| r.collision),
-            timeout: over_all(&|r| r.timeout),
+            success: rate(&|r| r.success),
+            collision: rate(&|r| r.collision),
+            timeout: rate(&|r| r.timeout),
             mean_steps: over_wins(&|r| r.mean_steps),
             mean_path_length: over_wins(&|r| r.mean_path_length),
             path_ratio: over_wins(&|r| r.path_ratio),
-            mean_return: over_all(&|r| r.mean_return),
+            mean_return: parts
+                .iter()
+                .map(|r| r.mean_return * r.episodes as f64)
+                .sum::<f64>()
+                / n,
             ceiling: parts.iter().try_fold(
                 Ceiling {
                     solved: 0,
@@ -387,6 +392,17 @@ mod tests {
         assert!((m.path_ratio.unwrap() - 1.5).abs() < 1e-12);
         let c = m.ceiling.unwrap();
         assert_eq!((c.solved, c.unsolvable, c.undecided), (340, 2, 0));
+        // The same 15 wins in 200 episodes, split 1 + 14 or 0 + 15: the same bits.
+        let a = MapReport::merged(
+            "x",
+            &[part(100, 0.01, Some(1.0), 0), part(100, 0.14, Some(1.0), 0)],
+        );
+        let b = MapReport::merged(
+            "x",
+            &[part(100, 0.0, None, 0), part(100, 0.15, Some(1.0), 0)],
+        );
+        assert_eq!(a.success, b.success);
+        assert_eq!(a.success, 15.0 / 200.0);
         // No successes anywhere: no per-success means; a part without a ceiling: none.
         let mut none = part(10, 0.0, None, 0);
         none.ceiling = None;

@@ -1113,6 +1113,17 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
         let e = Trainer::new(c, 3).err().expect("refused").to_string();
         assert!(e.contains(why), "{bad}: {e}");
     }
+    // A map file with a `+` in its name is one map, not two.
+    std::fs::create_dir_all(&dir).unwrap();
+    let plus = dir.join("a+b.toml");
+    std::fs::copy("maps/env1.toml", &plus).unwrap();
+    let mut c = cfg.clone();
+    c.train.select_map = plus.to_str().unwrap().into();
+    assert!(Trainer::new(c, 3).is_ok());
+    let mut c = cfg.clone();
+    c.train.select_map = " ".into();
+    let e = Trainer::new(c, 3).err().expect("refused").to_string();
+    assert!(e.contains("train.select_map is empty"), "{e}");
     let mut c = cfg.clone();
     c.train.select_map = vec!["env1"; 17].join("+");
     let e = Trainer::new(c, 3).err().expect("refused").to_string();

@@ -231,6 +231,8 @@ impl Mlp {
             step(base + i, l, &mut w16[i], c16.grad(l));
         }
     }
+    /// For one chain whose layers are the whole network in `net` and `g` (the critic's
+    /// trunk: its first layer at offset 0, its target copies indexed like its layers).
     /// `backward_step` (without an input gradient) for two threads: each layer's step goes
     /// to `rayon::join` beside the backward of the layers below it, for the other thread to
     /// take once it is idle. The two-thread update's critic half runs this: its fused steps

@@ -809,6 +809,11 @@ mod tests {
         assert_eq!(one.critic_p, two.critic_p);
         assert_eq!(one.actor_t, two.actor_t);
         assert_eq!(one.critic_t, two.critic_t);
+        // The two-thread path steps the critic's layers on their own slices.
+        assert!(one.critic_adam.m == two.critic_adam.m && one.critic_adam.v == two.critic_adam.v);
+        assert!(one.actor_adam.m == two.actor_adam.m && one.actor_adam.v == two.actor_adam.v);
+        let (w1, w2) = (one.w16.as_ref().unwrap(), two.w16.as_ref().unwrap());
+        assert!(w1.critic.layers == w2.critic.layers && w1.critic_t.layers == w2.critic_t.layers);
         assert!(one.critic_p != f.critic_p, "bf16 took effect");
         // Adam moves each weight by at most ~lr per step whatever the gradient's rounding, so
         // after 5 steps the runs stay within a few lr of each other.
@@ -955,6 +960,8 @@ mod tests {
         }
         let (t1, t2) = (one.twin.as_ref().unwrap(), two.twin.as_ref().unwrap());
         assert!(t1.p == t2.p && t1.t == t2.t && one.actor_p == two.actor_p);
+        assert!(one.critic_p == two.critic_p && one.critic_t == two.critic_t);
+        assert!(one.critic_adam.m == two.critic_adam.m && one.critic_adam.v == two.critic_adam.v);
         assert!(
             t1.p != f.twin.as_ref().unwrap().p,
             "bf16 took effect on the twin"

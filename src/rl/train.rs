@@ -161,6 +161,15 @@ const MAX_SELECT_PARTS: usize = 16;
 
 /// `train.select_map`'s parts: one map or generator, or several joined by `+`.
 fn select_maps(spec: &str) -> anyhow::Result<Vec<MapSource>> {
+    if spec.trim().is_empty() {
+        anyhow::bail!(
+            "train.select_map is empty: name a map, a generator, or several joined by `+`"
+        );
+    }
+    // A whole name that resolves is one map (a file may have a `+` in its name).
+    if let Ok(one) = MapSource::resolve(spec.trim()) {
+        return Ok(vec![one]);
+    }
     let parts: Vec<&str> = spec.split('+').map(str::trim).collect();
     if parts.len() > MAX_SELECT_PARTS {
         anyhow::bail!(
