@@ -339,23 +339,30 @@ mod tests {
         }
     }
 
+    /// A small critic with the given hidden activation, its parameters, and a batch of
+    /// observations, actions and loss weights.
+    fn critic_case(activation: Act) -> (CriticNet, Vec<f32>, usize, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let mut r = rng();
+        let net = CriticNet::new(
+            8,
+            &NetConfig {
+                critic_activation: activation,
+                ..small()
+            },
+        );
+        let mut p = vec![0.0; net.n_params];
+        net.init(&mut p, &mut r, 0.0);
+        let batch = 6;
+        let obs = observations(batch, &mut r);
+        let act = random(batch, &mut r);
+        let w = random(batch, &mut r);
+        (net, p, batch, obs, act, w)
+    }
+
     #[test]
     fn critic_gradients_weights_and_action() {
         for activation in [Act::Relu, Act::LeakyRelu] {
-            let mut r = rng();
-            let net = CriticNet::new(
-                8,
-                &NetConfig {
-                    critic_activation: activation,
-                    ..small()
-                },
-            );
-            let mut p = vec![0.0; net.n_params];
-            net.init(&mut p, &mut r, 0.0);
-            let batch = 6;
-            let obs = observations(batch, &mut r);
-            let act = random(batch, &mut r);
-            let w = random(batch, &mut r);
+            let (net, p, batch, obs, act, w) = critic_case(activation);
             let mut c = net.cache(batch);
             net.forward(&p, &obs, &act, batch, &mut c);
             let mut g = vec![0.0; net.n_params];
@@ -438,20 +445,7 @@ mod tests {
             check_bf16(&format!("{kind} actor (bf16)"), &mut p, &g, &mut loss);
         }
         for activation in [Act::Relu, Act::LeakyRelu] {
-            let mut r = rng();
-            let net = CriticNet::new(
-                8,
-                &NetConfig {
-                    critic_activation: activation,
-                    ..small()
-                },
-            );
-            let mut p = vec![0.0; net.n_params];
-            net.init(&mut p, &mut r, 0.0);
-            let batch = 6;
-            let obs = observations(batch, &mut r);
-            let act = random(batch, &mut r);
-            let w = random(batch, &mut r);
+            let (net, p, batch, obs, act, w) = critic_case(activation);
             let w16 = net.w16(&p, true);
             let mut c = net.cache_with(batch, Some(bf16::Role::Train));
             net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
