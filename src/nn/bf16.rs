@@ -122,6 +122,14 @@ pub fn strided_len(l: &Linear) -> usize {
     (l.out * grad_stride(l.inp) + l.out).div_ceil(16) * 16
 }
 
+/// Layer `l`'s gradient region at the start of `g` (weight rows `grad_stride(inp)` apart,
+/// then the bias), with its row stride: where `backward` writes what `LayerGrad::strided`
+/// reads.
+fn strided_region<'a>(g: &'a mut [f32], l: &Linear) -> (&'a mut [f32], usize) {
+    let stride = grad_stride(l.inp);
+    (&mut g[..l.out * stride + l.out], stride)
+}
+
 impl<'a> LayerGrad<'a> {
     /// Layer `l`'s gradient in its region of a strided buffer.
     pub fn strided(g: &'a [f32], l: &Linear) -> LayerGrad<'a> {
@@ -345,13 +353,7 @@ impl Cache16 {
 
     /// The gradient the last `backward` with `GradOut::Scratch` wrote for layer `l`.
     pub fn grad(&self, l: &Linear) -> LayerGrad<'_> {
-        let stride = grad_stride(l.inp);
-        let (w, b) = self.g.split_at(l.out * stride);
-        LayerGrad {
-            w,
-            stride,
-            b: &b[..l.out],
-        }
+        LayerGrad::strided(&self.g, l)
     }
 
     /// Rounds a layer's input (batch × n, row-major f32) into its bf16 layouts.
@@ -470,14 +472,8 @@ pub fn backward(
     let g = match g {
         GradOut::None => None,
         GradOut::Layer(g) => Some((&mut g[..l.n_params()], inp)),
-        GradOut::Scratch => {
-            let stride = grad_stride(inp);
-            Some((&mut c.g[..out * stride + out], stride))
-        }
-        GradOut::Strided(g) => {
-            let stride = grad_stride(inp);
-            Some((&mut g[..out * stride + out], stride))
-        }
+        GradOut::Scratch => Some(strided_region(&mut c.g, l)),
+        GradOut::Strided(g) => Some(strided_region(g, l)),
     };
     if let Some((g, stride)) = g {
         assert!(!bufs.xb.is_empty(), "cache built without weight gradients");

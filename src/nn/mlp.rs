@@ -231,16 +231,18 @@ impl Mlp {
             step(base + i, l, &mut w16[i], c16.grad(l));
         }
     }
-    /// For one chain whose layers are the whole network in `net` and `g` (the critic's
-    /// trunk: its first layer at offset 0, its target copies indexed like its layers).
+
     /// `backward_step` (without an input gradient) for two threads: each layer's step goes
     /// to `rayon::join` beside the backward of the layers below it, for the other thread to
     /// take once it is idle. The two-thread update's critic half runs this: its fused steps
     /// outlast the actor half by ~30 %, and the actor's thread would otherwise wait. The
     /// gradients go to `g`, a buffer of every layer's `bf16::strided_len` region in order
     /// (on 64-byte lines), not to the L2 scratch, since a layer's step may now run after
-    /// the products below it. The bits are
-    /// `backward_step`'s: each layer's step is elementwise, whichever thread takes it.
+    /// the products below it. The bits are `backward_step`'s: each layer's step is
+    /// elementwise, whichever thread takes it.
+    ///
+    /// For one chain that is the whole network in `net` and `g` (the critic's trunk: its
+    /// first layer at offset 0, its target copies indexed like its layers).
     #[allow(clippy::too_many_arguments)]
     pub fn backward_step_parallel(
         &self,
