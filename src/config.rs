@@ -155,6 +155,10 @@ impl Config {
                     toml::Value::try_from(self.train.net.critic_activation).expect("a name")
                 });
             }
+            if let Some(toml::Value::Table(ddpg)) = t.get_mut("ddpg") {
+                ddpg.entry("n_step")
+                    .or_insert_with(|| (self.train.ddpg.n_step as i64).into());
+            }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
                 t.insert("td3".into(), td3.into());

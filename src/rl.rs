@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod ddpg;
 pub mod noise;
+pub mod nstep;
 pub mod replay;
 pub mod run;
 pub mod train;

@@ -1130,3 +1130,64 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
     assert!(e.contains("17 maps joined by `+`, at most 16"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
+    let dir = tmp("nstep");
+    let cfg = |n: usize| {
+        let mut c = small(8);
+        c.train.ddpg.n_step = n;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| {
+        let mut t = Trainer::new(c, 5).unwrap();
+        let out = Outputs {
+            stem: dir.join(stem),
+        };
+        run(&mut t, &out, stop, &AtomicBool::new(false), false).unwrap();
+        (t, out)
+    };
+    let (one, _) = train(cfg(1), "one", None);
+    let (full, _) = train(cfg(3), "full", None);
+    // The same episodes' steps reach the memory as different transitions.
+    assert!(one.replay.rew != full.replay.rew);
+    assert!(one.agent.critic_p != full.agent.critic_p);
+    let (part, out) = train(cfg(3), "part", Some(3));
+    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    same_state(&part, &resumed);
+    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+    same_state(&full, &resumed);
+    for ext in ["safetensors", "csv"] {
+        let (a, b) = (
+            dir.join(format!("full.{ext}")),
+            dir.join(format!("part.{ext}")),
+        );
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{ext}"
+        );
+    }
+    // The policy records it; the paper's 1 is not written at all.
+    let meta = std::fs::read_to_string(dir.join("full.toml")).unwrap();
+    assert!(meta.contains("n_step = 3"), "{meta}");
+    let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
+    assert!(!meta.contains("n_step"), "{meta}");
+    // Out of range: a clear refusal before training.
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    for bad in ["0", "65"] {
+        let o = Command::new(bin)
+            .args(["train", "--no-ui", "--episodes", "1", "--set"])
+            .arg(format!("train.ddpg.n_step={bad}"))
+            .arg("--out")
+            .arg(dir.join("bad"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains("train.ddpg.n_step must be between 1 and 64"),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

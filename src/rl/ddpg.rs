@@ -23,7 +23,19 @@ pub struct DdpgConfig {
     pub replay_capacity: usize,
     /// Transitions in memory before updates start (at least `batch`).
     pub warmup: usize,
+    /// Steps summed into each stored transition's reward (`rl::nstep`), bootstrapped with
+    /// γ^n. The paper's 1 is left out of written files, so its presets write what they
+    /// always did.
+    #[serde(skip_serializing_if = "is_one")]
+    pub n_step: usize,
 }
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
+/// `train.ddpg.n_step` at most: each pending step holds an observation.
+pub const MAX_N_STEP: usize = 64;
 
 impl Default for DdpgConfig {
     fn default() -> Self {
@@ -35,6 +47,7 @@ impl Default for DdpgConfig {
             batch: 32,
             replay_capacity: 7000,
             warmup: 32,
+            n_step: 1,
         }
     }
 }
@@ -52,6 +65,12 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg learning rates must be in (0, 1], got actor_lr {} and critic_lr {}",
                 self.actor_lr, self.critic_lr
+            ));
+        }
+        if !(1..=MAX_N_STEP).contains(&self.n_step) {
+            return Err(format!(
+                "train.ddpg.n_step must be between 1 and {MAX_N_STEP}, got {}",
+                self.n_step
             ));
         }
         if self.batch == 0 {
@@ -404,7 +423,9 @@ impl Ddpg {
     pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);
-        let (gamma, tau) = (self.cfg.gamma as f32, self.cfg.tau as f32);
+        // An n-step transition bootstraps n steps ahead (`rl::nstep`); γ^1 is γ's own bits.
+        let gamma = self.cfg.gamma.powi(self.cfg.n_step as i32) as f32;
+        let tau = self.cfg.tau as f32;
         let actor_step = self.actor_steps_next();
         let Ddpg {
             actor,

@@ -8,6 +8,7 @@
 pub use super::config::{Schedule, StageConfig, TrainConfig};
 use super::ddpg::{Algo, Ddpg, UpdateStats};
 use super::noise::Noise;
+use super::nstep::NStep;
 use super::replay::{Batch, Replay};
 use crate::config::Config;
 use crate::eval::{self, MapReport};
@@ -137,6 +138,8 @@ pub struct Trainer {
     stages: Vec<Stage>,
     pub agent: Ddpg,
     pub replay: Replay,
+    /// Between the environment and `replay`: n-step returns (`train.ddpg.n_step`).
+    window: NStep,
     noise: Noise,
     batch: Batch,
     /// Episodes finished, environment steps and updates taken.
@@ -226,6 +229,7 @@ impl Trainer {
         };
         Ok(Trainer {
             replay: Replay::new(t.ddpg.replay_capacity, obs_len),
+            window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
             noise: Noise::default(),
             agent,
@@ -340,6 +344,7 @@ impl Trainer {
             .train_episode(self.seed, e.saturating_sub(s.first))?;
         s.env.reset(&spec);
         self.noise.reset();
+        self.window.clear();
         self.cur = Some(Current {
             stage,
             noise_rng: seed::rng(self.seed, Stream::Noise, 0, e),
@@ -376,12 +381,14 @@ impl Trainer {
         // Step and store. Only reach and collision terminate; the step limit truncates, and
         // the update bootstraps through it.
         let step = env.step(a);
-        self.replay.push(
+        self.window.push(
+            &mut self.replay,
             &cur.obs,
             a as f32,
-            step.reward as f32,
+            step.reward,
             env.observation(),
             step.terminated,
+            step.done(),
         );
         cur.obs.copy_from_slice(env.observation());
         cur.ret += step.reward;
