@@ -47,6 +47,9 @@ fn training_steps_do_not_allocate() {
         }
         cfg.train.episodes = 1000;
         cfg.train.parallel_update = parallel;
+        // The n-step window (its own preallocated ring) on the two-thread half of the modes,
+        // the paper's one-step transitions on the other.
+        cfg.train.ddpg.n_step = if parallel { 3 } else { 1 };
         cfg.train.net.trunk = vec![64, 64];
         cfg.train.net.critic = vec![64, 64];
         let mut t = Trainer::new(cfg, 1).unwrap();
@@ -75,7 +78,10 @@ fn training_steps_do_not_allocate() {
             steps += 1;
         }
         assert!(steps >= 5, "episode too short to measure");
-        let mode = format!("{algo:?}, parallel {parallel}, bf16 {bf16}");
+        let mode = format!(
+            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}",
+            t.cfg.train.ddpg.n_step
+        );
         if bf16 {
             assert!(
                 tiles >= 40 * steps,

@@ -1153,20 +1153,30 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
     // The same episodes' steps reach the memory as different transitions.
     assert!(one.replay.rew != full.replay.rew);
     assert!(one.agent.critic_p != full.agent.critic_p);
-    let (part, out) = train(cfg(3), "part", Some(3));
-    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
-    same_state(&part, &resumed);
-    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
-    same_state(&full, &resumed);
-    for ext in ["safetensors", "csv"] {
-        let (a, b) = (
-            dir.join(format!("full.{ext}")),
-            dir.join(format!("part.{ext}")),
-        );
-        assert!(
-            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
-            "{ext}"
-        );
+    // A resume is byte-identical, for DDPG and TD3 (the same γ^n in both targets).
+    let td3 = || {
+        let mut c = cfg(3);
+        c.train.algo = navtui::rl::ddpg::Algo::Td3;
+        c
+    };
+    let (full_td3, _) = train(td3(), "full-td3", None);
+    for (c, whole, stem) in [(cfg(3), &full, "part"), (td3(), &full_td3, "part-td3")] {
+        let (part, out) = train(c, stem, Some(3));
+        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+        same_state(&part, &resumed);
+        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+        same_state(whole, &resumed);
+        let full_stem = if stem == "part" { "full" } else { "full-td3" };
+        for ext in ["safetensors", "csv"] {
+            let (a, b) = (
+                dir.join(format!("{full_stem}.{ext}")),
+                dir.join(format!("{stem}.{ext}")),
+            );
+            assert!(
+                std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+                "{stem}.{ext}"
+            );
+        }
     }
     // The policy records it; the paper's 1 is not written at all.
     let meta = std::fs::read_to_string(dir.join("full.toml")).unwrap();

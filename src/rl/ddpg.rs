@@ -423,8 +423,10 @@ impl Ddpg {
     pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);
-        // An n-step transition bootstraps n steps ahead (`rl::nstep`); γ^1 is γ's own bits.
-        let gamma = self.cfg.gamma.powi(self.cfg.n_step as i32) as f32;
+        // An n-step transition bootstraps n steps ahead (`rl::nstep`). Multiplied out, not
+        // `powi` (whose rounding Rust leaves open): the same bits on every toolchain, and
+        // γ's own for n = 1.
+        let gamma = (0..self.cfg.n_step).fold(1.0f64, |g, _| g * self.cfg.gamma) as f32;
         let tau = self.cfg.tau as f32;
         let actor_step = self.actor_steps_next();
         let Ddpg {

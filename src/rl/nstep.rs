@@ -4,9 +4,12 @@
 //! steps back in one update instead of n.
 //!
 //! An episode that terminates (reach, collision) flushes its window: every pending start
-//! gets the rewards up to the end and no bootstrap. One truncated by the step limit drops
-//! its last n − 1 starts: their windows are short, and the memory's transitions all
-//! bootstrap with the same γ^n (the step limit ends ≤ 5 % of the recipe's episodes).
+//! gets the rewards up to the end and no bootstrap. One truncated by the step limit (or
+//! abandoned, or cut by a map switch in the interactive session) drops its last
+//! min(n − 1, steps) starts: their windows are short, and every bootstrapped transition in
+//! the memory is bootstrapped with the same γ^n. Truncations are rare (the recipe's
+//! selected actors time out in 0–1 % of the bundled maps' evaluation episodes, 3.5 % of the
+//! generated ones: README).
 
 use super::replay::Replay;
 
@@ -40,7 +43,7 @@ impl NStep {
         }
     }
 
-    /// Forgets the pending steps (a new episode, or one abandoned).
+    /// Forgets the pending steps (a new episode, one abandoned, a restore).
     pub fn clear(&mut self) {
         self.head = 0;
         self.len = 0;

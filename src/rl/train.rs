@@ -262,7 +262,8 @@ impl Trainer {
     }
 
     /// Trains on `map` from the next episode on, whatever the schedule says (the session's
-    /// map keys). Not part of a headless run: it changes what the run learns from.
+    /// map keys). Not part of a headless run: it changes what the run learns from. The
+    /// episode under way ends as `abandon_episode` ends one.
     pub fn set_map(&mut self, map: Map) -> anyhow::Result<()> {
         let stage = Stage::of_map(map, &self.cfg.sim, 0, 0)?;
         match self.map_override {
@@ -273,6 +274,7 @@ impl Trainer {
             }
         }
         self.cur = None;
+        self.window.clear();
         Ok(())
     }
 
@@ -312,11 +314,13 @@ impl Trainer {
     }
 
     /// Abandons the episode under way (the session's "next episode"): the next step starts a
-    /// fresh one. What it stored in the replay memory stays.
+    /// fresh one. What it stored in the replay memory stays; with `n_step` > 1 the steps
+    /// still pending in the window (at most n − 1) are dropped, as at a truncation.
     pub fn abandon_episode(&mut self) {
         if self.cur.take().is_some() {
             self.episode += 1;
         }
+        self.window.clear();
     }
 
     /// Return so far, and σ, of the episode under way.
@@ -580,5 +584,6 @@ impl Trainer {
         self.total_steps = total_steps;
         self.updates = updates;
         self.cur = None;
+        self.window.clear();
     }
 }
