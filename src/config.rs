@@ -10,7 +10,7 @@ use std::path::Path;
 /// Experiment 5, navtui's recipe: what the study in the README measured to help, as the
 /// `--set` values it applies over experiment 4. Like every preset it replaces a config file's
 /// values for the keys it names; `--set` is applied after it and wins.
-pub const RECIPE: [&str; 7] = [
+pub const RECIPE: [&str; 9] = [
     "train.ddpg.actor_lr=3e-5",
     "sim.observation=egocentric",
     "train.ddpg.replay_capacity=100000",
@@ -18,6 +18,8 @@ pub const RECIPE: [&str; 7] = [
     "train.ddpg.gamma=0.97",
     "sim.reward.r_collision=-5.0",
     "train.gen_every=1",
+    "train.select_map=\"env2+gen:mixed\"",
+    "train.select_episodes=500",
 ];
 
 /// Bytes the replay memory may take (a checkpoint holds it whole and must stay under its
