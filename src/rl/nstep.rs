@@ -1,7 +1,7 @@
 //! n-step returns: the window between the environment and the replay memory that turns
 //! one-step transitions into (s_t, a_t, r_t + γ r_{t+1} + … + γ^{n−1} r_{t+n−1}, s_{t+n}),
 //! which the update bootstraps with γ^n (`Ddpg::update`). A collision's cost then reaches n
-//! steps back in one update instead of n.
+//! steps back through one bootstrap instead of through n.
 //!
 //! An episode that terminates (reach, collision) flushes its window: every pending start
 //! gets the rewards up to the end and no bootstrap. One truncated by the step limit (or
