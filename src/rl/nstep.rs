@@ -43,7 +43,7 @@ impl NStep {
         }
     }
 
-    /// Forgets the pending steps (a new episode, one abandoned, a restore).
+    /// Forgets the pending steps (at the start of every episode).
     pub fn clear(&mut self) {
         self.head = 0;
         self.len = 0;

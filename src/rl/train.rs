@@ -274,7 +274,6 @@ impl Trainer {
             }
         }
         self.cur = None;
-        self.window.clear();
         Ok(())
     }
 
@@ -315,12 +314,12 @@ impl Trainer {
 
     /// Abandons the episode under way (the session's "next episode"): the next step starts a
     /// fresh one. What it stored in the replay memory stays; with `n_step` > 1 the steps
-    /// still pending in the window (at most n − 1) are dropped, as at a truncation.
+    /// still pending in the window (at most n − 1) are dropped when the next one begins, as at
+    /// a truncation.
     pub fn abandon_episode(&mut self) {
         if self.cur.take().is_some() {
             self.episode += 1;
         }
-        self.window.clear();
     }
 
     /// Return so far, and σ, of the episode under way.
@@ -348,6 +347,9 @@ impl Trainer {
             .train_episode(self.seed, e.saturating_sub(s.first))?;
         s.env.reset(&spec);
         self.noise.reset();
+        // The one place the window is emptied: every way an episode ends without its last
+        // step (abandoned, a map switch, a restore) sets `cur` to None and so comes here
+        // before the next push.
         self.window.clear();
         self.cur = Some(Current {
             stage,
@@ -584,6 +586,5 @@ impl Trainer {
         self.total_steps = total_steps;
         self.updates = updates;
         self.cur = None;
-        self.window.clear();
     }
 }
