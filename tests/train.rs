@@ -3,7 +3,7 @@
 //! and a real (tiny) learning run.
 
 mod common;
-use common::succeeds;
+use common::{same_files, succeeds};
 
 use navtui::config::Config;
 use navtui::controller::Controller;
@@ -913,16 +913,13 @@ fn td3_repeats_resumes_byte_identically_and_ignores_the_thread_count() {
         same_state(&t, &resumed);
         run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
         same_state(&full, &resumed);
-        for ext in ["safetensors", "last.safetensors", "csv"] {
-            let (a, b) = (
-                dir.join(format!("full.{ext}")),
-                dir.join(format!("part.{ext}")),
-            );
-            assert!(
-                std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
-                "{p} {ext} differs"
-            );
-        }
+        same_files(
+            &dir,
+            "full",
+            "part",
+            &["safetensors", "last.safetensors", "csv"],
+            &format!("TD3 {p} resume"),
+        );
         // TD3 is a different learner from DDPG on the same seed.
         let mut d = Trainer::new(small(12), 8).unwrap();
         run(
@@ -1160,23 +1157,22 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
         c
     };
     let (full_td3, _) = train(td3(), "full-td3", None);
-    for (c, whole, stem) in [(cfg(3), &full, "part"), (td3(), &full_td3, "part-td3")] {
+    for (c, whole, whole_stem, stem) in [
+        (cfg(3), &full, "full", "part"),
+        (td3(), &full_td3, "full-td3", "part-td3"),
+    ] {
         let (part, out) = train(c, stem, Some(3));
         let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
         same_state(&part, &resumed);
         run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
         same_state(whole, &resumed);
-        let full_stem = if stem == "part" { "full" } else { "full-td3" };
-        for ext in ["safetensors", "csv"] {
-            let (a, b) = (
-                dir.join(format!("{full_stem}.{ext}")),
-                dir.join(format!("{stem}.{ext}")),
-            );
-            assert!(
-                std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
-                "{stem}.{ext}"
-            );
-        }
+        same_files(
+            &dir,
+            whole_stem,
+            stem,
+            &["safetensors", "csv"],
+            "n-step resume",
+        );
     }
     // The policy records it; the paper's 1 is not written at all.
     let meta = std::fs::read_to_string(dir.join("full.toml")).unwrap();

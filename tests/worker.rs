@@ -2,6 +2,7 @@
 //! target, and a clean quit.
 
 mod common;
+use common::same_files;
 
 use navtui::config::Config;
 use navtui::worker::{Command, Mode, Report, Snapshot, Speed, WorkerConfig, WorkerHandle, spawn};
@@ -212,16 +213,13 @@ fn the_live_run_is_the_headless_run() {
     }
     h.commands.send(Command::Quit).unwrap();
     h.thread.join().unwrap();
-    for ext in ["csv", "safetensors", "last.safetensors"] {
-        let (a, b) = (
-            dir.join(format!("headless.{ext}")),
-            dir.join(format!("live.{ext}")),
-        );
-        assert!(
-            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
-            "{ext} differs between the live and the headless run"
-        );
-    }
+    same_files(
+        &dir,
+        "headless",
+        "live",
+        &["csv", "safetensors", "last.safetensors"],
+        "the live and the headless run",
+    );
     let csv = std::fs::read_to_string(dir.join("live.csv")).unwrap();
     let maps: Vec<&str> = csv
         .lines()
