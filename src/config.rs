@@ -156,6 +156,9 @@ impl Config {
                 net.entry("critic_activation").or_insert_with(|| {
                     toml::Value::try_from(self.train.net.critic_activation).expect("a name")
                 });
+                net.entry("critic_norm").or_insert_with(|| {
+                    toml::Value::try_from(self.train.net.critic_norm).expect("a name")
+                });
             }
             if let Some(toml::Value::Table(ddpg)) = t.get_mut("ddpg") {
                 ddpg.entry("n_step")
@@ -322,6 +325,20 @@ mod tests {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn critic_norm_takes_a_set_and_is_written_only_when_not_none() {
+        use crate::nn::CriticNorm;
+        assert!(!Config::default().to_toml().contains("critic_norm"));
+        let cfg =
+            Config::load_with_overrides(None, &sets(&["train.net.critic_norm=layer"])).unwrap();
+        assert_eq!(cfg.train.net.critic_norm, CriticNorm::Layer);
+        assert!(cfg.to_toml().contains("critic_norm = \"layer\""));
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        let e =
+            Config::load_with_overrides(None, &sets(&["train.net.critic_norm=batch"])).unwrap_err();
+        assert!(e.to_string().contains("unknown variant `batch`"), "{e}");
     }
 
     #[test]

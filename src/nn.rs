@@ -12,6 +12,7 @@ pub mod gemm;
 pub mod io;
 pub mod linear;
 pub mod mlp;
+pub mod norm;
 
 pub use actor::{ActorCache, ActorKind, ActorNet};
 pub use adam::{Adam, soft_update};
@@ -38,6 +39,26 @@ pub struct NetConfig {
     /// presets write what they always did.
     #[serde(skip_serializing_if = "is_relu")]
     pub critic_activation: linear::Act,
+    /// `layer`: the critic's hidden layers are layer-normalised before their activation
+    /// (`nn::norm`; no parameters added). Left out of written files at its default, `none`.
+    #[serde(skip_serializing_if = "CriticNorm::is_none")]
+    pub critic_norm: CriticNorm,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CriticNorm {
+    /// The paper's plain layers.
+    #[default]
+    None,
+    /// Layer normalisation without gain or bias before each hidden activation.
+    Layer,
+}
+
+impl CriticNorm {
+    fn is_none(&self) -> bool {
+        *self == CriticNorm::None
+    }
 }
 
 fn is_relu(a: &linear::Act) -> bool {
@@ -53,6 +74,7 @@ impl Default for NetConfig {
             critic: vec![300, 400, 400, 400, 400, 300, 10],
             output_init: 3e-3,
             critic_activation: linear::Act::Relu,
+            critic_norm: CriticNorm::None,
         }
     }
 }
@@ -339,14 +361,24 @@ mod tests {
         }
     }
 
-    /// A small critic with the given hidden activation, its parameters, and a batch of
-    /// observations, actions and loss weights.
-    fn critic_case(activation: Act) -> (CriticNet, Vec<f32>, usize, Vec<f32>, Vec<f32>, Vec<f32>) {
+    /// The critic variants the gradient checks go over: hidden activation, normalisation.
+    const CRITICS: [(Act, CriticNorm); 3] = [
+        (Act::Relu, CriticNorm::None),
+        (Act::LeakyRelu, CriticNorm::None),
+        (Act::Relu, CriticNorm::Layer),
+    ];
+
+    /// A small critic with the given hidden activation and normalisation, its parameters,
+    /// and a batch of observations, actions and loss weights.
+    fn critic_case(
+        (activation, norm): (Act, CriticNorm),
+    ) -> (CriticNet, Vec<f32>, usize, Vec<f32>, Vec<f32>, Vec<f32>) {
         let mut r = rng();
         let net = CriticNet::new(
             8,
             &NetConfig {
                 critic_activation: activation,
+                critic_norm: norm,
                 ..small()
             },
         );
@@ -361,8 +393,8 @@ mod tests {
 
     #[test]
     fn critic_gradients_weights_and_action() {
-        for activation in [Act::Relu, Act::LeakyRelu] {
-            let (net, p, batch, obs, act, w) = critic_case(activation);
+        for variant in CRITICS {
+            let (net, p, batch, obs, act, w) = critic_case(variant);
             let mut c = net.cache(batch);
             net.forward(&p, &obs, &act, batch, &mut c);
             let mut g = vec![0.0; net.n_params];
@@ -377,7 +409,7 @@ mod tests {
             };
             let acts = act.clone();
             check(
-                &format!("critic weights ({activation:?})"),
+                &format!("critic weights ({variant:?})"),
                 &mut p.clone(),
                 &g,
                 0..net.n_params,
@@ -385,7 +417,7 @@ mod tests {
             );
             let pc = p.clone();
             check(
-                &format!("critic action ({activation:?})"),
+                &format!("critic action ({variant:?})"),
                 &mut act.clone(),
                 &da,
                 0..batch,
@@ -444,8 +476,8 @@ mod tests {
             };
             check_bf16(&format!("{kind} actor (bf16)"), &mut p, &g, &mut loss);
         }
-        for activation in [Act::Relu, Act::LeakyRelu] {
-            let (net, p, batch, obs, act, w) = critic_case(activation);
+        for variant in CRITICS {
+            let (net, p, batch, obs, act, w) = critic_case(variant);
             let w16 = net.w16(&p, true);
             let mut c = net.cache_with(batch, Some(bf16::Role::Train));
             net.forward_with(&p, Some(&w16), &obs, &act, batch, &mut c);
@@ -461,14 +493,14 @@ mod tests {
             };
             let acts = act.clone();
             check_bf16(
-                &format!("critic weights (bf16, {activation:?})"),
+                &format!("critic weights (bf16, {variant:?})"),
                 &mut p.clone(),
                 &g,
                 &mut |p| loss(p, &acts),
             );
             let pc = p.clone();
             check_bf16(
-                &format!("critic action (bf16, {activation:?})"),
+                &format!("critic action (bf16, {variant:?})"),
                 &mut act.clone(),
                 &da,
                 &mut |a| loss(&pc, a),

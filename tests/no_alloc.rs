@@ -3,6 +3,12 @@
 //! (it takes no caller-provided buffer). A counting global allocator sees every allocation of
 //! this test binary; `nn::gemm::PRODUCTS` counts the products. In bf16 mode the products run
 //! on the matrix unit (`nn::amx::PRODUCTS`), which allocates nothing: a step allocates zero.
+//!
+//! With two threads, one thing more: each update enters the trainer's rayon pool from
+//! outside (`ThreadPool::install`), which queues one job on the pool's injector, and that
+//! queue (crossbeam-deque's `Injector`) allocates a block every `INJECTOR_BLOCK` jobs. So a
+//! two-thread run allocates one ~1.5 KB block per 63 updates, not per step; the test allows
+//! exactly that many (a per-step allocation would still add one for every step).
 
 use navtui::config::Config;
 use navtui::nn::amx::PRODUCTS as AMX_PRODUCTS;
@@ -31,6 +37,9 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// Jobs per block of crossbeam-deque's `Injector` (its `BLOCK_CAP`, version 0.8).
+const INJECTOR_BLOCK: u64 = 63;
+
 #[test]
 fn training_steps_do_not_allocate() {
     let bf16 = navtui::nn::amx::available_for_tests();
@@ -52,6 +61,10 @@ fn training_steps_do_not_allocate() {
         cfg.train.ddpg.n_step = if parallel { 3 } else { 1 };
         cfg.train.net.trunk = vec![64, 64];
         cfg.train.net.critic = vec![64, 64];
+        // TD3's runs with the layer-normalised critic, DDPG's with the plain one.
+        if algo == navtui::rl::ddpg::Algo::Td3 {
+            cfg.train.net.critic_norm = navtui::nn::CriticNorm::Layer;
+        }
         let mut t = Trainer::new(cfg, 1).unwrap();
         // Warm up: fill past the warm-up length and finish an episode.
         while t.updates < 50 || t.in_episode() {
@@ -79,23 +92,31 @@ fn training_steps_do_not_allocate() {
         }
         assert!(steps >= 5, "episode too short to measure");
         let mode = format!(
-            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}",
-            t.cfg.train.ddpg.n_step
+            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}, critic_norm {:?}",
+            t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm
         );
+        let injector = if parallel {
+            steps.div_ceil(INJECTOR_BLOCK)
+        } else {
+            0
+        };
         if bf16 {
             assert!(
                 tiles >= 40 * steps,
                 "{mode}: {tiles} AMX products in {steps} steps"
             );
             assert_eq!(products, 0, "{mode}: no f32 GEMM in a bf16 update");
-            assert_eq!(during, 0, "{mode}: {during} allocations in {steps} steps");
+            assert!(
+                during <= injector,
+                "{mode}: {during} allocations in {steps} steps"
+            );
         } else {
             assert!(
                 products >= 40 * steps,
                 "{mode}: {products} products in {steps} steps"
             );
-            assert_eq!(
-                during, products,
+            assert!(
+                (products..=products + injector).contains(&during),
                 "{mode}: {during} allocations for {products} products in {steps} steps"
             );
         }

@@ -1197,3 +1197,53 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_identically() {
+    let dir = tmp("critic-norm");
+    let cfg = |norm: navtui::nn::CriticNorm, bf16: bool, parallel: bool| {
+        let mut c = if bf16 { small_bf16(6) } else { small(6) };
+        c.train.net.critic_norm = norm;
+        c.train.parallel_update = parallel;
+        c
+    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| {
+        let mut t = Trainer::new(c, 4).unwrap();
+        let out = Outputs {
+            stem: dir.join(stem),
+        };
+        run(&mut t, &out, stop, &AtomicBool::new(false), false).unwrap();
+        (t, out)
+    };
+    use navtui::nn::CriticNorm::{Layer, None as Plain};
+    let (plain, _) = train(cfg(Plain, false, false), "plain", None);
+    let bf16 = navtui::nn::amx::available_for_tests();
+    for (b, stem) in [(false, "normed"), (true, "normed-bf16")] {
+        if b && !bf16 {
+            continue;
+        }
+        let (whole, _) = train(cfg(Layer, b, false), stem, None);
+        if !b {
+            // As many parameters (the normalisation has none), a different critic.
+            assert_eq!(plain.agent.critic_p.len(), whole.agent.critic_p.len());
+            assert!(plain.agent.critic_p != whole.agent.critic_p);
+        }
+        // Two threads: the same bits (the bf16 path steps the critic's layers on the
+        // other thread beside the backward below them).
+        let (two, _) = train(cfg(Layer, b, true), &format!("{stem}-two"), None);
+        same_state(&whole, &two);
+        let part_stem = format!("{stem}-part");
+        let (part, out) = train(cfg(Layer, b, false), &part_stem, Some(3));
+        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+        same_state(&part, &resumed);
+        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+        same_state(&whole, &resumed);
+        same_files(&dir, stem, &part_stem, &["safetensors", "csv"], "resume");
+    }
+    // Written to the run's config only when on.
+    let meta = std::fs::read_to_string(dir.join("normed.toml")).unwrap();
+    assert!(meta.contains("critic_norm = \"layer\""), "{meta}");
+    let meta = std::fs::read_to_string(dir.join("plain.toml")).unwrap();
+    assert!(!meta.contains("critic_norm"), "{meta}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

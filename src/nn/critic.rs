@@ -1,11 +1,12 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
-//! ReLU layers (or leaky ones: `NetConfig::critic_activation`) to a linear Q value.
+//! ReLU layers (or leaky ones: `NetConfig::critic_activation`; layer-normalised ones:
+//! `NetConfig::critic_norm`) to a linear Q value.
 
 use super::adam::Coef;
 use super::bf16::{LayerStep, NetParams, NetW16, Role};
 use super::linear::{Act, Linear};
 use super::mlp::{Mlp, MlpCache};
-use super::{NetConfig, Tensor, tensors_of};
+use super::{CriticNorm, NetConfig, Tensor, tensors_of};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct CriticNet {
@@ -26,7 +27,11 @@ impl CriticNet {
         let mut sizes = net.critic.clone();
         sizes.push(1);
         let mut off = 0;
-        let trunk = Mlp::new(
+        let new = match net.critic_norm {
+            CriticNorm::None => Mlp::new,
+            CriticNorm::Layer => Mlp::new_normed,
+        };
+        let trunk = new(
             "critic.trunk",
             obs_len + 2,
             &sizes,

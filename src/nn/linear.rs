@@ -144,21 +144,7 @@ impl Linear {
     /// Turns `d`, the gradient w.r.t. this layer's output `y`, into the gradient w.r.t. its
     /// pre-activation, in place.
     pub fn activation_backward(&self, y: &[f32], d: &mut [f32]) {
-        match self.act {
-            // A select rather than a conditional store, so that it vectorizes (the branchy
-            // form was 11 % of a bf16 update).
-            Act::Relu => d
-                .iter_mut()
-                .zip(y)
-                .for_each(|(d, y)| *d = if *y <= 0.0 { 0.0 } else { *d }),
-            // y has the sign of the pre-activation.
-            Act::LeakyRelu => d
-                .iter_mut()
-                .zip(y)
-                .for_each(|(d, y)| *d = if *y > 0.0 { *d } else { LEAKY_SLOPE * *d }),
-            Act::Tanh => d.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y),
-            Act::Identity => {}
-        }
+        activation_backward(self.act, y, d);
     }
 
     /// Given `dz` (gradient w.r.t. the pre-activation, batch × out) and the layer's input `x`:
@@ -206,6 +192,35 @@ impl Linear {
                 rm(self.inp),
             );
         }
+    }
+}
+
+/// `act` in place (a normalised layer applies it after its normalisation: `nn::norm`).
+pub fn activate(act: Act, v: &mut [f32]) {
+    match act {
+        Act::Relu => v.iter_mut().for_each(|v| *v = v.max(0.0)),
+        Act::LeakyRelu => v.iter_mut().for_each(|v| *v = leaky(*v)),
+        Act::Tanh => v.iter_mut().for_each(|v| *v = v.tanh()),
+        Act::Identity => {}
+    }
+}
+
+/// Turns `d`, the gradient w.r.t. `y = act(z)`, into the gradient w.r.t. `z`, in place.
+pub fn activation_backward(act: Act, y: &[f32], d: &mut [f32]) {
+    match act {
+        // A select rather than a conditional store, so that it vectorizes (the branchy
+        // form was 11 % of a bf16 update).
+        Act::Relu => d
+            .iter_mut()
+            .zip(y)
+            .for_each(|(d, y)| *d = if *y <= 0.0 { 0.0 } else { *d }),
+        // y has the sign of the pre-activation.
+        Act::LeakyRelu => d
+            .iter_mut()
+            .zip(y)
+            .for_each(|(d, y)| *d = if *y > 0.0 { *d } else { LEAKY_SLOPE * *d }),
+        Act::Tanh => d.iter_mut().zip(y).for_each(|(d, y)| *d *= 1.0 - y * y),
+        Act::Identity => {}
     }
 }
 

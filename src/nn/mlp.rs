@@ -3,10 +3,14 @@
 use super::adam::Coef;
 use super::bf16::{self, Cache16, GradOut, LayerGrad, LayerStep, LayerW16, NetParams, Role};
 use super::linear::{Act, Linear};
+use super::norm;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
+    /// `Some(act)`: every hidden layer is layer-normalised (`nn::norm`) before its
+    /// activation `act`; those layers are then affine (`Act::Identity`) themselves.
+    pub norm: Option<Act>,
 }
 
 /// Per-layer outputs and their gradients, sized once for the largest batch.
@@ -14,6 +18,9 @@ pub struct Mlp {
 pub struct MlpCache {
     y: Vec<Vec<f32>>,
     d: Vec<Vec<f32>>,
+    /// A normalised layer's x̂ (batch × out) and 1/σ (one per sample); empty elsewhere.
+    xhat: Vec<Vec<f32>>,
+    rstd: Vec<Vec<f32>>,
     max_batch: usize,
     /// The bf16 operands, for networks run on the matrix unit.
     c16: Option<Cache16>,
@@ -27,9 +34,21 @@ impl MlpCache {
                 .map(|l| vec![0.0; l.out * max_batch])
                 .collect()
         };
+        let normed = |n: usize| {
+            (0..mlp.layers.len())
+                .map(|i| vec![0.0; if mlp.normed(i).is_some() { n } else { 0 }])
+                .collect::<Vec<_>>()
+        };
         MlpCache {
             y: bufs(),
             d: bufs(),
+            xhat: (0..mlp.layers.len())
+                .map(|i| {
+                    let n = mlp.layers[i].out * max_batch;
+                    vec![0.0; if mlp.normed(i).is_some() { n } else { 0 }]
+                })
+                .collect(),
+            rstd: normed(max_batch),
             max_batch,
             c16: None,
         }
@@ -70,7 +89,48 @@ impl Mlp {
             layers.push(l);
             i = o;
         }
-        Mlp { layers }
+        Mlp { layers, norm: None }
+    }
+
+    /// `new` with every hidden layer layer-normalised before its activation `hidden`.
+    pub fn new_normed(
+        prefix: &str,
+        inp: usize,
+        sizes: &[usize],
+        hidden: Act,
+        last: Act,
+        offset: &mut usize,
+    ) -> Mlp {
+        Mlp {
+            norm: Some(hidden),
+            ..Mlp::new(prefix, inp, sizes, Act::Identity, last, offset)
+        }
+    }
+
+    /// The activation that follows layer `i`'s normalisation, if it is normalised.
+    fn normed(&self, i: usize) -> Option<Act> {
+        self.norm.filter(|_| i + 1 < self.layers.len())
+    }
+
+    /// Normalises and activates layer `i`'s affine output in `c.y[i]`.
+    fn norm_forward(&self, i: usize, c: &mut MlpCache, batch: usize) {
+        if let Some(act) = self.normed(i) {
+            let n = self.layers[i].out;
+            let y = &mut c.y[i][..batch * n];
+            norm::forward(y, n, act, &mut c.xhat[i], &mut c.rstd[i]);
+        }
+    }
+
+    /// Turns `c.d[i]`, the gradient w.r.t. layer `i`'s output, into the gradient w.r.t.
+    /// its pre-activation (through the normalisation too, where there is one).
+    fn pre_activation_grad(&self, i: usize, c: &mut MlpCache, batch: usize) {
+        let l = &self.layers[i];
+        let len = batch * l.out;
+        l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+        if let Some(act) = self.normed(i) {
+            let (y, d) = (&c.y[i][..len], &mut c.d[i][..len]);
+            norm::backward(act, y, &c.xhat[i][..len], &c.rstd[i], l.out, d);
+        }
     }
 
     pub fn inp(&self) -> usize {
@@ -118,7 +178,17 @@ impl Mlp {
             c16.set_input(0, x, batch, self.inp());
             let n = self.layers.len();
             for (i, l) in self.layers.iter().enumerate() {
-                bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i], i + 1 == n);
+                if self.normed(i).is_none() {
+                    bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i], i + 1 == n);
+                    continue;
+                }
+                // The statistics are taken over the f32 outputs; the next layer's bf16
+                // input is then rounded from the normalised, activated rows.
+                bf16::forward_affine(l, p, &w16[i], c16, i, batch, &mut c.y[i]);
+                let y = &mut c.y[i][..batch * l.out];
+                let act = self.norm.expect("a normalised layer");
+                norm::forward(y, l.out, act, &mut c.xhat[i], &mut c.rstd[i]);
+                c16.set_input(i + 1, y, batch, l.out);
             }
             return;
         }
@@ -126,6 +196,7 @@ impl Mlp {
             let (done, rest) = c.y.split_at_mut(i);
             let input = if i == 0 { x } else { &done[i - 1][..] };
             l.forward(p, input, batch, &mut rest[0]);
+            self.norm_forward(i, c, batch);
         }
     }
 
@@ -170,7 +241,7 @@ impl Mlp {
         for i in (0..n).rev() {
             let l = &self.layers[i];
             let len = batch * l.out;
-            l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+            self.pre_activation_grad(i, c, batch);
             let (before, here) = c.d.split_at_mut(i);
             let input = if i == 0 { x } else { &c.y[i - 1][..] };
             let target: Option<&mut [f32]> = if i == 0 {
@@ -215,11 +286,11 @@ impl Mlp {
     ) {
         let n = self.layers.len();
         c.d[n - 1][..batch * self.out()].copy_from_slice(&dy[..batch * self.out()]);
-        let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
         for i in (0..n).rev() {
             let l = &self.layers[i];
             let len = batch * l.out;
-            l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+            self.pre_activation_grad(i, c, batch);
+            let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
             let (before, here) = c.d.split_at_mut(i);
             let target: Option<&mut [f32]> = if i == 0 {
                 dx.as_deref_mut()
@@ -273,7 +344,7 @@ impl Mlp {
     ) {
         let l = &self.layers[i];
         let len = batch * l.out;
-        l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+        self.pre_activation_grad(i, c, batch);
         let (before, here) = c.d.split_at_mut(i);
         let target = before.last_mut().map(|d| &mut d[..]);
         let at = self.layers[..i].iter().map(bf16::strided_len).sum();

@@ -660,6 +660,7 @@ impl Ddpg {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::CriticNorm;
     use rand::SeedableRng;
 
     fn small() -> NetConfig {
@@ -690,12 +691,16 @@ mod tests {
     }
 
     fn agent(batch: usize) -> Ddpg {
+        agent_with(batch, &small())
+    }
+
+    fn agent_with(batch: usize, net: &NetConfig) -> Ddpg {
         let cfg = DdpgConfig {
             batch,
             ..DdpgConfig::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        Ddpg::new(ActorKind::Hierarchical, 5, &small(), &cfg, &mut rng)
+        Ddpg::new(ActorKind::Hierarchical, 5, net, &cfg, &mut rng)
     }
 
     /// The critic's target for a batch, recomputed independently of `update`.
@@ -813,7 +818,17 @@ mod tests {
         if !crate::nn::amx::available_for_tests() {
             return;
         }
+        for norm in [CriticNorm::None, CriticNorm::Layer] {
+            bf16_tracks_f32_on_one_or_two_threads(&NetConfig {
+                critic_norm: norm,
+                ..small()
+            });
+        }
+    }
+
+    fn bf16_tracks_f32_on_one_or_two_threads(net: &NetConfig) {
         let b = batch(32, 8, 0.0);
+        let agent = |n| agent_with(n, net);
         let (mut f, mut one, mut two) = (agent(32), agent(32), agent(32));
         one.set_precision(Precision::Bf16).unwrap();
         two.set_precision(Precision::Bf16).unwrap();
