@@ -336,9 +336,19 @@ mod tests {
         assert_eq!(cfg.train.net.critic_norm, CriticNorm::Layer);
         assert!(cfg.to_toml().contains("critic_norm = \"layer\""));
         assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
-        let e =
-            Config::load_with_overrides(None, &sets(&["train.net.critic_norm=batch"])).unwrap_err();
-        assert!(e.to_string().contains("unknown variant `batch`"), "{e}");
+        for (bad, why) in [
+            (
+                vec!["train.net.critic_norm=batch"],
+                "unknown variant `batch`",
+            ),
+            (
+                vec!["train.net.critic_norm=layer", "train.net.critic=[8,1]"],
+                "at least 2 units",
+            ),
+        ] {
+            let e = Config::load_with_overrides(None, &sets(&bad)).unwrap_err();
+            assert!(e.to_string().contains(why), "{bad:?}: {e}");
+        }
     }
 
     #[test]

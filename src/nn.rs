@@ -122,6 +122,14 @@ impl NetConfig {
         if !(self.output_init.is_finite() && self.output_init >= 0.0) {
             return Err("train.net.output_init must be finite and >= 0".into());
         }
+        // A normalised layer of one unit outputs act(0) for every sample, and passes back
+        // no gradient: a critic that cannot learn, silently.
+        if self.critic_norm == CriticNorm::Layer && self.critic.contains(&1) {
+            return Err(
+                "train.net.critic: with critic_norm = \"layer\" every hidden layer needs at least 2 units"
+                    .into(),
+            );
+        }
         if self.critic_activation == linear::Act::Identity {
             return Err(
                 "train.net.critic_activation must be relu, leaky_relu or tanh (identity would make the critic linear)"

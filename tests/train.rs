@@ -1216,18 +1216,16 @@ fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_iden
         (t, out)
     };
     use navtui::nn::CriticNorm::{Layer, None as Plain};
-    let (plain, _) = train(cfg(Plain, false, false), "plain", None);
     let bf16 = navtui::nn::amx::available_for_tests();
     for (b, stem) in [(false, "normed"), (true, "normed-bf16")] {
         if b && !bf16 {
             continue;
         }
         let (whole, _) = train(cfg(Layer, b, false), stem, None);
-        if !b {
-            // As many parameters (the normalisation has none), a different critic.
-            assert_eq!(plain.agent.critic_p.len(), whole.agent.critic_p.len());
-            assert!(plain.agent.critic_p != whole.agent.critic_p);
-        }
+        // As many parameters (the normalisation has none), a different critic.
+        let (plain, _) = train(cfg(Plain, b, false), &format!("plain-{stem}"), None);
+        assert_eq!(plain.agent.critic_p.len(), whole.agent.critic_p.len());
+        assert!(plain.agent.critic_p != whole.agent.critic_p);
         // Two threads: the same bits (the bf16 path steps the critic's layers on the
         // other thread beside the backward below them).
         let (two, _) = train(cfg(Layer, b, true), &format!("{stem}-two"), None);
@@ -1243,7 +1241,7 @@ fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_iden
     // Written to the run's config only when on.
     let meta = std::fs::read_to_string(dir.join("normed.toml")).unwrap();
     assert!(meta.contains("critic_norm = \"layer\""), "{meta}");
-    let meta = std::fs::read_to_string(dir.join("plain.toml")).unwrap();
+    let meta = std::fs::read_to_string(dir.join("plain-normed.toml")).unwrap();
     assert!(!meta.contains("critic_norm"), "{meta}");
     let _ = std::fs::remove_dir_all(&dir);
 }

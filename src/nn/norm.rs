@@ -12,8 +12,8 @@ pub const EPS: f32 = 1e-5;
 
 /// For each `n`-wide row of `z` (a sample's pre-activations, bias added): x̂ = (z − mean) ·
 /// rstd into `xhat`, rstd = 1/√(var + ε) into `rstd` (one per row), and `z` replaced by
-/// act(x̂). Mean and variance are accumulated in f64 over the row (two passes), so that a
-/// row of large, nearly equal values keeps its small differences.
+/// act(x̂). Mean and variance are accumulated in f64 over the row (two passes) rather than
+/// from Σz² − (Σz)², which cancels for a row of large, nearly equal values.
 pub fn forward(z: &mut [f32], n: usize, act: Act, xhat: &mut [f32], rstd: &mut [f32]) {
     let rows = z.len() / n;
     for ((z, xh), r) in z

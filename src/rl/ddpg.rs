@@ -800,17 +800,23 @@ mod tests {
 
     #[test]
     fn parallel_update_is_bit_identical_and_seeded_runs_repeat() {
-        let b = batch(32, 8, 0.0);
-        let (mut a, mut c) = (agent(32), agent(32));
-        for _ in 0..5 {
-            let sa = a.update(&b, false);
-            let sc = c.update(&b, true);
-            assert_eq!(sa, sc);
+        for norm in [CriticNorm::None, CriticNorm::Layer] {
+            let net = NetConfig {
+                critic_norm: norm,
+                ..small()
+            };
+            let b = batch(32, 8, 0.0);
+            let (mut a, mut c) = (agent_with(32, &net), agent_with(32, &net));
+            for _ in 0..5 {
+                let sa = a.update(&b, false);
+                let sc = c.update(&b, true);
+                assert_eq!(sa, sc);
+            }
+            assert_eq!(a.actor_p, c.actor_p);
+            assert_eq!(a.critic_p, c.critic_p);
+            assert_eq!(a.actor_t, c.actor_t);
+            assert_eq!(a.critic_t, c.critic_t);
         }
-        assert_eq!(a.actor_p, c.actor_p);
-        assert_eq!(a.critic_p, c.critic_p);
-        assert_eq!(a.actor_t, c.actor_t);
-        assert_eq!(a.critic_t, c.critic_t);
     }
 
     #[test]

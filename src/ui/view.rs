@@ -486,7 +486,7 @@ fn fit(text: &str, width: usize) -> String {
     let mut t = String::new();
     let mut used = 0;
     for ch in text.chars() {
-        let w = Span::raw(ch.to_string()).width();
+        let w = Span::raw(&*ch.encode_utf8(&mut [0; 4])).width();
         if used + w + 1 > width {
             break;
         }
