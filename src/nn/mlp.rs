@@ -34,21 +34,18 @@ impl MlpCache {
                 .map(|l| vec![0.0; l.out * max_batch])
                 .collect()
         };
-        let normed = |n: usize| {
-            (0..mlp.layers.len())
-                .map(|i| vec![0.0; if mlp.normed(i).is_some() { n } else { 0 }])
-                .collect::<Vec<_>>()
-        };
+        // x̂ and 1/σ only where a layer is normalised.
+        let normed =
+            |i: usize, len: usize| vec![0.0; if mlp.normed(i).is_some() { len } else { 0 }];
+        let layers = 0..mlp.layers.len();
         MlpCache {
             y: bufs(),
             d: bufs(),
-            xhat: (0..mlp.layers.len())
-                .map(|i| {
-                    let n = mlp.layers[i].out * max_batch;
-                    vec![0.0; if mlp.normed(i).is_some() { n } else { 0 }]
-                })
+            xhat: layers
+                .clone()
+                .map(|i| normed(i, mlp.layers[i].out * max_batch))
                 .collect(),
-            rstd: normed(max_batch),
+            rstd: layers.map(|i| normed(i, max_batch)).collect(),
             max_batch,
             c16: None,
         }
