@@ -10,8 +10,9 @@ use std::path::Path;
 /// Experiment 5, navtui's recipe: what the study in the README measured to help, as the
 /// `--set` values it applies over experiment 4. Like every preset it replaces a config file's
 /// values for the keys it names; `--set` is applied after it and wins.
-pub const RECIPE: [&str; 9] = [
+pub const RECIPE: [&str; 10] = [
     "train.ddpg.actor_lr=3e-5",
+    "train.ddpg.critic_lr=1e-4",
     "sim.observation=egocentric",
     "train.ddpg.replay_capacity=100000",
     "train.schedule=generalize",
