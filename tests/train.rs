@@ -33,6 +33,22 @@ fn small(episodes: u64) -> Config {
     c
 }
 
+/// A run of `c` with `seed` into `dir/stem`, stopped after `stop` episodes when given.
+fn train_into(
+    dir: &Path,
+    c: Config,
+    seed: u64,
+    stem: &str,
+    stop: Option<u64>,
+) -> (Trainer, Outputs) {
+    let mut t = Trainer::new(c, seed).unwrap();
+    let out = Outputs {
+        stem: dir.join(stem),
+    };
+    run(&mut t, &out, stop, &AtomicBool::new(false), false).unwrap();
+    (t, out)
+}
+
 fn same_state(a: &Trainer, b: &Trainer) {
     assert_eq!(a.episode, b.episode);
     assert_eq!(a.total_steps, b.total_steps);
@@ -1137,14 +1153,7 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
         c.train.ddpg.warmup = 40;
         c
     };
-    let train = |c: Config, stem: &str, stop: Option<u64>| {
-        let mut t = Trainer::new(c, 5).unwrap();
-        let out = Outputs {
-            stem: dir.join(stem),
-        };
-        run(&mut t, &out, stop, &AtomicBool::new(false), false).unwrap();
-        (t, out)
-    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| train_into(&dir, c, 5, stem, stop);
     let (one, _) = train(cfg(1), "one", None);
     let (full, _) = train(cfg(3), "full", None);
     // The same episodes' steps reach the memory as different transitions.
@@ -1207,14 +1216,7 @@ fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_iden
         c.train.parallel_update = parallel;
         c
     };
-    let train = |c: Config, stem: &str, stop: Option<u64>| {
-        let mut t = Trainer::new(c, 4).unwrap();
-        let out = Outputs {
-            stem: dir.join(stem),
-        };
-        run(&mut t, &out, stop, &AtomicBool::new(false), false).unwrap();
-        (t, out)
-    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| train_into(&dir, c, 4, stem, stop);
     use navtui::nn::CriticNorm::{Layer, None as Plain};
     let bf16 = navtui::nn::amx::available_for_tests();
     for (b, stem) in [(false, "normed"), (true, "normed-bf16")] {
