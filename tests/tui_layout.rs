@@ -452,7 +452,13 @@ fn the_load_list_says_what_each_policy_is() {
         d.contains("hierarchical, ") && d.contains(" ep, egocentric, "),
         "{d}"
     );
-    assert!(d.contains("% Env-2"), "{d}");
+    // Its selection score on the map (or maps) its metadata names.
+    let meta: toml::Table = std::fs::read_to_string("policies/default.toml")
+        .unwrap()
+        .parse()
+        .unwrap();
+    let map = meta["evaluation"]["map"].as_str().unwrap();
+    assert!(d.contains(&format!("% {map}")), "{d}");
     let e = row("exp4");
     assert!(
         e.contains("hierarchical, ") && !e.contains("egocentric"),
