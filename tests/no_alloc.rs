@@ -7,7 +7,7 @@
 //! With two threads, one thing more: each update enters the trainer's rayon pool from
 //! outside (`ThreadPool::install`), which queues one job on the pool's injector, and that
 //! queue (crossbeam-deque's `Injector`) allocates a block every `INJECTOR_BLOCK` jobs. So a
-//! two-thread run allocates one ~1.5 KB block per 63 updates, not per step; the test allows
+//! two-thread run allocates one block per 63 updates, not per step; the test allows
 //! exactly that many (a per-step allocation would still add one for every step).
 
 use navtui::config::Config;

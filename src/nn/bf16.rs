@@ -400,42 +400,6 @@ impl Cache16 {
     }
 }
 
-/// Yᵀ = act(W · Xᵀ + b) (out × batch) into `c.c[..out · batch]`, from the layer's bf16
-/// input.
-fn product_t(l: &Linear, p: &[f32], w: &LayerW16, c: &mut Cache16, layer: usize, batch: usize) {
-    let (bp, ip, out) = (c.bp, pad(l.inp), l.out);
-    let yt = &mut c.c[..out * batch];
-    amx::matmul(
-        out,
-        ip,
-        batch,
-        &w.w,
-        ip,
-        &c.layers[layer].xf,
-        2 * bp,
-        yt,
-        batch,
-    );
-    l.bias_activation_t(p, yt, batch);
-}
-
-/// `y = act(x · Wᵀ + b)` (batch × out, f32) from the layer's bf16 input, and nothing for
-/// the next layer: a normalised layer (`nn::norm`) takes its statistics over `y`, then
-/// sets the next layer's input with `Cache16::set_input`.
-pub fn forward_affine(
-    l: &Linear,
-    p: &[f32],
-    w: &LayerW16,
-    c: &mut Cache16,
-    layer: usize,
-    batch: usize,
-    y: &mut [f32],
-) {
-    let out = l.out;
-    product_t(l, p, w, c, layer, batch);
-    amx::transpose(&c.c[..out * batch], out, batch, &mut y[..batch * out]);
-}
-
 /// `y = act(x · Wᵀ + b)` for `batch` rows, from the layer's bf16 input already in `c`,
 /// and the next layer's bf16 input (unless `last`). The product gives Yᵀ; bias and
 /// activation are applied there (the same operations as `Linear::bias_activation`), the
@@ -453,9 +417,20 @@ pub fn forward(
     y: &mut [f32],
     last: bool,
 ) {
-    let (bp, out) = (c.bp, l.out);
-    product_t(l, p, w, c, layer, batch);
-    let yt = &c.c[..out * batch];
+    let (bp, ip, out) = (c.bp, pad(l.inp), l.out);
+    let yt = &mut c.c[..out * batch];
+    amx::matmul(
+        out,
+        ip,
+        batch,
+        &w.w,
+        ip,
+        &c.layers[layer].xf,
+        2 * bp,
+        yt,
+        batch,
+    );
+    l.bias_activation_t(p, yt, batch);
     let y = &mut y[..batch * out];
     if last || c.role != Role::Forward {
         amx::transpose(yt, out, batch, y);

@@ -27,11 +27,7 @@ impl CriticNet {
         let mut sizes = net.critic.clone();
         sizes.push(1);
         let mut off = 0;
-        let new = match net.critic_norm {
-            CriticNorm::None => Mlp::new,
-            CriticNorm::Layer => Mlp::new_normed,
-        };
-        let trunk = new(
+        let trunk = Mlp::new(
             "critic.trunk",
             obs_len + 2,
             &sizes,
@@ -39,6 +35,10 @@ impl CriticNet {
             Act::Identity,
             &mut off,
         );
+        let trunk = match net.critic_norm {
+            CriticNorm::None => trunk,
+            CriticNorm::Layer => trunk.normalised(),
+        };
         CriticNet {
             obs_len,
             trunk,

@@ -5,6 +5,11 @@ use super::bf16::{self, Cache16, GradOut, LayerGrad, LayerStep, LayerW16, NetPar
 use super::linear::{Act, Linear};
 use super::norm;
 
+/// A cache's bf16 operands, which a forward or backward with bf16 weights needs.
+fn bf16_cache(c16: &mut Option<Cache16>) -> &mut Cache16 {
+    c16.as_mut().expect("a bf16 cache for bf16 weights")
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
@@ -89,19 +94,17 @@ impl Mlp {
         Mlp { layers, norm: None }
     }
 
-    /// `new` with every hidden layer layer-normalised before its activation `hidden`.
-    pub fn new_normed(
-        prefix: &str,
-        inp: usize,
-        sizes: &[usize],
-        hidden: Act,
-        last: Act,
-        offset: &mut usize,
-    ) -> Mlp {
-        Mlp {
-            norm: Some(hidden),
-            ..Mlp::new(prefix, inp, sizes, Act::Identity, last, offset)
+    /// This chain with every hidden layer layer-normalised before its activation: the
+    /// hidden layers become affine, and their activation follows the normalisation.
+    pub fn normalised(mut self) -> Mlp {
+        let n = self.layers.len();
+        if n > 1 {
+            self.norm = Some(self.layers[0].act);
+            self.layers[..n - 1]
+                .iter_mut()
+                .for_each(|l| l.act = Act::Identity);
         }
+        self
     }
 
     /// The activation that follows layer `i`'s normalisation, if it is normalised.
@@ -171,21 +174,29 @@ impl Mlp {
             c.max_batch
         );
         if let Some(w16) = w16 {
-            let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
-            c16.set_input(0, x, batch, self.inp());
+            bf16_cache(&mut c.c16).set_input(0, x, batch, self.inp());
             let n = self.layers.len();
             for (i, l) in self.layers.iter().enumerate() {
-                if self.normed(i).is_none() {
-                    bf16::forward(l, p, &w16[i], c16, i, batch, &mut c.y[i], i + 1 == n);
-                    continue;
+                // A normalised layer's statistics are taken over its f32 outputs (written as
+                // for the last layer), and the next layer's bf16 input is then rounded from
+                // the normalised, activated rows.
+                let normed = self.normed(i).is_some();
+                let last = i + 1 == n || normed;
+                bf16::forward(
+                    l,
+                    p,
+                    &w16[i],
+                    bf16_cache(&mut c.c16),
+                    i,
+                    batch,
+                    &mut c.y[i],
+                    last,
+                );
+                if normed {
+                    self.norm_forward(i, c, batch);
+                    let y = &c.y[i][..batch * l.out];
+                    bf16_cache(&mut c.c16).set_input(i + 1, y, batch, l.out);
                 }
-                // The statistics are taken over the f32 outputs; the next layer's bf16
-                // input is then rounded from the normalised, activated rows.
-                bf16::forward_affine(l, p, &w16[i], c16, i, batch, &mut c.y[i]);
-                let y = &mut c.y[i][..batch * l.out];
-                let act = self.norm.expect("a normalised layer");
-                norm::forward(y, l.out, act, &mut c.xhat[i], &mut c.rstd[i]);
-                c16.set_input(i + 1, y, batch, l.out);
             }
             return;
         }
@@ -256,7 +267,7 @@ impl Mlp {
                         None => GradOut::None,
                     },
                     &here[0][..len],
-                    c.c16.as_mut().expect("a bf16 cache for bf16 weights"),
+                    bf16_cache(&mut c.c16),
                     i,
                     batch,
                     target,
@@ -287,7 +298,7 @@ impl Mlp {
             let l = &self.layers[i];
             let len = batch * l.out;
             self.pre_activation_grad(i, c, batch);
-            let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
+            let c16 = bf16_cache(&mut c.c16);
             let (before, here) = c.d.split_at_mut(i);
             let target: Option<&mut [f32]> = if i == 0 {
                 dx.as_deref_mut()
@@ -347,7 +358,7 @@ impl Mlp {
         let at = self.layers[..i].iter().map(bf16::strided_len).sum();
         let (g_below, g_l) = g.split_at_mut(at);
         let g_l = &mut g_l[..bf16::strided_len(l)];
-        let c16 = c.c16.as_mut().expect("a bf16 cache for bf16 weights");
+        let c16 = bf16_cache(&mut c.c16);
         let dz = &here[0][..len];
         bf16::backward(l, &w16[i], GradOut::Strided(g_l), dz, c16, i, batch, target);
         let (below, layer, t16) = net.split_top(i, l);
