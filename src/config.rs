@@ -164,6 +164,8 @@ impl Config {
             if let Some(toml::Value::Table(ddpg)) = t.get_mut("ddpg") {
                 ddpg.entry("n_step")
                     .or_insert_with(|| (self.train.ddpg.n_step as i64).into());
+                ddpg.entry("updates_per_step")
+                    .or_insert_with(|| (self.train.ddpg.updates_per_step as i64).into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");

@@ -1208,6 +1208,74 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
 }
 
 #[test]
+fn updates_per_step_takes_that_many_updates_each_step_and_resumes_byte_identically() {
+    let dir = tmp("updates-per-step");
+    let cfg = |k: usize| {
+        let mut c = small(6);
+        c.train.ddpg.updates_per_step = k;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| train_into(&dir, c, 5, stem, stop);
+    let (one, _) = train(cfg(1), "one", None);
+    let (two, _) = train(cfg(2), "two", None);
+    // Every step from the one that fills the memory to `warmup` takes k updates.
+    for (t, k) in [(&one, 1), (&two, 2)] {
+        assert!(t.total_steps > 40 && t.replay.len as u64 == t.total_steps);
+        assert_eq!(t.updates, k * (t.total_steps - 40 + 1), "k = {k}");
+    }
+    assert!(one.agent.critic_p != two.agent.critic_p);
+    // A resume is the same run, for DDPG and TD3 (whose actor steps every second update,
+    // counted over updates, not steps).
+    let td3 = || {
+        let mut c = cfg(3);
+        c.train.algo = navtui::rl::ddpg::Algo::Td3;
+        c
+    };
+    let (two_td3, _) = train(td3(), "two-td3", None);
+    for (c, whole, whole_stem, stem) in [
+        (cfg(2), &two, "two", "part"),
+        (td3(), &two_td3, "two-td3", "part-td3"),
+    ] {
+        let (part, out) = train(c, stem, Some(3));
+        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+        same_state(&part, &resumed);
+        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+        same_state(whole, &resumed);
+        same_files(
+            &dir,
+            whole_stem,
+            stem,
+            &["safetensors", "csv"],
+            "updates_per_step resume",
+        );
+    }
+    // The policy records it; the paper's 1 is not written at all.
+    let meta = std::fs::read_to_string(dir.join("two.toml")).unwrap();
+    assert!(meta.contains("updates_per_step = 2"), "{meta}");
+    let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
+    assert!(!meta.contains("updates_per_step"), "{meta}");
+    // Out of range: a clear refusal before training.
+    let bin = env!("CARGO_BIN_EXE_navtui");
+    for bad in ["0", "17"] {
+        let o = Command::new(bin)
+            .args(["train", "--no-ui", "--episodes", "1", "--set"])
+            .arg(format!("train.ddpg.updates_per_step={bad}"))
+            .arg("--out")
+            .arg(dir.join("bad"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success()
+                && err.contains("train.ddpg.updates_per_step must be between 1 and 16"),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_identically() {
     let dir = tmp("critic-norm");
     let cfg = |norm: navtui::nn::CriticNorm, bf16: bool, parallel: bool| {

@@ -28,6 +28,11 @@ pub struct DdpgConfig {
     /// always did.
     #[serde(skip_serializing_if = "is_one")]
     pub n_step: usize,
+    /// Updates taken after each environment step (the replay ratio; the paper's 1). More
+    /// updates learn more from each episode of a fixed budget at a proportional cost in time.
+    /// Left out of written files at 1, like `n_step`.
+    #[serde(skip_serializing_if = "is_one")]
+    pub updates_per_step: usize,
 }
 
 fn is_one(n: &usize) -> bool {
@@ -36,6 +41,9 @@ fn is_one(n: &usize) -> bool {
 
 /// `train.ddpg.n_step` at most: each pending step holds an observation.
 pub const MAX_N_STEP: usize = 64;
+/// `train.ddpg.updates_per_step` at most: past a few the critic overfits its memory, and a
+/// typo such as 1000 would otherwise look like a hang.
+pub const MAX_UPDATES_PER_STEP: usize = 16;
 
 impl Default for DdpgConfig {
     fn default() -> Self {
@@ -48,6 +56,7 @@ impl Default for DdpgConfig {
             replay_capacity: 7000,
             warmup: 32,
             n_step: 1,
+            updates_per_step: 1,
         }
     }
 }
@@ -71,6 +80,12 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg.n_step must be between 1 and {MAX_N_STEP}, got {}",
                 self.n_step
+            ));
+        }
+        if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
+            return Err(format!(
+                "train.ddpg.updates_per_step must be between 1 and {MAX_UPDATES_PER_STEP}, got {}",
+                self.updates_per_step
             ));
         }
         if self.batch == 0 {

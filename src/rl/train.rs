@@ -367,7 +367,8 @@ impl Trainer {
         Ok(())
     }
 
-    /// One environment step and (once the memory holds `warmup` transitions) one update.
+    /// One environment step and (once the memory holds `warmup` transitions) `updates_per_step`
+    /// updates.
     /// Returns the episode's summary when this step ended it.
     pub fn step(&mut self) -> anyhow::Result<Option<EpisodeSummary>> {
         if self.cur.is_none() {
@@ -400,8 +401,14 @@ impl Trainer {
         cur.ret += step.reward;
         self.total_steps += 1;
 
-        // Learn: one update per environment step.
-        if self.replay.len >= self.cfg.train.ddpg.warmup {
+        // Learn: `updates_per_step` updates (the paper's one) per environment step, each on
+        // its own sample.
+        let updates = if self.replay.len >= self.cfg.train.ddpg.warmup {
+            self.cfg.train.ddpg.updates_per_step
+        } else {
+            0
+        };
+        for _ in 0..updates {
             self.replay.sample(&mut cur.replay_rng, &mut self.batch);
             if self.agent.twin.is_some() {
                 // TD3's target smoothing, from the same per-episode stream as the sample.
