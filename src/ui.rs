@@ -4,6 +4,7 @@
 
 pub mod app;
 pub mod keymap;
+pub mod line_edit;
 pub mod view;
 
 use crate::worker::{self, Command, WorkerConfig};

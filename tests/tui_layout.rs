@@ -470,13 +470,56 @@ fn the_load_list_says_what_each_policy_is() {
 fn the_save_field_scrolls_to_the_cursor() {
     let mut a = app();
     let long = format!("{}END", "x".repeat(70));
-    a.overlay = Overlay::Save { input: long };
+    a.overlay = Overlay::Save { input: long.into() };
     let text = format!("{}", draw(&a, 120, 40).backend());
     let row = text.lines().find(|r| r.contains("name: ")).unwrap();
     assert!(
         row.contains("name: …xxx") && row.contains("xxxEND_│"),
         "{row}"
     );
+}
+
+#[test]
+fn the_save_field_shows_its_cursor_where_the_keys_moved_it() {
+    use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+    use ratatui::style::Modifier;
+    let mut a = app();
+    a.overlay = Overlay::Save {
+        input: format!("START{}END", "x".repeat(52)).into(),
+    };
+    // Home, then three to the right: the cursor is on the `R`, the field scrolled to the start.
+    for code in [
+        KeyCode::Home,
+        KeyCode::Right,
+        KeyCode::Right,
+        KeyCode::Right,
+    ] {
+        a.update(Msg::Key(KeyEvent::new(code, KeyModifiers::NONE)));
+    }
+    let t = draw(&a, 120, 40);
+    let buf = t.backend().buffer();
+    let text = format!("{}", t.backend());
+    let (y, row) = text
+        .lines()
+        .enumerate()
+        .find(|(_, r)| r.contains("name: "))
+        .unwrap();
+    assert!(row.contains("name: START") && row.contains("xx…│"), "{row}");
+    let reversed: Vec<&str> = (0..buf.area.width)
+        .map(|x| &buf[(x, y as u16)])
+        .filter(|c| c.modifier.contains(Modifier::REVERSED))
+        .map(|c| c.symbol())
+        .collect();
+    assert_eq!(reversed, ["R"], "{row}");
+    // Typed there, the character goes in before the cursor; past 64 bytes nothing more does.
+    for c in ['-', '+', '+', '+', '+', '+'] {
+        a.update(Msg::Key(KeyEvent::new(
+            KeyCode::Char(c),
+            KeyModifiers::NONE,
+        )));
+    }
+    let text = format!("{}", draw(&a, 120, 40).backend());
+    assert!(text.contains("name: STA-+++RT"), "{text}");
 }
 
 #[test]

@@ -2,6 +2,7 @@
 //! commands out. Rendering reads it (`view`), never changes it.
 
 use super::keymap::{Action, action_for};
+use super::line_edit::LineEdit;
 use crate::worker::{Command, Report, Snapshot, Speed, bundled_map};
 use crossterm::event::{
     KeyCode, KeyEvent, KeyEventKind, KeyModifiers, MouseButton, MouseEvent, MouseEventKind,
@@ -17,7 +18,7 @@ pub enum Overlay {
     Help,
     /// Naming the policy to save.
     Save {
-        input: String,
+        input: LineEdit,
     },
     /// Choosing a policy to load.
     Load {
@@ -51,6 +52,10 @@ pub fn marker_name(m: Marker) -> &'static str {
         _ => "other",
     }
 }
+
+/// A policy name's length limit in bytes: with `.safetensors` it stays far inside a file
+/// name's 255.
+pub const SAVE_NAME_BYTES: usize = 64;
 
 /// Seconds a status message stays (an error twice as long).
 pub const MESSAGE_SECONDS: f64 = 5.0;
@@ -200,7 +205,7 @@ impl App {
                 match k.code {
                     KeyCode::Enter => {
                         // `exp4.safetensors` means the policy `exp4`, not `exp4.safetensors.safetensors`.
-                        let trimmed = input.trim();
+                        let trimmed = input.text().trim();
                         let name = trimmed
                             .strip_suffix(".safetensors")
                             .unwrap_or(trimmed)
@@ -237,11 +242,9 @@ impl App {
                         return vec![Command::Save(name)];
                     }
                     KeyCode::Esc => self.overlay = Overlay::None,
-                    KeyCode::Backspace => {
-                        input.pop();
+                    _ => {
+                        input.edit(&k, SAVE_NAME_BYTES);
                     }
-                    KeyCode::Char(c) if !c.is_control() && input.len() < 64 => input.push(c),
-                    _ => {}
                 }
                 return vec![];
             }
@@ -270,7 +273,7 @@ impl App {
                     return vec![Command::Save(name)];
                 }
                 // Anything else goes back to the prompt, the name kept to edit.
-                self.overlay = Overlay::Save { input: name };
+                self.overlay = Overlay::Save { input: name.into() };
                 return vec![];
             }
             Overlay::Help => {
@@ -329,7 +332,7 @@ impl App {
             Action::Mode => vec![Command::ToggleMode],
             Action::Save => {
                 self.overlay = Overlay::Save {
-                    input: self.default_save_name(),
+                    input: self.default_save_name().into(),
                 };
                 vec![]
             }
@@ -506,7 +509,12 @@ mod tests {
                 input: "env1-20261212-0600".into()
             }
         );
-        // Typing goes into the name, not to the keymap.
+        // Typing goes into the name, not to the keymap; the keys edit where the cursor is.
+        press(&mut a, KeyCode::Home);
+        press(&mut a, KeyCode::Right);
+        press(&mut a, KeyCode::Backspace);
+        press(&mut a, KeyCode::Char('E'));
+        press(&mut a, KeyCode::End);
         for _ in 0..13 {
             press(&mut a, KeyCode::Backspace);
         }
@@ -514,7 +522,7 @@ mod tests {
         assert!(!a.quit);
         assert_eq!(
             press(&mut a, KeyCode::Enter),
-            vec![Command::Save("env1-q".into())]
+            vec![Command::Save("Env1-q".into())]
         );
         press(&mut a, KeyCode::Char('s'));
         assert!(press(&mut a, KeyCode::Esc).is_empty());

@@ -2,6 +2,7 @@
 
 use super::app::{App, Overlay, marker_name};
 use super::keymap::{legend, shown};
+use super::line_edit::LineEdit;
 use crate::map::Obstacle;
 use crate::sim::Event;
 use crate::worker::history::{Point, WINDOW, map_label};
@@ -859,29 +860,27 @@ fn render_help(f: &mut Frame, area: Rect) {
     );
 }
 
-fn render_save(f: &mut Frame, area: Rect, input: &str) {
+fn render_save(f: &mut Frame, area: Rect, input: &LineEdit) {
     let r = popup(area, 60, 5);
     f.render_widget(Clear, r);
-    // The field scrolls: a name longer than the box shows its end, where the cursor is.
-    let room = usize::from(r.width.saturating_sub(2 + 6 + 1)).max(2);
-    let n = input.chars().count();
-    let shown: String = if n > room {
-        let tail: String = input.chars().skip(n - (room - 1)).collect();
-        format!("…{tail}")
-    } else {
-        input.to_string()
-    };
+    // The field scrolls to keep the cursor in view; the cursor is the reversed cell (a `_`
+    // after the text's end).
+    let room = usize::from(r.width.saturating_sub(2 + 6)).max(3);
+    let (shown, at) = input.window(room);
+    let before: String = shown.chars().take(at).collect();
+    let under: String = shown.chars().nth(at).map_or("_".into(), String::from);
+    let after: String = shown.chars().skip(at + 1).collect();
+    let bold = Style::new().add_modifier(Modifier::BOLD);
     let p = Paragraph::new(vec![
         Line::from(vec![
             Span::raw("name: "),
-            Span::styled(
-                format!("{shown}_"),
-                Style::new().add_modifier(Modifier::BOLD),
-            ),
+            Span::styled(before, bold),
+            Span::styled(under, bold.add_modifier(Modifier::REVERSED)),
+            Span::styled(after, bold),
         ]),
         Line::from(""),
         Line::from(Span::styled(
-            "Enter saves to policies/NAME, Esc cancels",
+            "Enter saves to policies/NAME, Esc cancels, ←/→ to edit",
             Style::new().add_modifier(Modifier::DIM),
         )),
     ])
