@@ -186,7 +186,9 @@ pub struct Snapshot {
     pub episode: u64,
     pub step: u32,
     pub ret: f64,
-    pub steps_per_second: f64,
+    /// `None` for the first half second after a change of mode, speed, map, driver or pause,
+    /// while the new rate is measured (a window straddling the change would show neither).
+    pub steps_per_second: Option<f64>,
     pub train: Option<TrainView>,
     /// The current mode's finished episodes; its last segment is the current map's.
     pub history: Track,
@@ -279,7 +281,8 @@ struct Worker {
     old_trails: VecDeque<Vec<[f64; 2]>>,
     /// Finished episodes, training's and evaluation's apart.
     tracks: [Track; 2],
-    rate: (Instant, u64, f64),
+    /// The rate's window: its start, the step count then, and the last window's rate.
+    rate: (Instant, u64, Option<f64>),
     total_steps: u64,
     reports: Sender<Report>,
     slot: Arc<Mutex<Option<Snapshot>>>,
@@ -628,6 +631,16 @@ impl Worker {
 
     /// Carries out one command; `Ok(false)` means quit.
     fn obey(&mut self, c: Command) -> anyhow::Result<bool> {
+        if matches!(
+            c,
+            Command::TogglePause
+                | Command::SetSpeed(_)
+                | Command::SetMap(_)
+                | Command::ToggleMode
+                | Command::Load(_)
+        ) {
+            self.rate = (Instant::now(), self.total_steps, None);
+        }
         let result: anyhow::Result<()> = match c {
             Command::Quit => return Ok(false),
             Command::TogglePause => {
@@ -710,7 +723,11 @@ impl Worker {
         let (t0, s0, rate) = self.rate;
         let dt = now.duration_since(t0).as_secs_f64();
         if dt >= 0.5 {
-            self.rate = (now, self.total_steps, (self.total_steps - s0) as f64 / dt);
+            self.rate = (
+                now,
+                self.total_steps,
+                Some((self.total_steps - s0) as f64 / dt),
+            );
         }
         let field = self.field();
         // A map switched to (or a stage begun) shows its own, still empty, numbers at once.
@@ -732,7 +749,7 @@ impl Worker {
         let start = env.start();
         let (controller, train, episode, ret) = match (self.mode, &self.trainer) {
             (Mode::Train, Some(t)) => {
-                let (ret, sigma) = t.episode_progress().unwrap_or((0.0, 0.0));
+                let (ret, sigma) = t.episode_progress();
                 (
                     format!(
                         "{} {} actor",
@@ -891,7 +908,7 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         trail: Vec::new(),
         old_trails: VecDeque::new(),
         tracks: Default::default(),
-        rate: (Instant::now(), 0, 0.0),
+        rate: (Instant::now(), 0, None),
         total_steps: 0,
         reports: rtx.clone(),
         slot: Arc::clone(&slot),

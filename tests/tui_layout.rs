@@ -64,7 +64,7 @@ fn snapshot() -> Snapshot {
         episode: 1234,
         step: 31,
         ret: 1.234,
-        steps_per_second: 1480.0,
+        steps_per_second: Some(1480.0),
         train: Some(TrainView {
             run: "DDPG hierarchical, 2 stages".into(),
             stage: 1,
@@ -477,6 +477,23 @@ fn the_save_field_scrolls_to_the_cursor() {
         row.contains("name: …xxx") && row.contains("xxxEND_│"),
         "{row}"
     );
+}
+
+#[test]
+fn the_rate_reads_a_dash_when_paused_and_an_ellipsis_while_it_is_measured() {
+    for (paused, rate, shown) in [
+        (true, Some(1480.0), "steps/s  —"),
+        (false, None, "steps/s  …"),
+        (false, Some(1480.0), "steps/s  1480"),
+    ] {
+        let mut s = snapshot();
+        s.paused = paused;
+        s.steps_per_second = rate;
+        let mut a = app();
+        a.update(Msg::Snapshot(Box::new(s)));
+        let text = format!("{}", draw(&a, 120, 40).backend());
+        assert!(text.contains(shown), "{paused} {rate:?}:\n{text}");
+    }
 }
 
 #[test]

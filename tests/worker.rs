@@ -69,10 +69,15 @@ fn worker_obeys_its_commands() {
     h.commands.send(Command::Step).unwrap();
     wait_for(&h, "two steps", |s| s.step == 2);
 
-    // Resume at max speed: episodes go by.
+    // Resume at max speed: episodes go by. The rate is measured afresh after the change.
     h.commands.send(Command::TogglePause).unwrap();
+    let s = wait_for(&h, "resumed", |s| !s.paused);
+    assert_eq!(s.steps_per_second, None);
     let s = wait_for(&h, "episodes", |s| !s.paused && s.history.ratios().0 >= 3);
     assert_eq!(s.history.label(), "Env-1");
+    wait_for(&h, "a rate", |s| {
+        s.steps_per_second.is_some_and(|r| r > 0.0)
+    });
     h.commands.send(Command::TogglePause).unwrap();
     wait_for(&h, "paused", |s| s.paused);
 
@@ -100,6 +105,16 @@ fn worker_obeys_its_commands() {
     wait_for(&h, "training steps", |s| {
         s.train.as_ref().is_some_and(|t| t.replay_len >= 40)
     });
+    // A map switch ends the episode under way; the panel shows the σ the next one takes.
+    h.commands.send(Command::SetMap("env2".into())).unwrap();
+    let s = wait_for(&h, "training on Env-2", |s| s.map_name == "Env-2");
+    let t = s.train.as_ref().unwrap();
+    let next = small_config().train.noise.sigma(t.episode, t.episodes);
+    assert!(
+        t.sigma == next && t.sigma > 0.25,
+        "{} against {next}",
+        t.sigma
+    );
     h.commands.send(Command::Save("mine".into())).unwrap();
     let Report::Saved(p) = report(&h) else {
         panic!("expected a save")

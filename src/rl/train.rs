@@ -322,9 +322,19 @@ impl Trainer {
         }
     }
 
-    /// Return so far, and σ, of the episode under way.
-    pub fn episode_progress(&self) -> Option<(f64, f64)> {
-        self.cur.as_ref().map(|c| (c.ret, c.sigma))
+    /// The return so far and the exploration noise's σ of the episode under way; between
+    /// episodes (after a map switch, say), nothing yet and the σ the next one will take.
+    pub fn episode_progress(&self) -> (f64, f64) {
+        match &self.cur {
+            Some(c) => (c.ret, c.sigma),
+            None => (
+                0.0,
+                self.cfg
+                    .train
+                    .noise
+                    .sigma(self.episode, self.total_episodes()),
+            ),
+        }
     }
 
     fn begin_episode(&mut self) -> anyhow::Result<()> {

@@ -409,7 +409,7 @@ mod tests {
             episode: 0,
             step: 0,
             ret: 0.0,
-            steps_per_second: 0.0,
+            steps_per_second: Some(0.0),
             train: None,
             history: Default::default(),
             field: None,

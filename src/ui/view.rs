@@ -565,10 +565,10 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
                 100.0 * ratios[2]
             ),
         }),
-        Line::from(if s.paused {
-            "steps/s  —".to_string()
-        } else {
-            format!("steps/s  {:.0}", s.steps_per_second)
+        Line::from(match (s.paused, s.steps_per_second) {
+            (true, _) => "steps/s  —".to_string(),
+            (false, None) => "steps/s  …".to_string(),
+            (false, Some(r)) => format!("steps/s  {r:.0}"),
         }),
     ];
     if let Some(t) = &s.train {
