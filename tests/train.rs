@@ -1144,6 +1144,32 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Trains `c` to `stop` episodes under `stem`, resumes it from its checkpoint to the end, and
+/// checks it is `whole` (trained without a stop under `whole_stem`), state and files.
+fn resumes_into(dir: &Path, c: Config, seed: u64, whole: (&Trainer, &str), stem: &str) {
+    let (part, out) = train_into(dir, c, seed, stem, Some(3));
+    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    same_state(&part, &resumed);
+    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+    same_state(whole.0, &resumed);
+    same_files(dir, whole.1, stem, &["safetensors", "csv"], stem);
+}
+
+/// `navtui train --set KEY=V` refuses each of `bad` before training, saying `why`.
+fn set_refused(dir: &Path, key: &str, bad: &[&str], why: &str) {
+    for v in bad {
+        let o = Command::new(env!("CARGO_BIN_EXE_navtui"))
+            .args(["train", "--no-ui", "--episodes", "1", "--set"])
+            .arg(format!("{key}={v}"))
+            .arg("--out")
+            .arg(dir.join("bad"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(why), "{key}={v}: {err}");
+    }
+}
+
 #[test]
 fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
     let dir = tmp("nstep");
@@ -1166,44 +1192,20 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
         c
     };
     let (full_td3, _) = train(td3(), "full-td3", None);
-    for (c, whole, whole_stem, stem) in [
-        (cfg(3), &full, "full", "part"),
-        (td3(), &full_td3, "full-td3", "part-td3"),
-    ] {
-        let (part, out) = train(c, stem, Some(3));
-        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
-        same_state(&part, &resumed);
-        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
-        same_state(whole, &resumed);
-        same_files(
-            &dir,
-            whole_stem,
-            stem,
-            &["safetensors", "csv"],
-            "n-step resume",
-        );
-    }
+    resumes_into(&dir, cfg(3), 5, (&full, "full"), "part");
+    resumes_into(&dir, td3(), 5, (&full_td3, "full-td3"), "part-td3");
     // The policy records it; the paper's 1 is not written at all.
     let meta = std::fs::read_to_string(dir.join("full.toml")).unwrap();
     assert!(meta.contains("n_step = 3"), "{meta}");
     let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
     assert!(!meta.contains("n_step"), "{meta}");
     // Out of range: a clear refusal before training.
-    let bin = env!("CARGO_BIN_EXE_navtui");
-    for bad in ["0", "65"] {
-        let o = Command::new(bin)
-            .args(["train", "--no-ui", "--episodes", "1", "--set"])
-            .arg(format!("train.ddpg.n_step={bad}"))
-            .arg("--out")
-            .arg(dir.join("bad"))
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            !o.status.success() && err.contains("train.ddpg.n_step must be between 1 and 64"),
-            "{err}"
-        );
-    }
+    set_refused(
+        &dir,
+        "train.ddpg.n_step",
+        &["0", "65"],
+        "train.ddpg.n_step must be between 1 and 64",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -1233,45 +1235,20 @@ fn updates_per_step_takes_that_many_updates_each_step_and_resumes_byte_identical
         c
     };
     let (two_td3, _) = train(td3(), "two-td3", None);
-    for (c, whole, whole_stem, stem) in [
-        (cfg(2), &two, "two", "part"),
-        (td3(), &two_td3, "two-td3", "part-td3"),
-    ] {
-        let (part, out) = train(c, stem, Some(3));
-        let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
-        same_state(&part, &resumed);
-        run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
-        same_state(whole, &resumed);
-        same_files(
-            &dir,
-            whole_stem,
-            stem,
-            &["safetensors", "csv"],
-            "updates_per_step resume",
-        );
-    }
+    resumes_into(&dir, cfg(2), 5, (&two, "two"), "part");
+    resumes_into(&dir, td3(), 5, (&two_td3, "two-td3"), "part-td3");
     // The policy records it; the paper's 1 is not written at all.
     let meta = std::fs::read_to_string(dir.join("two.toml")).unwrap();
     assert!(meta.contains("updates_per_step = 2"), "{meta}");
     let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
     assert!(!meta.contains("updates_per_step"), "{meta}");
     // Out of range: a clear refusal before training.
-    let bin = env!("CARGO_BIN_EXE_navtui");
-    for bad in ["0", "17"] {
-        let o = Command::new(bin)
-            .args(["train", "--no-ui", "--episodes", "1", "--set"])
-            .arg(format!("train.ddpg.updates_per_step={bad}"))
-            .arg("--out")
-            .arg(dir.join("bad"))
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            !o.status.success()
-                && err.contains("train.ddpg.updates_per_step must be between 1 and 16"),
-            "{err}"
-        );
-    }
+    set_refused(
+        &dir,
+        "train.ddpg.updates_per_step",
+        &["0", "17"],
+        "train.ddpg.updates_per_step must be between 1 and 16",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
