@@ -175,6 +175,12 @@ impl Config {
         if let Some(toml::Value::Table(t)) = table.get_mut("sim") {
             t.entry("observation")
                 .or_insert_with(|| self.sim.observation.name().into());
+            if let Some(toml::Value::Table(r)) = t.get_mut("reward") {
+                r.entry("r_proximity")
+                    .or_insert_with(|| self.sim.reward.r_proximity.into());
+                r.entry("proximity_range")
+                    .or_insert_with(|| self.sim.reward.proximity_range.into());
+            }
         }
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;

@@ -170,6 +170,40 @@ fn reach_and_timeout_flags() {
 }
 
 #[test]
+fn the_proximity_cost_is_paid_beside_a_wall_and_only_when_asked_for() {
+    // Driving along x at y = 400 beside a wall whose face is at y = 414: 14 above the centre,
+    // 9 above the body's side, so the laser's clearance is 9 (the beam at +90 degrees).
+    let m = map(&rect(0.0, 414.0, 800.0, 10.0, 0.0));
+    let paper = SimConfig::default();
+    let cost = SimConfig {
+        reward: navtui::sim::config::RewardConfig {
+            r_proximity: -0.2,
+            ..paper.reward.clone()
+        },
+        ..paper.clone()
+    };
+    let run = |cfg: &SimConfig| {
+        let mut env = Env::new(&m, cfg);
+        env.reset(&spec(100.0, 400.0, 0.0, (700.0, 400.0)));
+        (env.step(0.0), env.observation().to_vec())
+    };
+    let ((a, obs_a), (b, obs_b)) = (run(&paper), run(&cost));
+    assert_eq!(obs_a, obs_b);
+    // The paper's 5 units closer: 0.11; less 0.2 * (1 - 9 / 20).
+    assert!((a.reward - 0.11).abs() < 1e-12, "{}", a.reward);
+    assert!(
+        (b.reward - (0.11 - 0.2 * (1.0 - 9.0 / 20.0))).abs() < 1e-9,
+        "{}",
+        b.reward
+    );
+    // Out in the open it costs nothing.
+    let open = map("");
+    let mut env = Env::new(&open, &cost);
+    env.reset(&spec(100.0, 400.0, 0.0, (700.0, 400.0)));
+    assert!((env.step(0.0).reward - 0.11).abs() < 1e-12);
+}
+
+#[test]
 fn observation_layout_v1() {
     let m = map(&rect(500.0, 0.0, 10.0, 800.0, 0.0));
     let cfg = SimConfig::default();

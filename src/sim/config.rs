@@ -52,6 +52,25 @@ pub struct RewardConfig {
     pub lambda_grow: f64,
     /// λ2, applied when it shrank.
     pub lambda_shrink: f64,
+    /// Not in the paper (its 0 leaves the reward as it was, and is not written to files): a
+    /// cost on every step that ends neither in a reach nor a collision, `r_proximity · (1 −
+    /// c / proximity_range)` while the vehicle's clearance `c` (the smallest laser range less
+    /// the body's extent along that beam) is under `proximity_range`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub r_proximity: f64,
+    #[serde(skip_serializing_if = "is_default_proximity_range")]
+    pub proximity_range: f64,
+}
+
+/// `proximity_range` by default: two body widths.
+pub const PROXIMITY_RANGE: f64 = 20.0;
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+fn is_default_proximity_range(v: &f64) -> bool {
+    *v == PROXIMITY_RANGE
 }
 
 impl Default for SimConfig {
@@ -86,6 +105,8 @@ impl Default for RewardConfig {
             n_need: 200,
             lambda_grow: -0.1,
             lambda_shrink: -0.11,
+            r_proximity: 0.0,
+            proximity_range: PROXIMITY_RANGE,
         }
     }
 }
@@ -137,6 +158,7 @@ impl SimConfig {
             ("r_penalty", r.r_penalty),
             ("lambda_grow", r.lambda_grow),
             ("lambda_shrink", r.lambda_shrink),
+            ("r_proximity", r.r_proximity),
         ] {
             // Rewards are summed into returns and targets: one inf or NaN poisons a run.
             if !(v.is_finite() && v.abs() <= 1e6) {
@@ -144,6 +166,13 @@ impl SimConfig {
                     "sim.reward.{name} must be finite and within ±1e6, got {v}"
                 ));
             }
+        }
+        let range = r.proximity_range;
+        if !(range.is_finite() && range > 0.0 && range <= self.max_range) {
+            return Err(format!(
+                "sim.reward.proximity_range must be positive and at most sim.max_range ({}), got {range}",
+                self.max_range
+            ));
         }
         if !(2..=MAX_BEAMS).contains(&self.beams) {
             return Err(format!(

@@ -6,7 +6,7 @@ use super::config::SimConfig;
 use super::episode::EpisodeSpec;
 use super::geometry::{Obb, Vec2};
 use super::lidar::Lidar;
-use super::reward::{StepFacts, reward};
+use super::reward::{StepFacts, clearance, reward};
 use super::world::World;
 use crate::map::Map;
 
@@ -138,6 +138,18 @@ impl Env {
         let prev = self.distance;
         self.distance = (self.target - self.pose.pos).norm();
         let reached = self.distance <= self.cfg.reach_radius;
+        // The laser reads the new pose before the reward, which may cost its closeness.
+        self.observe();
+        let clearance = if self.cfg.reward.r_proximity == 0.0 {
+            f64::INFINITY
+        } else {
+            clearance(
+                self.lidar.relative_angles(),
+                &self.ranges,
+                self.cfg.agent_length,
+                self.cfg.agent_width,
+            )
+        };
         let r = reward(
             &self.cfg.reward,
             &StepFacts {
@@ -147,6 +159,7 @@ impl Env {
                 distance: self.distance,
                 step: self.t,
                 step_length: self.cfg.step_length(),
+                clearance,
             },
         );
         let terminated = reached || collided;
@@ -161,7 +174,6 @@ impl Env {
             Event::None
         };
         self.done = terminated || truncated;
-        self.observe();
         Step {
             reward: r,
             terminated,

@@ -15,15 +15,49 @@ pub struct StepFacts {
     pub step: u32,
     /// Units travelled per step (v · dt).
     pub step_length: f64,
+    /// The vehicle's clearance after the step (`clearance`), for the proximity cost.
+    pub clearance: f64,
+}
+
+/// The gap the laser sees between the vehicle's body and the nearest obstacle: over the beams
+/// (`angles` relative to the heading, `ranges` from the centre), the range less the distance
+/// from the centre to the body's edge along that beam.
+pub fn clearance(
+    angles: impl Iterator<Item = f64>,
+    ranges: &[f64],
+    length: f64,
+    width: f64,
+) -> f64 {
+    angles
+        .zip(ranges)
+        .map(|(a, r)| {
+            let (s, c) = a.sin_cos();
+            let edge = (length / 2.0 / c.abs()).min(width / 2.0 / s.abs());
+            r - edge
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 pub fn reward(cfg: &RewardConfig, f: &StepFacts) -> f64 {
-    let delta = f.distance - f.prev_distance;
     if f.reached {
-        cfg.r_reach
-    } else if f.collided {
-        cfg.r_collision
-    } else if delta > 0.0 && f.step > 2 * cfg.n_need {
+        return cfg.r_reach;
+    }
+    if f.collided {
+        return cfg.r_collision;
+    }
+    let r = paper_shaping(cfg, f);
+    if cfg.r_proximity == 0.0 {
+        // The paper's reward, bit for bit (adding a zero cost could turn -0.0 into 0.0).
+        return r;
+    }
+    let near = (1.0 - f.clearance / cfg.proximity_range).clamp(0.0, 1.0);
+    r + cfg.r_proximity * near
+}
+
+/// The paper's terms for a step that neither reached nor collided.
+fn paper_shaping(cfg: &RewardConfig, f: &StepFacts) -> f64 {
+    let delta = f.distance - f.prev_distance;
+    if delta > 0.0 && f.step > 2 * cfg.n_need {
         cfg.r_penalty
     } else if delta > 0.0 {
         cfg.lambda_grow * delta / f.step_length
@@ -46,7 +80,74 @@ mod tests {
             distance: now,
             step,
             step_length: 5.0,
+            clearance: 150.0,
         }
+    }
+
+    #[test]
+    fn the_proximity_cost_grows_as_the_clearance_shrinks() {
+        let c = RewardConfig {
+            r_proximity: -0.2,
+            ..RewardConfig::default()
+        };
+        let at = |clearance: f64| {
+            reward(
+                &c,
+                &StepFacts {
+                    clearance,
+                    ..facts(100.0, 100.0, 3)
+                },
+            )
+        };
+        assert_eq!(at(150.0), 0.0);
+        assert_eq!(at(20.0), 0.0);
+        assert!((at(15.0) + 0.05).abs() < 1e-12);
+        assert!((at(0.0) + 0.2).abs() < 1e-12);
+        assert!((at(-3.0) + 0.2).abs() < 1e-12, "clamped");
+        // Added to the paper's shaping; a reach or a collision ends the step without it.
+        let f = StepFacts {
+            clearance: 10.0,
+            ..facts(105.0, 100.0, 3)
+        };
+        assert!((reward(&c, &f) - (0.11 - 0.1)).abs() < 1e-12);
+        assert_eq!(reward(&c, &StepFacts { reached: true, ..f }), 1.0);
+        assert_eq!(
+            reward(
+                &c,
+                &StepFacts {
+                    collided: true,
+                    ..f
+                }
+            ),
+            -1.0
+        );
+        // At the paper's 0 a close wall changes nothing.
+        let paper = RewardConfig::default();
+        assert_eq!(
+            reward(&paper, &f),
+            reward(
+                &paper,
+                &StepFacts {
+                    clearance: 150.0,
+                    ..f
+                }
+            )
+        );
+    }
+
+    #[test]
+    fn clearance_is_the_gap_from_the_body_along_each_beam() {
+        use std::f64::consts::FRAC_PI_2;
+        // A 20 x 10 body: 10 to its front edge, 5 to its sides.
+        let g = |a: f64, r: f64| clearance([a].into_iter(), &[r], 20.0, 10.0);
+        assert!((g(0.0, 30.0) - 20.0).abs() < 1e-12);
+        assert!((g(FRAC_PI_2, 30.0) - 25.0).abs() < 1e-12);
+        assert!((g(-FRAC_PI_2, 7.0) - 2.0).abs() < 1e-12);
+        // 45 degrees leaves through the side, at 5 / sin 45 = 7.07.
+        assert!((g(FRAC_PI_2 / 2.0, 20.0) - (20.0 - 5.0 * 2f64.sqrt())).abs() < 1e-12);
+        // The smallest over the beams.
+        let two = clearance([0.0, FRAC_PI_2].into_iter(), &[30.0, 8.0], 20.0, 10.0);
+        assert!((two - 3.0).abs() < 1e-12);
     }
 
     #[test]
