@@ -413,9 +413,32 @@ mod tests {
                 "sim.min_start_target_distance=-5",
                 "sim.min_start_target_distance must be finite and >= 0",
             ),
+            ("sim.reward.r_proximity=0.1", "r_proximity is a cost"),
+            (
+                "sim.reward.r_proximity=nan",
+                "sim.reward.r_proximity must be finite",
+            ),
         ] {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");
         }
+        // The proximity range is checked only where the cost is on: at the paper's 0 a short
+        // laser keeps working with the default range.
+        assert!(Config::load_with_overrides(None, &sets(&["sim.max_range=15"])).is_ok());
+        for range in ["0", "141", "nan"] {
+            let set = format!("sim.reward.proximity_range={range}");
+            let e =
+                Config::load_with_overrides(None, &sets(&["sim.reward.r_proximity=-0.1", &set]))
+                    .unwrap_err();
+            assert!(
+                e.to_string().contains("at most sim.max_range less half"),
+                "{set}: {e}"
+            );
+        }
+        let ok = [
+            "sim.reward.r_proximity=-0.1",
+            "sim.reward.proximity_range=140",
+        ];
+        assert!(Config::load_with_overrides(None, &sets(&ok)).is_ok());
     }
 }

@@ -631,14 +631,14 @@ impl Worker {
 
     /// Carries out one command; `Ok(false)` means quit.
     fn obey(&mut self, c: Command) -> anyhow::Result<bool> {
-        if matches!(
-            c,
-            Command::TogglePause
-                | Command::SetSpeed(_)
-                | Command::SetMap(_)
-                | Command::ToggleMode
-                | Command::Load(_)
-        ) {
+        let changes_rate = match &c {
+            Command::SetSpeed(s) => *s != self.speed,
+            Command::TogglePause | Command::SetMap(_) | Command::ToggleMode | Command::Load(_) => {
+                true
+            }
+            _ => false,
+        };
+        if changes_rate {
             self.rate = (Instant::now(), self.total_steps, None);
         }
         let result: anyhow::Result<()> = match c {

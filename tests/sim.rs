@@ -188,13 +188,28 @@ fn the_proximity_cost_is_paid_beside_a_wall_and_only_when_asked_for() {
         (env.step(0.0), env.observation().to_vec())
     };
     let ((a, obs_a), (b, obs_b)) = (run(&paper), run(&cost));
-    assert_eq!(obs_a, obs_b);
+    assert_eq!(obs_a, obs_b, "the cost changes no observation");
     // The paper's 5 units closer: 0.11; less 0.2 * (1 - 9 / 20).
     assert!((a.reward - 0.11).abs() < 1e-12, "{}", a.reward);
     assert!(
         (b.reward - (0.11 - 0.2 * (1.0 - 9.0 / 20.0))).abs() < 1e-9,
         "{}",
         b.reward
+    );
+    // The cost reads the laser at the pose after the step: a wall whose face is at x = 130,
+    // straight ahead of a centre at x = 100, is 20 from the body before the step (no cost)
+    // and 15 after it, which the two beams nearest ahead (at ±90/19 degrees) see as
+    // 15 / cos(90/19 degrees).
+    let ahead = map(&rect(130.0, 300.0, 10.0, 200.0, 0.0));
+    let mut env = Env::new(&ahead, &cost);
+    env.reset(&spec(100.0, 400.0, 0.0, (100.0, 200.0)));
+    let r = env.step(0.0).reward;
+    // The target is 200 below: 5 units along x leave the distance at sqrt(200^2 + 5^2).
+    let shaping = -0.1 * ((200.0f64 * 200.0 + 25.0).sqrt() - 200.0) / 5.0;
+    let gap = 15.0 / (90.0f64 / 19.0).to_radians().cos();
+    assert!(
+        (r - (shaping - 0.2 * (1.0 - gap / 20.0))).abs() < 1e-9,
+        "{r}"
     );
     // Out in the open it costs nothing.
     let open = map("");

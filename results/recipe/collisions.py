@@ -9,7 +9,8 @@ it finds the obstacle the last step ran into and reports:
 - the part of the vehicle that touched it: points on the 20 x 10 box's outline at the pose after
   the step that lie inside the obstacle (front: the 10-unit front edge; side; rear);
 - the obstacle's bearing from the vehicle's centre, relative to its heading, at the pose before
-  that step: the laser fans over -90 ... +90 degrees, so beyond that it was out of sight;
+  that step: the laser fans over -90 ... +90 degrees, so beyond that it was out of sight; within
+  it, whether a beam either side of that bearing read it (seen) or it lay between the beams;
 - the last 3 actions: turning hard (|action| >= 0.95, one sign) away from it or towards it, or
   gentle, with the target on the obstacle's side (within 90 degrees of the heading, the same
   side) or elsewhere.
@@ -85,6 +86,7 @@ def outline():
 
 
 OUTLINE = outline()
+GAPS = []
 
 
 def world(pose, local):
@@ -129,12 +131,18 @@ def analyse(ep):
         same_side = (tb > 0) == (bearing > 0) and abs(tb) < 90.0
         lock = "gentle, target on the obstacle's side" if same_side else "gentle, target elsewhere"
     seen = "in the fan" if abs(bearing) <= 90.0 else "behind the fan"
-    # What the laser read before the step: does some beam's range come within 10 units of the
-    # obstacle's nearest point (seen), or did it fall between the beams (a corner or a thin end)?
+    # What the laser read before the step along the two beams either side of the obstacle's
+    # nearest point: one of them within 10 units of that point's distance (seen), or not (it
+    # fell between the beams: a corner or a thin end). The beams: obs[:n] over -90 ... +90
+    # degrees, ranges / 150 (navtui's defaults, which these traces use).
     obs = steps[-2]["obs"] if len(steps) > 1 else head["obs"]
+    n_beams = len(obs) - 3
     gap = math.dist(q, before[:2])
     if seen == "in the fan":
-        seen = "seen" if min(obs[:20]) * 150.0 <= gap + 10.0 else "between beams"
+        f = (bearing + 90.0) / (180.0 / (n_beams - 1))
+        near = {max(0, min(n_beams - 1, int(math.floor(f)) + d)) for d in (0, 1)}
+        seen = "seen" if min(obs[i] for i in near) * 150.0 <= gap + 10.0 else "between beams"
+    GAPS.append(gap)
     return part, seen, lock, "border" if obstacles[k] is None else obstacles[k]["shape"]
 
 
@@ -157,3 +165,7 @@ print("| part touching | obstacle before the step | last 3 actions | episodes |"
 print("|---|---|---|---|")
 for (part, seen, lock), v in sorted(rows.items(), key=lambda kv: -kv[1]):
     print(f"| {part} | {seen} | {lock} | {v} |")
+if GAPS:
+    g = sorted(GAPS)
+    print(f"\nthe obstacle's nearest point from the centre before the step: {g[0]:.1f} to {g[-1]:.1f} units, "
+          f"median {g[len(g) // 2]:.1f} (the body reaches 5 to the sides and 10 ahead)")

@@ -111,7 +111,7 @@ struct Current {
     replay_rng: ChaCha8Rng,
     sigma: f64,
     ret: f64,
-    updates: u32,
+    updates: u64,
     loss: f64,
     q: f64,
     q_max: f64,
@@ -460,7 +460,7 @@ impl Trainer {
             return Ok(None);
         }
         let cur = self.cur.take().expect("episode under way");
-        let n = f64::from(cur.updates);
+        let n = cur.updates as f64;
         let summary = EpisodeSummary {
             episode: self.episode,
             stage: cur.stage,

@@ -167,11 +167,19 @@ impl SimConfig {
                 ));
             }
         }
-        let range = r.proximity_range;
-        if !(range.is_finite() && range > 0.0 && range <= self.max_range) {
+        if r.r_proximity > 0.0 {
             return Err(format!(
-                "sim.reward.proximity_range must be positive and at most sim.max_range ({}), got {range}",
-                self.max_range
+                "sim.reward.r_proximity is a cost: at most 0 (e.g. -0.1), got {}",
+                r.r_proximity
+            ));
+        }
+        // The laser sees at most max_range from the centre, the body reaching length / 2 of
+        // it: a longer range would charge the cost in open space. Unused at the paper's 0.
+        let (range, seen) = (r.proximity_range, self.max_range - self.agent_length / 2.0);
+        if r.r_proximity != 0.0 && !(range.is_finite() && range > 0.0 && range <= seen) {
+            return Err(format!(
+                "sim.reward.proximity_range must be positive and at most sim.max_range less half \
+                 the agent's length ({seen}), got {range}"
             ));
         }
         if !(2..=MAX_BEAMS).contains(&self.beams) {

@@ -126,10 +126,16 @@ impl App {
     }
 
     fn default_save_name(&self) -> String {
-        let map = self.snapshot.as_ref().map_or("policy".to_string(), |s| {
+        let mut map = self.snapshot.as_ref().map_or("policy".to_string(), |s| {
             s.map_name.to_lowercase().replace(['-', ' '], "")
         });
-        format!("{map}-{}", (self.clock)())
+        let time = (self.clock)();
+        // Within the field's limit, so Enter never takes a name the field could not type.
+        let room = SAVE_NAME_BYTES.saturating_sub(time.len() + 1);
+        while map.len() > room {
+            map.pop();
+        }
+        format!("{map}-{time}")
     }
 
     /// Handles one message; returns the commands for the worker.
@@ -497,6 +503,24 @@ mod tests {
             assert!(!a.quit, "{quit_key:?} after ? quit the session");
             assert_eq!(a.overlay, Overlay::None);
         }
+    }
+
+    #[test]
+    fn a_long_map_name_is_cut_to_the_field_s_limit_in_the_default_name() {
+        let mut a = app();
+        let mut s = snapshot();
+        s.map_name = "Ünïcode ".repeat(12);
+        a.update(Msg::Snapshot(Box::new(s)));
+        press(&mut a, KeyCode::Char('s'));
+        let Overlay::Save { input } = &a.overlay else {
+            panic!("no prompt")
+        };
+        let name = input.text();
+        assert!(name.len() <= SAVE_NAME_BYTES, "{name}");
+        assert!(
+            name.starts_with("ünïcode") && name.ends_with("-20261212-0600"),
+            "{name}"
+        );
     }
 
     #[test]

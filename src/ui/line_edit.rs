@@ -2,6 +2,7 @@
 //! a shell line takes: arrows, Home/End, Backspace/Delete, and Ctrl-A/E/U/K.
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use ratatui::text::Span;
 
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LineEdit {
@@ -41,6 +42,7 @@ impl LineEdit {
     pub fn edit(&mut self, k: &KeyEvent, max_bytes: usize) -> bool {
         let n = self.text.chars().count();
         let ctrl = k.modifiers.contains(KeyModifiers::CONTROL);
+        let alt = k.modifiers.contains(KeyModifiers::ALT);
         match k.code {
             KeyCode::Left => self.cursor = self.cursor.saturating_sub(1),
             KeyCode::Right => self.cursor = (self.cursor + 1).min(n),
@@ -67,7 +69,8 @@ impl LineEdit {
                 let b = self.byte(self.cursor);
                 self.text.truncate(b);
             }
-            KeyCode::Char(_) if ctrl || k.modifiers.contains(KeyModifiers::ALT) => {}
+            // AltGr arrives as Ctrl+Alt on some systems: what it types (`@`, `€`) is typed.
+            KeyCode::Char(c) if (ctrl || alt) && !(ctrl && alt && !c.is_ascii_alphanumeric()) => {}
             KeyCode::Char(c) if !c.is_control() => {
                 if self.text.len() + c.len_utf8() <= max_bytes {
                     let b = self.byte(self.cursor);
@@ -80,31 +83,45 @@ impl LineEdit {
         true
     }
 
-    /// What a field `width` cells wide shows: the characters of a window that holds the
-    /// cursor's cell (the cell after the text when the cursor is at its end), `…` at a cut
-    /// end, and the cursor's column in it.
+    /// What a field `width` cells wide shows: a run of the text that holds the cursor's
+    /// position (the cell after the text when the cursor is at its end), with `…` for a cut
+    /// end, and the cursor's index among the shown characters. Widths are display cells, so
+    /// a wide (CJK) character takes two.
     pub fn window(&self, width: usize) -> (String, usize) {
         let chars: Vec<char> = self.text.chars().collect();
-        let cells = chars.len() + 1;
+        // Position i's cells: its character's display width (at least 1), and 1 for the
+        // end cell.
+        let cell = |i: usize| {
+            chars.get(i).map_or(1, |c| {
+                Span::raw(c.encode_utf8(&mut [0; 4]) as &str).width().max(1)
+            })
+        };
+        let positions = chars.len() + 1;
         let width = width.max(3);
-        if cells <= width {
-            return (self.text.clone(), self.cursor);
+        let cells = |s: usize, e: usize| {
+            usize::from(s > 0) + (s..e).map(cell).sum::<usize>() + usize::from(e < positions)
+        };
+        // Grow from the cursor: one position of context to its right, then leftwards, then
+        // rightwards again, each while the run and its `…` marks fit.
+        let (mut s, mut e) = (self.cursor, self.cursor + 1);
+        if e < positions && cells(s, e + 1) <= width {
+            e += 1;
         }
-        // Keep the cursor one cell inside a cut edge, so it never sits on a `…`.
-        let start = (self.cursor + 2)
-            .saturating_sub(width)
-            .min(cells - width)
-            .min(self.cursor.saturating_sub(1));
-        let end = start + width;
-        let mut shown: String = (start..end.min(chars.len())).map(|i| chars[i]).collect();
-        if start > 0 {
-            shown.replace_range(..shown.chars().next().map_or(0, char::len_utf8), "…");
+        while s > 0 && cells(s - 1, e) <= width {
+            s -= 1;
         }
-        if end < cells {
-            let last = shown.char_indices().last().map_or(0, |(b, _)| b);
-            shown.replace_range(last.., "…");
+        while e < positions && cells(s, e + 1) <= width {
+            e += 1;
         }
-        (shown, self.cursor - start)
+        let mut shown = String::new();
+        if s > 0 {
+            shown.push('…');
+        }
+        shown.extend(&chars[s..e.min(chars.len())]);
+        if e < positions {
+            shown.push('…');
+        }
+        (shown, self.cursor - s + usize::from(s > 0))
     }
 }
 
@@ -165,8 +182,34 @@ mod tests {
         assert!(e.edit(&ctrl('x'), 64));
         assert!(e.edit(&KeyEvent::new(KeyCode::Char('b'), KeyModifiers::ALT), 64));
         assert_eq!(e.text(), "run");
+        // AltGr (Ctrl+Alt) types its symbol; Ctrl+Alt+letter is a chord.
+        let altgr = KeyModifiers::CONTROL | KeyModifiers::ALT;
+        assert!(e.edit(&KeyEvent::new(KeyCode::Char('@'), altgr), 64));
+        assert!(e.edit(&KeyEvent::new(KeyCode::Char('q'), altgr), 64));
+        assert_eq!(e.text(), "run@");
         assert!(!e.edit(&key(KeyCode::Enter), 64));
         assert!(!e.edit(&key(KeyCode::Esc), 64));
+    }
+
+    #[test]
+    fn wide_characters_take_two_cells_in_the_window() {
+        // 30 CJK characters (two cells each) in a 20-cell field, the cursor at the end: the
+        // tail that fits with its `…` and the end cell, 1 + 9 * 2 + 1 = 20.
+        let text: String = "名".repeat(30);
+        let e = LineEdit::new(text.as_str());
+        let (shown, at) = e.window(20);
+        assert_eq!(shown, format!("…{}", "名".repeat(9)));
+        assert_eq!(at, 10);
+        // In the middle: both marks, the cursor's character shown.
+        let mut e = LineEdit::new(format!("{}x{}", "名".repeat(15), "名".repeat(15)));
+        e.cursor = 15;
+        let (shown, at) = e.window(20);
+        assert_eq!(shown.chars().nth(at), Some('x'), "{shown}");
+        let cells: usize = shown.chars().map(|c| if c == '名' { 2 } else { 1 }).sum();
+        assert!(
+            cells <= 20 && shown.starts_with('…') && shown.ends_with('…'),
+            "{shown}"
+        );
     }
 
     #[test]
@@ -210,7 +253,9 @@ mod tests {
             e.cursor = c;
             for w in 3..24 {
                 let (shown, at) = e.window(w);
-                assert!(shown.chars().count() <= w, "{c} {w} {shown}");
+                // The shown text and, at the end, the cursor's own cell.
+                let cells = shown.chars().count() + usize::from(at == shown.chars().count());
+                assert!(cells <= w, "{c} {w} {shown}");
                 let under = shown.chars().nth(at);
                 assert_eq!(
                     under,
