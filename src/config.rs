@@ -153,6 +153,8 @@ impl Config {
                 .or_insert_with(|| self.train.algo.name().into());
             t.entry("gen_every")
                 .or_insert_with(|| (self.train.gen_every as i64).into());
+            t.entry("actor_average")
+                .or_insert_with(|| self.train.actor_average.into());
             if let Some(toml::Value::Table(net)) = t.get_mut("net") {
                 net.entry("critic_activation").or_insert_with(|| {
                     toml::Value::try_from(self.train.net.critic_activation).expect("a name")

@@ -573,7 +573,7 @@ impl Worker {
         let path = self.policies_dir.join(format!("{name}.safetensors"));
         let policy = match (self.mode, &self.trainer, &self.driver.policy) {
             (Mode::Train, Some(t), _) | (_, Some(t), None) => {
-                t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false)
+                t.to_policy(t.actor_params().to_vec(), self.train_seconds, false)
             }
             (_, _, Some(p)) => (**p).clone(),
             (_, None, None) => anyhow::bail!(
@@ -688,7 +688,7 @@ impl Worker {
                         // Evaluate what training has learned so far, noiselessly.
                         if let Some(t) = &self.trainer {
                             let policy =
-                                t.to_policy(t.agent.actor_p.clone(), self.train_seconds, false);
+                                t.to_policy(t.actor_params().to_vec(), self.train_seconds, false);
                             self.driver =
                                 Driver::of_policy(policy, "training actor".into(), &self.cfg.sim);
                             let label = map_label(&self.map.name).to_string();

@@ -59,6 +59,12 @@ fn training_steps_do_not_allocate() {
         // The n-step window (its own preallocated ring) on the two-thread half of the modes,
         // the paper's one-step transitions on the other.
         cfg.train.ddpg.n_step = if parallel { 3 } else { 1 };
+        // Two updates a step, the averaged actor and the proximity cost on the same half.
+        if parallel {
+            cfg.train.ddpg.updates_per_step = 2;
+            cfg.train.actor_average = 0.01;
+            cfg.sim.reward.r_proximity = -0.1;
+        }
         cfg.train.net.trunk = vec![64, 64];
         cfg.train.net.critic = vec![64, 64];
         // TD3's runs with the layer-normalised critic, DDPG's with the plain one.
@@ -92,11 +98,12 @@ fn training_steps_do_not_allocate() {
         }
         assert!(steps >= 5, "episode too short to measure");
         let mode = format!(
-            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}, critic_norm {:?}",
-            t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm
+            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}, critic_norm {:?}, updates_per_step {}",
+            t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm, t.cfg.train.ddpg.updates_per_step
         );
         let injector = if parallel {
-            steps.div_ceil(INJECTOR_BLOCK)
+            // One block per 63 jobs, a job per update.
+            (steps * t.cfg.train.ddpg.updates_per_step as u64).div_ceil(INJECTOR_BLOCK)
         } else {
             0
         };

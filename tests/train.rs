@@ -79,6 +79,7 @@ fn same_state(a: &Trainer, b: &Trainer) {
         a.best.as_ref().map(|b| &b.params),
         b.best.as_ref().map(|b| &b.params)
     );
+    assert!(a.actor_avg == b.actor_avg, "averaged actor differs");
 }
 
 #[test]
@@ -1248,6 +1249,62 @@ fn updates_per_step_takes_that_many_updates_each_step_and_resumes_byte_identical
         "train.ddpg.updates_per_step",
         &["0", "17"],
         "train.ddpg.updates_per_step must be between 1 and 16",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchanged() {
+    let dir = tmp("actor-average");
+    let cfg = |rate: f64| {
+        let mut c = small(6);
+        c.train.actor_average = rate;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str| train_into(&dir, c, 5, stem, None);
+    let params = |stem: &str| {
+        let p = dir.join(format!("{stem}.safetensors"));
+        navtui::policy::Policy::load(p.to_str().unwrap(), &Config::default().sim)
+            .unwrap()
+            .params
+    };
+    let (off, _) = train(cfg(0.0), "off");
+    let (avg, _) = train(cfg(0.05), "avg");
+    // The same training: the online networks and the memory are those of the run without it.
+    assert!(off.actor_avg.is_none());
+    assert!(avg.agent.actor_p == off.agent.actor_p && avg.agent.critic_p == off.agent.critic_p);
+    assert!(avg.replay == off.replay);
+    // What it writes and selects is the average, which lags the online actor.
+    let a = avg.actor_avg.as_ref().unwrap();
+    assert!(*a != avg.agent.actor_p);
+    assert_eq!(params("avg.last"), *a);
+    assert_eq!(params("off.last"), off.agent.actor_p);
+    assert!(
+        avg.best.is_some()
+            && avg.best.as_ref().unwrap().params != off.best.as_ref().unwrap().params
+    );
+    // At rate 1 the average is the online actor after every update: the run selects and
+    // writes what the run without it does.
+    let (one, _) = train(cfg(1.0), "one");
+    assert_eq!(one.actor_avg.as_ref(), Some(&one.agent.actor_p));
+    assert_eq!(params("one"), params("off"));
+    assert_eq!(params("one.last"), params("off.last"));
+    // A resume restores the average with the rest.
+    resumes_into(&dir, cfg(0.05), 5, (&avg, "avg"), "avg-part");
+    // The policy records it; the paper's 0 is not written at all.
+    let meta = std::fs::read_to_string(dir.join("avg.toml")).unwrap();
+    assert!(meta.contains("actor_average = 0.05"), "{meta}");
+    assert!(
+        !std::fs::read_to_string(dir.join("off.toml"))
+            .unwrap()
+            .contains("actor_average")
+    );
+    set_refused(
+        &dir,
+        "train.actor_average",
+        &["-0.1", "1.5", "nan"],
+        "train.actor_average must be in [0, 1]",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -69,6 +69,9 @@ fn tensors(t: &Trainer) -> Vec<Out<'_>> {
     if let Some(b) = &t.best {
         out.push(flat("best.actor", &b.params));
     }
+    if let Some(avg) = &t.actor_avg {
+        out.push(flat("actor.average", avg));
+    }
     let r = &t.replay;
     for (name, data, w) in [
         ("replay.obs", &r.obs, r.obs_len),
@@ -246,6 +249,10 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             wall_time_s: state.best_wall_time_s,
             report,
         });
+    }
+    if let Some(avg) = &mut t.actor_avg {
+        file.read_into("actor.average", &[avg.len()], avg)
+            .map_err(err)?;
     }
     let want = md
         .get("checksum")

@@ -78,6 +78,16 @@ pub struct TrainConfig {
     pub net: NetConfig,
     pub ddpg: DdpgConfig,
     pub noise: NoiseConfig,
+    /// Not in the paper (its 0: off, and not written to files): after every update an average
+    /// of the actor's weights moves this fraction of the way to the online actor, and that
+    /// average is the actor the run evaluates, selects and writes. Training itself is the
+    /// same either way.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub actor_average: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for TrainConfig {
@@ -100,6 +110,7 @@ impl Default for TrainConfig {
             net: NetConfig::default(),
             ddpg: DdpgConfig::default(),
             noise: NoiseConfig::default(),
+            actor_average: 0.0,
         }
     }
 }
@@ -163,6 +174,12 @@ impl TrainConfig {
             if v > MAX_EPISODES {
                 return Err(format!("{key} must be at most {MAX_EPISODES}, got {v}"));
             }
+        }
+        let avg = self.actor_average;
+        if !(0.0..=1.0).contains(&avg) {
+            return Err(format!(
+                "train.actor_average must be in [0, 1] (0: off), got {avg}"
+            ));
         }
         if self.select_seed > i64::MAX as u64 {
             return Err(format!(

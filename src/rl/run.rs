@@ -52,7 +52,7 @@ impl Outputs {
 /// Saves the best actor (or the current one before any selection) as the policy, and the
 /// current one as `.last`.
 pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
-    let last = t.to_policy(t.agent.actor_p.clone(), seconds, false);
+    let last = t.to_policy(t.actor_params().to_vec(), seconds, false);
     last.save(&out.last())?;
     match &t.best {
         Some(b) => t

@@ -148,6 +148,9 @@ pub struct Trainer {
     pub updates: u64,
     cur: Option<Current>,
     pub best: Option<Best>,
+    /// The average of the actor's weights (`train.actor_average` > 0), the actor the run
+    /// evaluates and writes in place of the online one.
+    pub actor_avg: Option<Vec<f32>>,
     pub last_selection: Option<MapReport>,
     /// Wall seconds spent before this process (from a checkpoint).
     pub prior_seconds: f64,
@@ -227,7 +230,10 @@ impl Trainer {
         } else {
             None
         };
+        // The average starts at the initial actor.
+        let actor_avg = (t.actor_average > 0.0).then(|| agent.actor_p.clone());
         Ok(Trainer {
+            actor_avg,
             replay: Replay::new(t.ddpg.replay_capacity, obs_len),
             window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
@@ -449,6 +455,13 @@ impl Trainer {
                     self.updates + 1
                 );
             }
+            if let Some(avg) = &mut self.actor_avg {
+                // In this form a rate of 1 gives the online actor exactly.
+                let rate = self.cfg.train.actor_average as f32;
+                for (a, &p) in avg.iter_mut().zip(&self.agent.actor_p) {
+                    *a = p * rate + *a * (1.0 - rate);
+                }
+            }
             self.updates += 1;
             cur.updates += 1;
             cur.loss += critic_loss;
@@ -487,12 +500,18 @@ impl Trainer {
         }
     }
 
+    /// The actor's weights the run evaluates and writes: the average with
+    /// `train.actor_average`, else the online actor.
+    pub fn actor_params(&self) -> &[f32] {
+        self.actor_avg.as_deref().unwrap_or(&self.agent.actor_p)
+    }
+
     /// The noiseless current actor as a controller.
     pub fn controller(&self) -> PolicyController {
         PolicyController::new(
             "training".into(),
             self.agent.actor.clone(),
-            self.agent.actor_p.clone(),
+            self.actor_params().to_vec(),
         )
     }
 
@@ -569,7 +588,7 @@ impl Trainer {
             .is_none_or(|b| report.success > b.report.success);
         if better {
             self.best = Some(Best {
-                params: self.agent.actor_p.clone(),
+                params: self.actor_params().to_vec(),
                 episode: self.episode,
                 steps: self.total_steps,
                 updates: self.updates,
