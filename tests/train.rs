@@ -1284,6 +1284,38 @@ fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchange
         avg.best.is_some()
             && avg.best.as_ref().unwrap().params != off.best.as_ref().unwrap().params
     );
+    // Update by update, exactly: from the initial actor, a ← r·p + (1 − r)·a after each
+    // update (not each step), and the controller that selection scores acts with it.
+    let mut t = Trainer::new(cfg(0.25), 5).unwrap();
+    let mut want = t.agent.actor_p.clone();
+    while t.updates < 3 {
+        let before = t.updates;
+        t.step().unwrap();
+        assert!(t.updates <= before + 1);
+        if t.updates > before {
+            for (a, &p) in want.iter_mut().zip(&t.agent.actor_p) {
+                *a = p * 0.25 + *a * 0.75;
+            }
+        }
+        assert_eq!(
+            t.actor_avg.as_ref(),
+            Some(&want),
+            "after update {}",
+            t.updates
+        );
+    }
+    assert!(want != t.agent.actor_p);
+    use navtui::controller::Controller;
+    let obs = vec![0.5f32; t.cfg.sim.obs_len()];
+    let of = |params: &[f32]| {
+        navtui::policy::PolicyController::new("x".into(), t.agent.actor.clone(), params.to_vec())
+            .act(&obs)
+    };
+    let shown = t.controller().act(&obs);
+    assert!(
+        shown == of(&want) && shown != of(&t.agent.actor_p),
+        "{shown}"
+    );
     // At rate 1 the average is the online actor after every update: the run selects and
     // writes what the run without it does.
     let (one, _) = train(cfg(1.0), "one");
@@ -1303,8 +1335,8 @@ fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchange
     set_refused(
         &dir,
         "train.actor_average",
-        &["-0.1", "1.5", "nan"],
-        "train.actor_average must be in [0, 1]",
+        &["-0.1", "1.5", "nan", "1e-7"],
+        "train.actor_average must be 0 (off) or in [1e-6, 1]",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -175,10 +175,12 @@ impl TrainConfig {
                 return Err(format!("{key} must be at most {MAX_EPISODES}, got {v}"));
             }
         }
+        // In f32 a step of r·(p − a) under half an ulp of `a` is lost: below 1e-6 the
+        // average would hardly leave the initial actor.
         let avg = self.actor_average;
-        if !(0.0..=1.0).contains(&avg) {
+        if !(avg == 0.0 || (1e-6..=1.0).contains(&avg)) {
             return Err(format!(
-                "train.actor_average must be in [0, 1] (0: off), got {avg}"
+                "train.actor_average must be 0 (off) or in [1e-6, 1], got {avg}"
             ));
         }
         if self.select_seed > i64::MAX as u64 {
