@@ -144,7 +144,7 @@ impl Env {
             f64::INFINITY
         } else {
             clearance(
-                self.lidar.relative_angles(),
+                self.lidar.relative_directions(),
                 &self.ranges,
                 self.cfg.agent_length,
                 self.cfg.agent_width,

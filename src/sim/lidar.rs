@@ -34,6 +34,11 @@ impl Lidar {
         }
     }
 
+    /// Beam directions relative to the heading, as (cos, sin).
+    pub fn relative_directions(&self) -> &[Vec2] {
+        &self.relative
+    }
+
     /// Beam angles relative to the heading, radians.
     pub fn relative_angles(&self) -> impl Iterator<Item = f64> + '_ {
         self.relative.iter().map(|v| v.y.atan2(v.x))
