@@ -82,12 +82,8 @@ pub struct TrainConfig {
     /// of the actor's weights moves this fraction of the way to the online actor, and that
     /// average is the actor the run evaluates, selects and writes. Training itself is the
     /// same either way.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::sim::config::is_zero")]
     pub actor_average: f64,
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 impl Default for TrainConfig {

@@ -65,7 +65,8 @@ pub struct RewardConfig {
 /// `proximity_range` by default: two body widths.
 pub const PROXIMITY_RANGE: f64 = 20.0;
 
-fn is_zero(v: &f64) -> bool {
+/// For `skip_serializing_if`: an option that is off at 0 is not written.
+pub(crate) fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 

@@ -91,11 +91,7 @@ impl LineEdit {
         let chars: Vec<char> = self.text.chars().collect();
         // Position i's cells: its character's display width (at least 1), and 1 for the
         // end cell.
-        let cell = |i: usize| {
-            chars.get(i).map_or(1, |c| {
-                Span::raw(c.encode_utf8(&mut [0; 4]) as &str).width().max(1)
-            })
-        };
+        let cell = |i: usize| chars.get(i).map_or(1, |&c| char_width(c).max(1));
         let positions = chars.len() + 1;
         let width = width.max(3);
         let cells = |s: usize, e: usize| {
@@ -123,6 +119,11 @@ impl LineEdit {
         }
         (shown, self.cursor - s + usize::from(s > 0))
     }
+}
+
+/// Terminal columns `c` takes (a wide character two).
+pub fn char_width(c: char) -> usize {
+    Span::raw(&*c.encode_utf8(&mut [0; 4])).width()
 }
 
 impl From<&str> for LineEdit {

@@ -2,7 +2,7 @@
 
 use super::app::{App, Overlay, marker_name};
 use super::keymap::{legend, shown};
-use super::line_edit::LineEdit;
+use super::line_edit::{LineEdit, char_width};
 use crate::map::Obstacle;
 use crate::sim::Event;
 use crate::worker::history::{Point, WINDOW, map_label};
@@ -487,7 +487,7 @@ fn fit(text: &str, width: usize) -> String {
     let mut t = String::new();
     let mut used = 0;
     for ch in text.chars() {
-        let w = Span::raw(&*ch.encode_utf8(&mut [0; 4])).width();
+        let w = char_width(ch);
         if used + w + 1 > width {
             break;
         }
