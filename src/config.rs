@@ -177,6 +177,8 @@ impl Config {
         if let Some(toml::Value::Table(t)) = table.get_mut("sim") {
             t.entry("observation")
                 .or_insert_with(|| self.sim.observation.name().into());
+            t.entry("range_inputs")
+                .or_insert_with(|| self.sim.range_inputs.name().into());
             if let Some(toml::Value::Table(r)) = t.get_mut("reward") {
                 r.entry("r_proximity")
                     .or_insert_with(|| self.sim.reward.r_proximity.into());

@@ -2,7 +2,7 @@
 //! Classical controllers here see only the observation, exactly like a learned actor.
 
 use crate::planner::Verdict;
-use crate::sim::{Env, Observation, SimConfig};
+use crate::sim::{Env, Observation, RangeInputs, SimConfig};
 
 pub trait Controller: Send + Sync {
     /// A short label for reports (`apf`, `policy:NAME`).
@@ -31,22 +31,32 @@ struct Geometry {
     beams: usize,
     /// Relative beam angles (radians).
     angles: Vec<f64>,
+    /// The body's edge along each beam, for the range inputs' scale.
+    edges: Vec<f64>,
     max_range: f64,
     max_turn: f64,
     observation: Observation,
+    range_inputs: RangeInputs,
 }
 
 impl Geometry {
     fn new(cfg: &SimConfig) -> Geometry {
+        let lidar = crate::sim::lidar::Lidar::new(cfg);
         Geometry {
             beams: cfg.beams,
-            angles: crate::sim::lidar::Lidar::new(cfg)
-                .relative_angles()
-                .collect(),
+            angles: lidar.relative_angles().collect(),
+            edges: lidar.body_edges().to_vec(),
             max_range: cfg.max_range,
             max_turn: cfg.max_turn_deg.to_radians(),
             observation: cfg.observation,
+            range_inputs: cfg.range_inputs,
         }
+    }
+
+    /// Beam `i`'s range from its input.
+    fn range(&self, obs: &[f32], i: usize) -> f64 {
+        self.range_inputs
+            .range(obs[i], self.edges[i], self.max_range)
     }
 
     fn decode(&self, obs: &[f32]) -> Decoded {
@@ -119,7 +129,7 @@ impl Controller for Apf {
         let d = self.g.decode(obs);
         let (mut fx, mut fy) = (d.goal_angle.cos(), d.goal_angle.sin());
         for (i, &a) in self.g.angles.iter().enumerate() {
-            let r = (f64::from(obs[i]) * self.g.max_range).max(1e-3);
+            let r = self.g.range(obs, i).max(1e-3);
             if r < self.influence {
                 let w = self.gain * (1.0 / r - 1.0 / self.influence);
                 fx -= w * a.cos();

@@ -7,7 +7,8 @@ use crate::controller::Controller;
 use crate::fsio::write_atomic;
 use crate::nn::io::{Loaded, named, serialize};
 use crate::nn::{ActorCache, ActorKind, ActorNet, NetConfig};
-use crate::sim::{Observation, SimConfig};
+use crate::sim::lidar::Lidar;
+use crate::sim::{Observation, RangeInputs, SimConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -341,12 +342,57 @@ impl Policy {
     /// [`Policy::load`] checked it can read).
     pub fn controller(&self, name: String, sim: &SimConfig) -> PolicyController {
         let mut c = PolicyController::new(name, self.net.clone(), self.params.clone());
-        let trained = self.meta.config.sim.observation;
-        if trained != sim.observation {
-            c.convert = Some((sim.beams, trained));
+        let trained = &self.meta.config.sim;
+        let goal = (trained.observation != sim.observation).then_some(trained.observation);
+        let ranges = (trained.range_inputs != sim.range_inputs).then(|| RangeConversion {
+            from: sim.range_inputs,
+            from_edges: Lidar::new(sim).body_edges().to_vec(),
+            to: trained.range_inputs,
+            // The edges of the body it learned with: its inputs measured gaps from that.
+            to_edges: Lidar::new(trained).body_edges().to_vec(),
+            max_range: sim.max_range,
+        });
+        if goal.is_some() || ranges.is_some() {
+            c.convert = Some(Arc::new(Conversion {
+                beams: sim.beams,
+                goal,
+                ranges,
+            }));
             c.buf = vec![0.0; sim.beams + 3];
         }
         c
+    }
+}
+
+/// A simulator's observation rewritten in the layouts an actor learned.
+struct Conversion {
+    beams: usize,
+    /// The target inputs' layout the actor learned, when the simulator gives the paper's.
+    goal: Option<Observation>,
+    ranges: Option<RangeConversion>,
+}
+
+struct RangeConversion {
+    from: RangeInputs,
+    from_edges: Vec<f64>,
+    to: RangeInputs,
+    to_edges: Vec<f64>,
+    max_range: f64,
+}
+
+impl Conversion {
+    fn apply(&self, obs: &[f32], out: &mut [f32]) {
+        let n = self.beams;
+        out.copy_from_slice(obs);
+        if let Some(g) = self.goal {
+            g.from_paper(&obs[n..n + 3], &mut out[n..n + 3]);
+        }
+        if let Some(r) = &self.ranges {
+            for i in 0..n {
+                let range = r.from.range(obs[i], r.from_edges[i], r.max_range);
+                out[i] = r.to.input(range, r.to_edges[i], r.max_range);
+            }
+        }
     }
 }
 
@@ -355,8 +401,8 @@ pub struct PolicyController {
     name: String,
     net: Arc<(ActorNet, Vec<f32>)>,
     cache: ActorCache,
-    /// Beams and the layout the actor learned, when the simulator gives the paper's.
-    convert: Option<(usize, Observation)>,
+    /// When the simulator's layouts are not the ones the actor learned.
+    convert: Option<Arc<Conversion>>,
     buf: Vec<f32>,
 }
 
@@ -379,10 +425,9 @@ impl Controller for PolicyController {
     }
     fn act(&mut self, obs: &[f32]) -> f64 {
         let (net, p) = &*self.net;
-        let obs = match self.convert {
-            Some((n, layout)) => {
-                self.buf[..n].copy_from_slice(&obs[..n]);
-                layout.from_paper(&obs[n..n + 3], &mut self.buf[n..n + 3]);
+        let obs = match &self.convert {
+            Some(c) => {
+                c.apply(obs, &mut self.buf);
                 &self.buf
             }
             None => obs,
@@ -394,7 +439,7 @@ impl Controller for PolicyController {
             name: self.name.clone(),
             net: Arc::clone(&self.net),
             cache: self.net.0.cache(1),
-            convert: self.convert,
+            convert: self.convert.clone(),
             buf: self.buf.clone(),
         })
     }
@@ -417,6 +462,9 @@ pub fn about(dir: &Path, name: &str) -> String {
                 None => "unknown observation",
             };
             let mut s = format!("{}, {} ep, {obs}", m.network, m.episodes_trained);
+            if !m.config.sim.range_inputs.is_linear() {
+                s.push_str(", log ranges");
+            }
             if let Some(e) = &m.evaluation {
                 s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));
             }

@@ -9,6 +9,7 @@ pub mod geometry;
 pub mod grid;
 pub mod lidar;
 pub mod observation;
+pub mod range_inputs;
 pub mod reward;
 pub mod world;
 
@@ -18,3 +19,4 @@ pub use env::{Env, Event, Step};
 pub use episode::{DrawError, Drawer, EpisodeSpec};
 pub use geometry::Vec2;
 pub use observation::Observation;
+pub use range_inputs::RangeInputs;

@@ -240,6 +240,35 @@ fn observation_layout_v1() {
 }
 
 #[test]
+fn log_clearance_range_inputs_read_the_gap_from_the_body() {
+    // Beside the wall of the proximity test (its face 14 above the centre): the beam at +90
+    // degrees sees a gap of 9 from the body's side, ln(1.9) / ln(1 + 145 / 10) on the log
+    // scale, 14 / 150 on the paper's; the target inputs are the same in both.
+    let m = map(&rect(0.0, 414.0, 800.0, 10.0, 0.0));
+    let paper = SimConfig::default();
+    let log = SimConfig {
+        range_inputs: navtui::sim::RangeInputs::LogClearance,
+        ..paper.clone()
+    };
+    let obs = |cfg: &SimConfig| {
+        let mut env = Env::new(&m, cfg);
+        env.reset(&spec(100.0, 400.0, 0.0, (700.0, 400.0))).to_vec()
+    };
+    let (a, b) = (obs(&paper), obs(&log));
+    assert_eq!(a[20..], b[20..]);
+    assert!((f64::from(a[19]) - 14.0 / 150.0).abs() < 1e-7, "{}", a[19]);
+    let want = 1.9f64.ln() / 15.5f64.ln();
+    assert!(
+        (f64::from(b[19]) - want).abs() < 1e-6,
+        "{} vs {want}",
+        b[19]
+    );
+    // Straight ahead (between beams 9 and 10) is open: the border, 700 away, past the reach.
+    assert_eq!((a[9], b[9]), (1.0, 1.0));
+    assert!(b[..20].iter().all(|x| (0.0..=1.0).contains(x)));
+}
+
+#[test]
 fn eval_draws_are_valid_and_pure() {
     let cfg = SimConfig::default();
     for name in ["env1", "env2", "env3", "env4", "random20"] {

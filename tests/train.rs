@@ -841,6 +841,72 @@ fn an_egocentric_policy_runs_in_a_paper_simulator_and_not_the_other_way_round() 
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
+    use navtui::sim::{Env, RangeInputs};
+    let dir = tmp("log-clearance");
+    let mut log = small(2).sim;
+    log.range_inputs = RangeInputs::LogClearance;
+    let linear = navtui::sim::SimConfig::default();
+    let map = navtui::map::Map::resolve("env2").unwrap();
+    for (name, trained, other) in [("log", &log, &linear), ("linear", &linear, &log)] {
+        let mut cfg = small(2);
+        cfg.sim = trained.clone();
+        let mut t = Trainer::new(cfg, 1).unwrap();
+        t.run_episode().unwrap();
+        let path = dir.join(format!("{name}.safetensors"));
+        t.to_policy(t.agent.actor_p.clone(), 1.0, false)
+            .save(&path)
+            .unwrap();
+        let meta = std::fs::read_to_string(dir.join(format!("{name}.toml"))).unwrap();
+        assert_eq!(
+            meta.contains("range_inputs = \"log_clearance\""),
+            name == "log",
+            "{meta}"
+        );
+        // Driven by the other simulator, it sees what its own would have shown it.
+        let q = Policy::load(path.to_str().unwrap(), other).unwrap();
+        let (mut via, mut direct) = (
+            q.controller("v".into(), other),
+            q.controller("d".into(), trained),
+        );
+        let mut drawer = navtui::sim::Drawer::new(&map, &linear).unwrap();
+        let (mut eo, mut et) = (Env::new(&map, other), Env::new(&map, trained));
+        let mut compared = 0;
+        for k in 0..5 {
+            let spec = drawer.eval_episode(0, k).unwrap();
+            eo.reset(&spec);
+            et.reset(&spec);
+            assert_ne!(eo.observation()[..20], et.observation()[..20]);
+            for _ in 0..40 {
+                let (a, b) = (via.act(eo.observation()), direct.act(et.observation()));
+                assert!((a - b).abs() < 1e-4, "{name}: {a} vs {b}");
+                compared += 1;
+                if eo.step(b).done() | et.step(b).done() {
+                    break;
+                }
+            }
+        }
+        assert!(compared > 50, "{compared}");
+    }
+    set_refused(
+        &dir,
+        "sim.range_inputs",
+        &["inverse"],
+        "unknown variant `inverse`",
+    );
+    let e = navtui::config::Config::load_with_overrides(
+        None,
+        &[
+            "sim.range_inputs=log_clearance".to_string(),
+            "sim.max_range=11".to_string(),
+        ],
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("needs sim.max_range above"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// FNV-1a of a file's bytes.
 fn fnv(path: &Path) -> u64 {
     std::fs::read(path)

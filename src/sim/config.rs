@@ -2,6 +2,7 @@
 //! Table 1). Overridable from the `[sim]` table of a config file.
 
 use super::observation::Observation;
+use super::range_inputs::RangeInputs;
 use serde::{Deserialize, Serialize};
 
 /// Laser beams at most (each is a ray cast per step and an input of every network).
@@ -37,6 +38,10 @@ pub struct SimConfig {
     /// paper, so that paper runs write the files they always did.
     #[serde(skip_serializing_if = "Observation::is_paper")]
     pub observation: Observation,
+    /// The range inputs' scale: "linear" (the paper's) or "log_clearance". Not written when
+    /// linear.
+    #[serde(skip_serializing_if = "RangeInputs::is_linear")]
+    pub range_inputs: RangeInputs,
     pub reward: RewardConfig,
 }
 
@@ -92,6 +97,7 @@ impl Default for SimConfig {
             grid_cell: 5.0,
             max_draw_tries: 20_000,
             observation: Observation::Paper,
+            range_inputs: RangeInputs::Linear,
             reward: RewardConfig::default(),
         }
     }
@@ -181,6 +187,16 @@ impl SimConfig {
             return Err(format!(
                 "sim.reward.proximity_range must be positive and at most sim.max_range less half \
                  the agent's length ({seen}), got {range}"
+            ));
+        }
+        // The log scale runs from the body's edge to the laser's reach along every beam.
+        if !self.range_inputs.is_linear() && self.max_range <= self.clearance() {
+            return Err(format!(
+                "sim.range_inputs = \"{}\" needs sim.max_range above the body's half \
+                 diagonal ({}), got {}",
+                self.range_inputs.name(),
+                self.clearance(),
+                self.max_range
             ));
         }
         if !(2..=MAX_BEAMS).contains(&self.beams) {

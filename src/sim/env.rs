@@ -37,11 +37,17 @@ impl Step {
     }
 }
 
-fn fill_observation(cfg: &SimConfig, ranges: &[f64], target: Vec2, pose: &Pose, out: &mut [f32]) {
+fn fill_observation(
+    cfg: &SimConfig,
+    lidar: &Lidar,
+    ranges: &[f64],
+    target: Vec2,
+    pose: &Pose,
+    out: &mut [f32],
+) {
     let n = cfg.beams;
-    for (o, r) in out.iter_mut().zip(ranges) {
-        *o = (r / cfg.max_range) as f32;
-    }
+    cfg.range_inputs
+        .write(ranges, lidar.body_edges(), cfg.max_range, &mut out[..n]);
     cfg.observation
         .write_goal(target - pose.pos, pose.heading, &mut out[n..n + 3]);
 }
@@ -109,6 +115,7 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose, &mut self.ranges);
         fill_observation(
             &self.cfg,
+            &self.lidar,
             &self.ranges,
             self.target,
             &self.pose,
@@ -121,7 +128,7 @@ impl Env {
     /// [`Env::lidar`], `ranges` and `out` the observation's buffers.
     pub fn observe_at(&self, pose: &Pose, lidar: &mut Lidar, ranges: &mut [f64], out: &mut [f32]) {
         lidar.scan(&self.world, pose, ranges);
-        fill_observation(&self.cfg, ranges, self.target, pose, out);
+        fill_observation(&self.cfg, lidar, ranges, self.target, pose, out);
     }
 
     /// One step with action `a` in [-1, 1] (clipped). Stepping a finished episode is a bug in
@@ -143,12 +150,7 @@ impl Env {
         let clearance = if self.cfg.reward.r_proximity == 0.0 {
             f64::INFINITY
         } else {
-            clearance(
-                self.lidar.relative_directions(),
-                &self.ranges,
-                self.cfg.agent_length,
-                self.cfg.agent_width,
-            )
+            clearance(self.lidar.body_edges(), &self.ranges)
         };
         let r = reward(
             &self.cfg.reward,

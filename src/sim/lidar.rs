@@ -13,6 +13,8 @@ use super::world::World;
 pub struct Lidar {
     /// (cos, sin) of each beam's angle relative to the heading.
     relative: Vec<Vec2>,
+    /// The distance from the centre to the body's edge along each beam.
+    edges: Vec<f64>,
     max_range: f64,
     candidates: Vec<u32>,
 }
@@ -26,17 +28,23 @@ impl Lidar {
                 let a = -fov / 2.0 + fov * i as f64 / (n - 1) as f64;
                 Vec2::new(a.cos(), a.sin())
             })
+            .collect::<Vec<Vec2>>();
+        let edges = relative
+            .iter()
+            .map(|d| body_edge(*d, cfg.agent_length, cfg.agent_width))
             .collect();
         Lidar {
             relative,
+            edges,
             max_range: cfg.max_range,
             candidates: Vec::with_capacity(64),
         }
     }
 
-    /// Beam directions relative to the heading, as (cos, sin).
-    pub fn relative_directions(&self) -> &[Vec2] {
-        &self.relative
+    /// The distance from the centre to the body's edge along each beam: a range less it is
+    /// the gap between the body and what the beam hit.
+    pub fn body_edges(&self) -> &[f64] {
+        &self.edges
     }
 
     /// Beam angles relative to the heading, radians.
@@ -56,6 +64,12 @@ impl Lidar {
     }
 }
 
+/// The distance from the centre of a `length` × `width` rectangle to its edge along the unit
+/// direction `d` (relative to its heading).
+pub fn body_edge(d: Vec2, length: f64, width: f64) -> f64 {
+    (length / 2.0 / d.x.abs()).min(width / 2.0 / d.y.abs())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -69,6 +83,25 @@ mod tests {
         assert!((a[0] + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert!((a[19] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert!((a[1] - a[0] - std::f64::consts::PI / 19.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn body_edges_along_front_side_and_diagonal_beams() {
+        use std::f64::consts::FRAC_PI_2;
+        // A 20 x 10 body: 10 to its front edge, 5 to its sides.
+        let dir = |a: f64| Vec2::new(a.cos(), a.sin());
+        assert!((body_edge(dir(0.0), 20.0, 10.0) - 10.0).abs() < 1e-12);
+        assert!((body_edge(dir(FRAC_PI_2), 20.0, 10.0) - 5.0).abs() < 1e-12);
+        assert!((body_edge(dir(-FRAC_PI_2), 20.0, 10.0) - 5.0).abs() < 1e-12);
+        // 45 degrees leaves through the side, at 5 / sin 45 = 7.07.
+        assert!((body_edge(dir(FRAC_PI_2 / 2.0), 20.0, 10.0) - 5.0 * 2f64.sqrt()).abs() < 1e-12);
+        // Between the sides and the half diagonal (11.18, toward a corner).
+        let cfg = SimConfig::default();
+        let l = Lidar::new(&cfg);
+        assert_eq!(l.body_edges().len(), 20);
+        assert!((l.body_edges()[0] - 5.0).abs() < 1e-12);
+        let corner = cfg.clearance() + 1e-12;
+        assert!(l.body_edges().iter().all(|&e| (5.0..=corner).contains(&e)));
     }
 
     #[test]

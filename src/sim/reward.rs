@@ -2,7 +2,6 @@
 //! reach, then collision, then the late-step penalty, then the shaped distance term.
 
 use super::config::RewardConfig;
-use super::geometry::Vec2;
 
 /// What happened in the step, for the reward's precedence.
 #[derive(Debug, Clone, Copy)]
@@ -20,17 +19,14 @@ pub struct StepFacts {
     pub clearance: f64,
 }
 
-/// The gap the laser sees between the vehicle's body and the nearest obstacle: over the beams
-/// (`directions` relative to the heading as (cos, sin), `ranges` from the centre), the range
-/// less the distance from the centre to the body's edge along that beam.
-pub fn clearance(directions: &[Vec2], ranges: &[f64], length: f64, width: f64) -> f64 {
-    directions
+/// The gap the laser sees between the vehicle's body and the nearest obstacle: over the beams,
+/// the range (from the centre) less the distance from the centre to the body's edge along
+/// that beam (`edges`, [`super::lidar::Lidar::body_edges`]).
+pub fn clearance(edges: &[f64], ranges: &[f64]) -> f64 {
+    edges
         .iter()
         .zip(ranges)
-        .map(|(d, r)| {
-            let edge = (length / 2.0 / d.x.abs()).min(width / 2.0 / d.y.abs());
-            r - edge
-        })
+        .map(|(e, r)| r - e)
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -132,19 +128,10 @@ mod tests {
     }
 
     #[test]
-    fn clearance_is_the_gap_from_the_body_along_each_beam() {
-        use std::f64::consts::FRAC_PI_2;
-        // A 20 x 10 body: 10 to its front edge, 5 to its sides.
-        let dir = |a: f64| Vec2::new(a.cos(), a.sin());
-        let g = |a: f64, r: f64| clearance(&[dir(a)], &[r], 20.0, 10.0);
-        assert!((g(0.0, 30.0) - 20.0).abs() < 1e-12);
-        assert!((g(FRAC_PI_2, 30.0) - 25.0).abs() < 1e-12);
-        assert!((g(-FRAC_PI_2, 7.0) - 2.0).abs() < 1e-12);
-        // 45 degrees leaves through the side, at 5 / sin 45 = 7.07.
-        assert!((g(FRAC_PI_2 / 2.0, 20.0) - (20.0 - 5.0 * 2f64.sqrt())).abs() < 1e-12);
-        // The smallest over the beams.
-        let two = clearance(&[dir(0.0), dir(FRAC_PI_2)], &[30.0, 8.0], 20.0, 10.0);
-        assert!((two - 3.0).abs() < 1e-12);
+    fn clearance_is_the_smallest_gap_over_the_beams() {
+        // Edges 10 (ahead) and 5 (to a side): gaps 20 and 3.
+        assert!((clearance(&[10.0, 5.0], &[30.0, 8.0]) - 3.0).abs() < 1e-12);
+        assert_eq!(clearance(&[], &[]), f64::INFINITY);
     }
 
     #[test]
