@@ -153,8 +153,16 @@ struct EpisodeLine<'a> {
     size: [f64; 2],
     start: [f64; 3],
     target: [f64; 2],
+    /// The layouts `obs` is in: the target inputs' and the ranges'.
+    obs_layout: ObsLayout,
     obs: &'a [f32],
     obstacles: &'a [Obstacle],
+}
+
+#[derive(Serialize)]
+struct ObsLayout {
+    target: &'static str,
+    ranges: &'static str,
 }
 
 #[derive(Serialize)]
@@ -188,6 +196,10 @@ pub fn run_episode(
             size: env.world().size,
             start: [spec.start.pos.x, spec.start.pos.y, spec.start.heading],
             target: [spec.target.x, spec.target.y],
+            obs_layout: ObsLayout {
+                target: env.config().observation.name(),
+                ranges: env.config().range_inputs.name(),
+            },
             obs: env.observation(),
             obstacles: &env.world().obstacles,
         };

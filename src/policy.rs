@@ -261,6 +261,15 @@ impl Policy {
                 ),
             ));
         }
+        if meta.beams != meta.config.sim.beams {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "beams = {} contradicts its config's sim.beams = {}",
+                    meta.beams, meta.config.sim.beams
+                ),
+            ));
+        }
         if meta.beams != sim.beams {
             return Err(invalid(
                 &mpath,
@@ -344,7 +353,11 @@ impl Policy {
         let mut c = PolicyController::new(name, self.net.clone(), self.params.clone());
         let trained = &self.meta.config.sim;
         let goal = (trained.observation != sim.observation).then_some(trained.observation);
-        let ranges = (trained.range_inputs != sim.range_inputs).then(|| RangeConversion {
+        // Log gaps are measured from a body: another body (or scale) needs the conversion.
+        let body = |c: &SimConfig| (c.agent_length, c.agent_width);
+        let other_body = !trained.range_inputs.is_linear() && body(trained) != body(sim);
+        let convert_ranges = trained.range_inputs != sim.range_inputs || other_body;
+        let ranges = convert_ranges.then(|| RangeConversion {
             from: sim.range_inputs,
             from_edges: Lidar::new(sim).body_edges().to_vec(),
             to: trained.range_inputs,

@@ -132,6 +132,8 @@ fn trace_lines_follow_the_format() {
             "episode" => {
                 assert_eq!(l["map"], "Env-2");
                 assert_eq!(l["obs"].as_array().unwrap().len(), 23);
+                assert_eq!(l["obs_layout"]["target"], "paper");
+                assert_eq!(l["obs_layout"]["ranges"], "linear");
                 assert_eq!(l["start"].as_array().unwrap().len(), 3);
                 assert_eq!(l["target"].as_array().unwrap().len(), 2);
                 assert_eq!(l["obstacles"].as_array().unwrap().len(), 18);

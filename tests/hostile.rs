@@ -715,6 +715,26 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
         ],
         "lone.toml (the policy's metadata, which must sit beside its weights)",
     );
+    // The metadata's beams and its config's must agree (a converting controller reads both).
+    let meta = std::fs::read_to_string("policies/default.toml").unwrap();
+    let at = meta.find("[config.sim]").unwrap();
+    let (head, tail) = meta.split_at(at);
+    std::fs::write(
+        dir.join("lone.toml"),
+        format!("{head}{}", tail.replacen("beams = 20", "beams = 2", 1)),
+    )
+    .unwrap();
+    refused(
+        &[
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--policy",
+            w.to_str().unwrap(),
+        ],
+        "beams = 20 contradicts its config's sim.beams = 2",
+    );
     refused(
         &[
             "plot",

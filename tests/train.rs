@@ -889,6 +889,24 @@ fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
         }
         assert!(compared > 50, "{compared}");
     }
+    // A log policy in a log simulator of another body reads its gaps as from its own body.
+    let q = Policy::load(dir.join("log.safetensors").to_str().unwrap(), &log).unwrap();
+    let narrow = navtui::sim::SimConfig {
+        agent_width: 8.0,
+        ..log.clone()
+    };
+    let (mut via, mut direct) = (
+        q.controller("v".into(), &narrow),
+        q.controller("d".into(), &log),
+    );
+    let mut drawer = navtui::sim::Drawer::new(&map, &linear).unwrap();
+    for k in 0..5 {
+        let spec = drawer.eval_episode(0, k).unwrap();
+        let (mut en, mut el) = (Env::new(&map, &narrow), Env::new(&map, &log));
+        let (a, b) = (via.act(en.reset(&spec)), direct.act(el.reset(&spec)));
+        assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        assert_ne!(en.observation()[..20], el.observation()[..20]);
+    }
     set_refused(
         &dir,
         "sim.range_inputs",
@@ -899,11 +917,14 @@ fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
         None,
         &[
             "sim.range_inputs=log_clearance".to_string(),
-            "sim.max_range=11".to_string(),
+            "sim.max_range=10.5".to_string(), // past the front (10.03), short of a beam towards a corner (10.92)
         ],
     )
     .unwrap_err();
-    assert!(e.to_string().contains("needs sim.max_range above"), "{e}");
+    assert!(
+        e.to_string().contains("needs sim.max_range above the body"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

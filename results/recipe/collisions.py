@@ -97,6 +97,10 @@ def world(pose, local):
 
 def analyse(ep):
     head, steps = ep["head"], ep["steps"]
+    # Traces since session 14 name their layouts; the ranges are read below as range / 150.
+    ranges = head.get("obs_layout", {}).get("ranges", "linear")
+    if ranges != "linear":
+        sys.exit(f"a trace of sim.range_inputs = {ranges!r}: take it in a linear simulator (the default)")
     size = head["size"]
     obstacles = head["obstacles"] + [None]
     after = steps[-1]["pose"]

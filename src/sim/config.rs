@@ -1,6 +1,7 @@
 //! Every number of the simulated world, with the paper's values as defaults (§3.1, §3.2,
 //! Table 1). Overridable from the `[sim]` table of a config file.
 
+use super::lidar::Lidar;
 use super::observation::Observation;
 use super::range_inputs::RangeInputs;
 use serde::{Deserialize, Serialize};
@@ -189,21 +190,34 @@ impl SimConfig {
                  the agent's length ({seen}), got {range}"
             ));
         }
-        // The log scale runs from the body's edge to the laser's reach along every beam.
-        if !self.range_inputs.is_linear() && self.max_range <= self.clearance() {
-            return Err(format!(
-                "sim.range_inputs = \"{}\" needs sim.max_range above the body's half \
-                 diagonal ({}), got {}",
-                self.range_inputs.name(),
-                self.clearance(),
-                self.max_range
-            ));
-        }
         if !(2..=MAX_BEAMS).contains(&self.beams) {
             return Err(format!(
                 "sim.beams must be between 2 and {MAX_BEAMS}, got {}",
                 self.beams
             ));
+        }
+        // A field of view past a full turn would lay beams over each other.
+        if self.fov_deg > 360.0 {
+            return Err(format!(
+                "sim.fov_deg must be at most 360, got {}",
+                self.fov_deg
+            ));
+        }
+        // The log scale runs from the body's edge to the laser's reach along every beam (the
+        // edges themselves, not the half diagonal: a beam at a corner may round above it).
+        if !self.range_inputs.is_linear() {
+            let widest = Lidar::new(self)
+                .body_edges()
+                .iter()
+                .fold(0.0, |a: f64, &e| a.max(e));
+            if self.max_range <= widest {
+                return Err(format!(
+                    "sim.range_inputs = \"{}\" needs sim.max_range above the body's reach \
+                     along its beams ({widest}), got {}",
+                    self.range_inputs.name(),
+                    self.max_range
+                ));
+            }
         }
         // Each try is a path search on the grid: past a million, an impossible map would
         // take hours to be called impossible.
