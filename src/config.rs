@@ -10,7 +10,7 @@ use std::path::Path;
 /// Experiment 5, navtui's recipe: what the study in the README measured to help, as the
 /// `--set` values it applies over experiment 4. Like every preset it replaces a config file's
 /// values for the keys it names; `--set` is applied after it and wins.
-pub const RECIPE: [&str; 10] = [
+pub const RECIPE: [&str; 11] = [
     "train.ddpg.actor_lr=3e-5",
     "train.ddpg.critic_lr=1e-4",
     "sim.observation=egocentric",
@@ -21,6 +21,7 @@ pub const RECIPE: [&str; 10] = [
     "train.gen_every=1",
     "train.select_map=\"env2+gen:mixed\"",
     "train.select_episodes=500",
+    "train.actor_average=1e-4",
 ];
 
 /// Bytes the replay memory may take (a checkpoint holds it whole and must stay under its
