@@ -928,6 +928,30 @@ fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Copies a checkpoint with its embedded config rewritten (navtui's metadata is one JSON
+/// string, `__metadata__.navtui`, in the safetensors header).
+fn edit_checkpoint_config(from: &Path, to: &Path, edit: impl Fn(&str) -> String) {
+    let bytes = std::fs::read(from).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    let text = header["__metadata__"]["navtui"].as_str().unwrap();
+    let mut md: serde_json::Value = serde_json::from_str(text).unwrap();
+    let config = md["config"].as_str().unwrap().to_string();
+    let changed = edit(&config);
+    assert_ne!(changed, config, "the edit changed nothing");
+    md["config"] = changed.into();
+    header["__metadata__"]["navtui"] = md.to_string().into();
+    let mut h = serde_json::to_vec(&header).unwrap();
+    // The data that follows stays 8-byte aligned (spaces pad a safetensors header).
+    while h.len() % 8 != 0 {
+        h.push(b' ');
+    }
+    let mut out = (h.len() as u64).to_le_bytes().to_vec();
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&bytes[8 + n..]);
+    std::fs::write(to, out).unwrap();
+}
+
 /// FNV-1a of a file's bytes.
 fn fnv(path: &Path) -> u64 {
     std::fs::read(path)
@@ -1411,6 +1435,19 @@ fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchange
     assert_eq!(params("one.last"), params("off.last"));
     // A resume restores the average with the rest.
     resumes_into(&dir, cfg(0.05), 5, (&avg, "avg"), "avg-part");
+    // A checkpoint whose embedded config was edited to drop the average says so (rather than
+    // failing the checksum as damage).
+    let ckpt = dir.join("avg.ckpt.safetensors");
+    let edited = dir.join("edited.ckpt.safetensors");
+    edit_checkpoint_config(&ckpt, &edited, |c| c.replace("actor_average = 0.05\n", ""));
+    let Err(e) = navtui::rl::checkpoint::load(&edited) else {
+        panic!("an edited checkpoint loaded")
+    };
+    let e = e.to_string();
+    assert!(
+        e.contains("holds an averaged actor (`actor.average`), but its embedded config has"),
+        "{e}"
+    );
     // The policy records it; the paper's 0 is not written at all.
     let meta = std::fs::read_to_string(dir.join("avg.toml")).unwrap();
     assert!(meta.contains("actor_average = 0.05"), "{meta}");

@@ -250,9 +250,16 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             report,
         });
     }
-    if let Some(avg) = &mut t.actor_avg {
-        file.read_into("actor.average", &[avg.len()], avg)
-            .map_err(err)?;
+    match &mut t.actor_avg {
+        Some(avg) => file
+            .read_into("actor.average", &[avg.len()], avg)
+            .map_err(err)?,
+        // Else the checksum, which covers the average, would call an edited config damage.
+        None if file.names().iter().any(|n| n == "actor.average") => bail!(
+            "{shown}: it holds an averaged actor (`actor.average`), but its embedded config has \
+             train.actor_average = 0: a run cannot resume under another config"
+        ),
+        None => {}
     }
     let want = md
         .get("checksum")
