@@ -943,7 +943,7 @@ fn edit_checkpoint_config(from: &Path, to: &Path, edit: impl Fn(&str) -> String)
     header["__metadata__"]["navtui"] = md.to_string().into();
     let mut h = serde_json::to_vec(&header).unwrap();
     // The data that follows stays 8-byte aligned (spaces pad a safetensors header).
-    while h.len() % 8 != 0 {
+    while !h.len().is_multiple_of(8) {
         h.push(b' ');
     }
     let mut out = (h.len() as u64).to_le_bytes().to_vec();
