@@ -704,15 +704,16 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
     std::fs::create_dir_all(&dir).unwrap();
     let w = dir.join("lone.safetensors");
     std::fs::copy("policies/default.safetensors", &w).unwrap();
+    let eval_w = [
+        "eval",
+        "--no-ui",
+        "--episodes",
+        "1",
+        "--policy",
+        w.to_str().unwrap(),
+    ];
     refused(
-        &[
-            "eval",
-            "--no-ui",
-            "--episodes",
-            "1",
-            "--policy",
-            w.to_str().unwrap(),
-        ],
+        &eval_w,
         "lone.toml (the policy's metadata, which must sit beside its weights)",
     );
     // The metadata's beams and its config's must agree (a converting controller reads both).
@@ -724,17 +725,7 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
         format!("{head}{}", tail.replacen("beams = 20", "beams = 2", 1)),
     )
     .unwrap();
-    refused(
-        &[
-            "eval",
-            "--no-ui",
-            "--episodes",
-            "1",
-            "--policy",
-            w.to_str().unwrap(),
-        ],
-        "beams = 20 contradicts its config's sim.beams = 2",
-    );
+    refused(&eval_w, "beams = 20 contradicts its config's sim.beams = 2");
     refused(
         &[
             "plot",
