@@ -16,23 +16,34 @@ fn env_step(c: &mut Criterion) {
     let cfg = SimConfig::default();
     let map = Map::resolve("env2").unwrap();
     let specs = episodes(&map, &cfg, 64);
-    let mut env = Env::new(&map, &cfg);
     let mut apf = Apf::new(&cfg);
     // Precompute actions so the bench measures the simulator, not the controller: a gentle
     // weave that keeps episodes going for a while.
     let actions: Vec<f64> = (0..500).map(|t| ((t as f64) * 0.05).sin() * 0.6).collect();
     let mut k = 0;
-    env.reset(&specs[0]);
-    c.bench_function("env_step_env2", |b| {
-        b.iter(|| {
-            let s = env.step(black_box(actions[env.steps() as usize % 500]));
-            if s.done() {
-                k = (k + 1) % specs.len();
-                env.reset(&specs[k]);
-            }
-            black_box(s.reward)
-        })
-    });
+    // The paper's range inputs, and the log scale's (20 logarithms more a step).
+    let log = SimConfig {
+        range_inputs: navtui::sim::RangeInputs::LogClearance,
+        ..cfg.clone()
+    };
+    for (name, sim) in [
+        ("env_step_env2", &cfg),
+        ("env_step_env2_log_clearance", &log),
+    ] {
+        let mut env = Env::new(&map, sim);
+        env.reset(&specs[0]);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let s = env.step(black_box(actions[env.steps() as usize % 500]));
+                if s.done() {
+                    k = (k + 1) % specs.len();
+                    env.reset(&specs[k]);
+                }
+                black_box(s.reward)
+            })
+        });
+    }
+    let mut env = Env::new(&map, &cfg);
     env.reset(&specs[0]);
     c.bench_function("env_step_env2_apf", |b| {
         b.iter(|| {
