@@ -4,8 +4,8 @@
 Usage: summary.py DIR[:E]=LABEL ...   (E: only experiment E of the study; DIR holds a study's table2.json, written by
 `navtui reproduce --out DIR ... --held-out` or `navtui reproduce --collect --held-out --out DIR`).
 DIR may be several directories joined by `+` (`recipe-avg+recipe-avg-s3`): one variant whose seeds
-ran into different directories (every run's `*.config.toml` must then be the same file but for
-nothing); its maps' mean ± sd are taken over all their seeds.
+ran into different directories (every run's `*.config.toml` must then be the same file);
+its maps' mean ± sd are taken over all their seeds.
 Prints one Markdown row per variant: success (%) mean ± sd over its seeds on every map, the
 mean over the five bundled maps, episodes and mean wall time per run (runs shared two
 cores with each other and with builds: a cost indication, not a speed measurement). Reads only; the numbers
