@@ -86,14 +86,26 @@ impl Config {
     pub fn validate(&self) -> Result<(), String> {
         self.sim.validate()?;
         self.train.validate()?;
+        let scans = self.sim.beams * (1 + self.train.net.past_scans);
+        if scans > crate::sim::config::MAX_BEAMS {
+            return Err(format!(
+                "sim.beams × (1 + train.net.past_scans) = {scans} laser inputs, over the {} a network may read",
+                crate::sim::config::MAX_BEAMS
+            ));
+        }
         self.check_memory()
+    }
+
+    /// Floats the networks read per step: the observation and the earlier scans.
+    pub fn input_len(&self) -> usize {
+        self.train.net.input_len(self.sim.beams)
     }
 
     /// Refuses a run whose replay memory or batch buffers would exceed their budgets, before
     /// anything is allocated for them.
     fn check_memory(&self) -> Result<(), String> {
         let gib = |b: f64| b / f64::from(1u32 << 30);
-        let obs = self.sim.obs_len() as f64;
+        let obs = self.input_len() as f64;
         let d = &self.train.ddpg;
         // Per transition: observation, next observation, action, reward, terminal flag.
         let replay = d.replay_capacity as f64 * (2.0 * obs + 3.0) * 4.0;
@@ -163,6 +175,10 @@ impl Config {
                 net.entry("critic_norm").or_insert_with(|| {
                     toml::Value::try_from(self.train.net.critic_norm).expect("a name")
                 });
+                net.entry("past_scans")
+                    .or_insert_with(|| (self.train.net.past_scans as i64).into());
+                net.entry("past_stride")
+                    .or_insert_with(|| (self.train.net.past_stride as i64).into());
             }
             if let Some(toml::Value::Table(ddpg)) = t.get_mut("ddpg") {
                 ddpg.entry("n_step")

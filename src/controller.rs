@@ -12,6 +12,10 @@ pub trait Controller: Send + Sync {
     /// Called when an episode starts, with the environment just reset. Only a privileged
     /// controller (the planner, which sees the whole map) looks at it.
     fn begin(&mut self, _env: &Env) {}
+    /// The next `act` starts a new memory, as at an episode's start, without the episode
+    /// (the session's field view asks about positions no episode passed through). Only a
+    /// controller that remembers earlier observations (a policy reading past scans) cares.
+    fn forget(&mut self) {}
     /// What a privileged controller established about the episode under way.
     fn verdict(&self) -> Option<Verdict> {
         None

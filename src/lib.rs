@@ -27,6 +27,7 @@ pub mod fsio;
 pub mod headless;
 pub mod map;
 pub mod mapgen;
+pub mod memory;
 pub mod nn;
 pub mod planner;
 pub mod policy;

@@ -43,6 +43,21 @@ pub struct NetConfig {
     /// (`nn::norm`; no parameters added). Left out of written files at its default, `none`.
     #[serde(skip_serializing_if = "CriticNorm::is_none")]
     pub critic_norm: CriticNorm,
+    /// Earlier laser scans both networks read after the observation (`crate::memory`): 0
+    /// (the paper's) reads the observation alone. Left out of written files at 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub past_scans: usize,
+    /// Steps between those scans (1: the last `past_scans` steps). Left out at 1.
+    #[serde(skip_serializing_if = "is_one")]
+    pub past_stride: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -75,9 +90,15 @@ impl Default for NetConfig {
             output_init: 3e-3,
             critic_activation: linear::Act::Relu,
             critic_norm: CriticNorm::None,
+            past_scans: 0,
+            past_stride: 1,
         }
     }
 }
+
+/// Earlier scans a network may read, and steps between two of them, at most.
+pub const MAX_PAST_SCANS: usize = 8;
+pub const MAX_PAST_STRIDE: usize = 50;
 
 /// Layers per module and units per layer at most.
 pub const MAX_DEPTH: usize = 16;
@@ -87,7 +108,25 @@ pub const MAX_WIDTH: usize = 4096;
 pub const MAX_HIDDEN_WEIGHTS: usize = 16_000_000;
 
 impl NetConfig {
+    /// Floats a network reads for `beams` laser ranges: the observation (`beams + 3`), then
+    /// `past_scans` earlier scans.
+    pub fn input_len(&self, beams: usize) -> usize {
+        beams * (1 + self.past_scans) + 3
+    }
+
     pub fn validate(&self) -> Result<(), String> {
+        if self.past_scans > MAX_PAST_SCANS {
+            return Err(format!(
+                "train.net.past_scans must be at most {MAX_PAST_SCANS}, got {}",
+                self.past_scans
+            ));
+        }
+        if !(1..=MAX_PAST_STRIDE).contains(&self.past_stride) {
+            return Err(format!(
+                "train.net.past_stride must be between 1 and {MAX_PAST_STRIDE}, got {}",
+                self.past_stride
+            ));
+        }
         for (name, v) in [
             ("obstacle", &self.obstacle),
             ("goal", &self.goal),

@@ -5,6 +5,7 @@
 use crate::config::Config;
 use crate::controller::Controller;
 use crate::fsio::write_atomic;
+use crate::memory::ScanMemory;
 use crate::nn::io::{Loaded, named, serialize};
 use crate::nn::{ActorCache, ActorKind, ActorNet, NetConfig};
 use crate::sim::lidar::Lidar;
@@ -311,6 +312,18 @@ impl Policy {
             }
         }
         meta.sizes.validate().map_err(|e| invalid(&mpath, e))?;
+        // The networks' inputs are the sizes' (what the weights were built for) and the
+        // config's (what the run collected): a file where they differ is not one run's.
+        let net = &meta.config.train.net;
+        if (meta.sizes.past_scans, meta.sizes.past_stride) != (net.past_scans, net.past_stride) {
+            return Err(invalid(
+                &mpath,
+                format!(
+                    "sizes.past_scans = {}, past_stride = {} contradict its config's train.net ({}, {})",
+                    meta.sizes.past_scans, meta.sizes.past_stride, net.past_scans, net.past_stride
+                ),
+            ));
+        }
         let net = ActorNet::new(meta.network, meta.beams, &meta.sizes);
         let bytes = crate::fsio::read_limited(&weights, crate::fsio::POLICY_LIMIT, "a policy")
             .map_err(|e| PolicyError::Io {
@@ -350,7 +363,12 @@ impl Policy {
     /// The noiseless actor as a controller for a simulator configured by `sim` (which
     /// [`Policy::load`] checked it can read).
     pub fn controller(&self, name: String, sim: &SimConfig) -> PolicyController {
-        let mut c = PolicyController::new(name, self.net.clone(), self.params.clone());
+        let mut c = PolicyController::new(
+            name,
+            self.net.clone(),
+            self.params.clone(),
+            self.meta.sizes.past_stride,
+        );
         let trained = &self.meta.config.sim;
         let goal = (trained.observation != sim.observation).then_some(trained.observation);
         // Log gaps are measured from a body: another body (or scale) needs the conversion.
@@ -417,17 +435,31 @@ pub struct PolicyController {
     /// When the simulator's layouts are not the ones the actor learned.
     convert: Option<Arc<Conversion>>,
     buf: Vec<f32>,
+    /// The earlier scans the actor reads (`past_scans` > 0 only), and whether the next
+    /// observation starts an episode.
+    memory: Option<ScanMemory>,
+    fresh: bool,
 }
 
 impl PolicyController {
-    pub fn new(name: String, net: ActorNet, params: Vec<f32>) -> PolicyController {
+    /// `past_stride`: the steps between the earlier scans the actor reads, if it reads any.
+    pub fn new(
+        name: String,
+        net: ActorNet,
+        params: Vec<f32>,
+        past_stride: usize,
+    ) -> PolicyController {
         let cache = net.cache(1);
+        let memory =
+            (net.past_scans > 0).then(|| ScanMemory::new(net.beams, net.past_scans, past_stride));
         PolicyController {
             name,
             net: Arc::new((net, params)),
             cache,
             convert: None,
             buf: Vec::new(),
+            memory,
+            fresh: true,
         }
     }
 }
@@ -445,7 +477,19 @@ impl Controller for PolicyController {
             }
             None => obs,
         };
-        f64::from(net.forward(p, obs, 1, &mut self.cache)[0])
+        let fresh = std::mem::take(&mut self.fresh);
+        let input = match &mut self.memory {
+            Some(m) if fresh => m.start(obs),
+            Some(m) => m.push(obs),
+            None => obs,
+        };
+        f64::from(net.forward(p, input, 1, &mut self.cache)[0])
+    }
+    fn begin(&mut self, _env: &crate::sim::Env) {
+        self.forget();
+    }
+    fn forget(&mut self) {
+        self.fresh = true;
     }
     fn clone_box(&self) -> Box<dyn Controller> {
         Box::new(PolicyController {
@@ -454,6 +498,8 @@ impl Controller for PolicyController {
             cache: self.net.0.cache(1),
             convert: self.convert.clone(),
             buf: self.buf.clone(),
+            memory: self.memory.clone(),
+            fresh: self.fresh,
         })
     }
 }
@@ -477,6 +523,9 @@ pub fn about(dir: &Path, name: &str) -> String {
             let mut s = format!("{}, {} ep, {obs}", m.network, m.episodes_trained);
             if !m.config.sim.range_inputs.is_linear() {
                 s.push_str(", log ranges");
+            }
+            if m.sizes.past_scans > 0 {
+                s.push_str(&format!(", {} past scans", m.sizes.past_scans));
             }
             if let Some(e) = &m.evaluation {
                 s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));

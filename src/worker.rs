@@ -6,6 +6,7 @@
 use crate::config::Config;
 use crate::controller::{self, Controller};
 use crate::map::{self, Map, Obstacle};
+use crate::memory::ScanMemory;
 use crate::policy::Policy;
 use crate::rl::run::{Outputs, RunLog, selection_line};
 use crate::rl::train::{EpisodeSummary, Trainer};
@@ -524,6 +525,11 @@ impl Worker {
         let mut ranges = vec![0.0; env.config().beams];
         let mut obs = vec![0.0; env.observation().len()];
         let mut ctrl = self.driver.ctrl.clone_box();
+        // A network that reads earlier scans is asked as at an episode's start: each
+        // position's own scan stands in for them.
+        let net = self.trainer.as_ref().map(|t| &t.cfg.train.net);
+        let mut memory =
+            net.map(|n| ScanMemory::new(env.config().beams, n.past_scans, n.past_stride));
         let mut values = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {
@@ -533,12 +539,15 @@ impl Worker {
                     continue;
                 }
                 env.observe_at(&Pose { pos, heading }, &mut lidar, &mut ranges, &mut obs);
-                let v = match (self.mode, self.trainer.as_mut()) {
-                    (Mode::Train, Some(t)) => {
-                        let (a, q) = t.agent.act_and_value(&obs);
+                let v = match (self.mode, self.trainer.as_mut(), memory.as_mut()) {
+                    (Mode::Train, Some(t), Some(m)) => {
+                        let (a, q) = t.agent.act_and_value(m.start(&obs));
                         if kind == FieldKind::Value { q } else { a }
                     }
-                    _ => ctrl.act(&obs) as f32,
+                    _ => {
+                        ctrl.forget();
+                        ctrl.act(&obs) as f32
+                    }
                 };
                 values.push(Some(v));
             }

@@ -1,6 +1,8 @@
 //! The actors (§2.3, Fig. 2). Hierarchical: an obstacle module on [ranges, heading] and a goal
 //! module on [dx, dy, heading], their outputs concatenated into a shared trunk that ends in
 //! one tanh unit. Flat ("original network"): the whole observation straight into the trunk.
+//! With `past_scans` earlier scans after the observation (`crate::memory`), the obstacle
+//! module reads them beside the current ranges; the goal module reads the target alone.
 
 use super::bf16::{LayerStep, LayerW16, NetW16, Role};
 use super::linear::{Act, Linear};
@@ -48,6 +50,8 @@ fn split_concat<'b>(
 pub struct ActorNet {
     pub kind: ActorKind,
     pub beams: usize,
+    /// Earlier scans after the observation in each input row.
+    pub past_scans: usize,
     /// Hierarchical only: (obstacle module, goal module).
     pub modules: Option<(Mlp, Mlp)>,
     pub trunk: Mlp,
@@ -68,7 +72,8 @@ pub struct ActorCache {
 impl ActorNet {
     pub fn new(kind: ActorKind, beams: usize, net: &NetConfig) -> ActorNet {
         let mut off = 0;
-        let obs_len = beams + 3;
+        let obs_len = net.input_len(beams);
+        let scans = beams * (1 + net.past_scans);
         let mut trunk_sizes = net.trunk.clone();
         trunk_sizes.push(1);
         let (modules, trunk_in) = match kind {
@@ -76,7 +81,7 @@ impl ActorNet {
             ActorKind::Hierarchical => {
                 let o = Mlp::new(
                     "actor.obstacle",
-                    beams + 1,
+                    scans + 1,
                     &net.obstacle,
                     Act::Relu,
                     Act::Relu,
@@ -98,14 +103,16 @@ impl ActorNet {
         ActorNet {
             kind,
             beams,
+            past_scans: net.past_scans,
             modules,
             trunk,
             n_params: off,
         }
     }
 
+    /// Floats in one input row: the observation, then the earlier scans.
     pub fn obs_len(&self) -> usize {
-        self.beams + 3
+        self.beams * (1 + self.past_scans) + 3
     }
 
     pub fn cache(&self, max_batch: usize) -> ActorCache {
@@ -219,10 +226,13 @@ impl ActorNet {
                 .forward_with(p, w_trunk, &c.input, batch, &mut c.trunk),
             Some((om, gm)) => {
                 let (oc, gc) = c.modules.as_mut().expect("hierarchical cache");
+                // Obstacle module: [ranges, earlier scans, heading (or the bearing's sine)].
+                let w = n - 2;
                 for (r, row) in c.input[..batch * n].chunks_exact(n).enumerate() {
-                    let o = &mut c.obstacle_in[r * (b + 1)..(r + 1) * (b + 1)];
+                    let o = &mut c.obstacle_in[r * w..(r + 1) * w];
                     o[..b].copy_from_slice(&row[..b]);
-                    o[b] = row[b + 2];
+                    o[b..w - 1].copy_from_slice(&row[b + 3..]);
+                    o[w - 1] = row[b + 2];
                     c.goal_in[r * 3..r * 3 + 3].copy_from_slice(&row[b..b + 3]);
                 }
                 om.forward_with(p, w_obst, &c.obstacle_in, batch, oc);

@@ -275,7 +275,7 @@ impl Ddpg {
         rng: &mut impl rand::Rng,
     ) -> Ddpg {
         let actor = ActorNet::new(kind, beams, net);
-        let critic = CriticNet::new(beams + 3, net);
+        let critic = CriticNet::new(net.input_len(beams), net);
         let mut actor_p = vec![0.0; actor.n_params];
         let mut critic_p = vec![0.0; critic.n_params];
         actor.init(&mut actor_p, rng, net.output_init as f32);

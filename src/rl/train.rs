@@ -14,6 +14,7 @@ use crate::config::Config;
 use crate::eval::{self, MapReport};
 use crate::map::Map;
 use crate::mapgen::{Kind, MapSource};
+use crate::memory::ScanMemory;
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
 use crate::sim::{Drawer, Env, Event, SimConfig};
@@ -116,7 +117,6 @@ struct Current {
     q: f64,
     q_max: f64,
     saturated: u32,
-    obs: Vec<f32>,
 }
 
 /// The best noiseless actor found by the selection evaluation.
@@ -140,6 +140,8 @@ pub struct Trainer {
     pub replay: Replay,
     /// Between the environment and `replay`: n-step returns (`train.ddpg.n_step`).
     window: NStep,
+    /// The episode's observations with the earlier scans the networks read.
+    memory: ScanMemory,
     noise: Noise,
     batch: Batch,
     /// Episodes finished, environment steps and updates taken.
@@ -224,7 +226,7 @@ impl Trainer {
         agent
             .set_precision(t.precision)
             .map_err(anyhow::Error::msg)?;
-        let obs_len = cfg.sim.obs_len();
+        let obs_len = cfg.input_len();
         let pool = if t.parallel_update {
             Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
         } else {
@@ -237,6 +239,7 @@ impl Trainer {
             replay: Replay::new(t.ddpg.replay_capacity, obs_len),
             window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
+            memory: ScanMemory::new(cfg.sim.beams, t.net.past_scans, t.net.past_stride),
             noise: Noise::default(),
             agent,
             stages,
@@ -361,7 +364,7 @@ impl Trainer {
         let spec = s
             .drawer
             .train_episode(self.seed, e.saturating_sub(s.first))?;
-        s.env.reset(&spec);
+        self.memory.start(s.env.reset(&spec));
         self.noise.reset();
         // The one place the window is emptied: every way an episode ends without its last
         // step (abandoned, a map switch, a restore) sets `cur` to None and so comes here
@@ -378,7 +381,6 @@ impl Trainer {
             q: 0.0,
             q_max: f64::NEG_INFINITY,
             saturated: 0,
-            obs: s.env.observation().to_vec(),
         });
         Ok(())
     }
@@ -394,7 +396,7 @@ impl Trainer {
         let env = &mut self.stages[cur.stage].env;
 
         // Act: μ(s) plus exploration noise, clipped to the action range.
-        let mu = f64::from(self.agent.act(&cur.obs));
+        let mu = f64::from(self.agent.act(self.memory.input()));
         cur.saturated += u32::from(mu.abs() > 0.99);
         let noise = self
             .noise
@@ -404,16 +406,16 @@ impl Trainer {
         // Step and store. Only reach and collision terminate; the step limit truncates, and
         // the update bootstraps through it.
         let step = env.step(a);
+        self.memory.push(env.observation());
         self.window.push(
             &mut self.replay,
-            &cur.obs,
+            self.memory.previous(),
             a as f32,
             step.reward,
-            env.observation(),
+            self.memory.input(),
             step.terminated,
             step.done(),
         );
-        cur.obs.copy_from_slice(env.observation());
         cur.ret += step.reward;
         self.total_steps += 1;
 
@@ -512,6 +514,7 @@ impl Trainer {
             "training".into(),
             self.agent.actor.clone(),
             self.actor_params().to_vec(),
+            self.cfg.train.net.past_stride,
         )
     }
 
