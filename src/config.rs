@@ -358,6 +358,44 @@ mod tests {
     }
 
     #[test]
+    fn past_scans_take_a_set_are_bounded_and_written_only_when_on() {
+        let text = Config::default().to_toml();
+        assert!(!text.contains("past_scans") && !text.contains("past_stride"));
+        let cfg = Config::load_with_overrides(
+            None,
+            &sets(&["train.net.past_scans=2", "train.net.past_stride=3"]),
+        )
+        .unwrap();
+        assert_eq!(
+            (cfg.train.net.past_scans, cfg.train.net.past_stride),
+            (2, 3)
+        );
+        assert_eq!(cfg.input_len(), 20 * 3 + 3);
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        for (bad, why) in [
+            (
+                vec!["train.net.past_scans=9"],
+                "past_scans must be at most 8",
+            ),
+            (
+                vec!["train.net.past_stride=0"],
+                "past_stride must be between 1 and 50",
+            ),
+            (
+                vec!["train.net.past_stride=51"],
+                "past_stride must be between 1 and 50",
+            ),
+            (
+                vec!["sim.beams=400", "train.net.past_scans=2"],
+                "1200 laser inputs, over the 1000",
+            ),
+        ] {
+            let e = Config::load_with_overrides(None, &sets(&bad)).unwrap_err();
+            assert!(e.to_string().contains(why), "{bad:?}: {e}");
+        }
+    }
+
+    #[test]
     fn critic_norm_takes_a_set_and_is_written_only_when_not_none() {
         use crate::nn::CriticNorm;
         assert!(!Config::default().to_toml().contains("critic_norm"));

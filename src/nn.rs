@@ -408,6 +408,58 @@ mod tests {
         }
     }
 
+    #[test]
+    fn actors_reading_past_scans_have_their_gradients_and_read_every_scan() {
+        let net_cfg = NetConfig {
+            past_scans: 2,
+            past_stride: 3,
+            ..small()
+        };
+        for kind in [ActorKind::Hierarchical, ActorKind::Flat] {
+            let mut r = rng();
+            let net = ActorNet::new(kind, 5, &net_cfg);
+            assert_eq!(net.obs_len(), 5 * 3 + 3);
+            if kind == ActorKind::Hierarchical {
+                // The obstacle module reads the three scans and the heading input.
+                let (o, _) = net.modules.as_ref().unwrap();
+                assert_eq!(o.inp(), 5 * 3 + 1);
+            }
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r, 0.0);
+            let batch = 4;
+            let n = net.obs_len();
+            let obs: Vec<f32> = (0..batch * n)
+                .map(|_| r.random_range(0.0f32..1.0))
+                .collect();
+            let w = random(batch, &mut r);
+            let mut c = net.cache(batch);
+            net.forward(&p, &obs, batch, &mut c);
+            let mut g = vec![0.0; net.n_params];
+            net.backward(&p, &mut g, &w, batch, &mut c);
+            let mut loss = |p: &[f32]| {
+                let mut c = net.cache(batch);
+                let a = net.forward(p, &obs, batch, &mut c);
+                a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
+            };
+            check(
+                &format!("{kind} actor, past scans"),
+                &mut p.clone(),
+                &g,
+                0..net.n_params,
+                &mut loss,
+            );
+            // Each earlier scan moves the action (row 0's last beam of each).
+            let mut c = net.cache(1);
+            let a0 = net.forward(&p, &obs[..n], 1, &mut c)[0];
+            for scan in 1..=2 {
+                let mut moved = obs[..n].to_vec();
+                moved[8 + scan * 5 - 1] += 0.5;
+                let a = net.forward(&p, &moved, 1, &mut c)[0];
+                assert!(a != a0, "{kind}: scan {scan} is not read");
+            }
+        }
+    }
+
     /// The critic variants the gradient checks go over: hidden activation, normalisation.
     const CRITICS: [(Act, CriticNorm); 3] = [
         (Act::Relu, CriticNorm::None),

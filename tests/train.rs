@@ -298,6 +298,15 @@ fn policy_files_refused_with_reasons() {
     let e = refused(&path);
     assert!(e.contains("at most 16 layers of at most 4096 units"), "{e}");
 
+    // A memory of a million scans is refused before anything is built for it.
+    std::fs::write(
+        &meta,
+        toml_text.replacen("trunk = [16, 16]", "trunk = [16, 16]\npast_scans = 1000000", 1),
+    )
+    .unwrap();
+    let e = refused(&path);
+    assert!(e.contains("past_scans must be at most 8"), "{e}");
+
     // Wrong shape: the metadata says the trunk is wider than the tensors are.
     std::fs::write(
         &meta,
@@ -1503,5 +1512,84 @@ fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_iden
     assert!(meta.contains("critic_norm = \"layer\""), "{meta}");
     let meta = std::fs::read_to_string(dir.join("plain-normed.toml")).unwrap();
     assert!(!meta.contains("critic_norm"), "{meta}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_actor_reading_past_scans_trains_resumes_and_its_policy_remembers_as_the_trainer_did() {
+    use navtui::memory::ScanMemory;
+    use navtui::sim::Env;
+    let dir = tmp("past-scans");
+    let mut cfg = small(6);
+    cfg.train.net.past_scans = 2;
+    cfg.train.net.past_stride = 3;
+    let train = |c: Config, stem: &str, stop: Option<u64>| train_into(&dir, c, 4, stem, stop);
+    let (whole, _) = train(cfg.clone(), "past", None);
+    // The critic reads the scans too: 2 × 20 inputs more in its first layer.
+    let (plain, _) = train(small(6), "plain", None);
+    let first = cfg.train.net.critic[0];
+    assert_eq!(
+        whole.agent.critic_p.len() - plain.agent.critic_p.len(),
+        40 * first
+    );
+    assert_eq!(whole.replay.obs_len, 23 + 40);
+    // Two threads, and a resume: the same bits.
+    let mut two = cfg.clone();
+    two.train.parallel_update = true;
+    same_state(&whole, &train(two, "past-two", None).0);
+    let (part, out) = train(cfg.clone(), "past-part", Some(3));
+    let mut resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    same_state(&part, &resumed);
+    run(&mut resumed, &out, None, &AtomicBool::new(false), false).unwrap();
+    same_state(&whole, &resumed);
+    same_files(&dir, "past", "past-part", &["safetensors", "csv"], "resume");
+    // Recorded (only when on), and the policy's controller keeps the same memory the trainer
+    // does: started at the episode's first observation, pushed after each step, forgotten
+    // at the next episode.
+    let meta = std::fs::read_to_string(dir.join("past.toml")).unwrap();
+    assert!(meta.contains("past_scans = 2") && meta.contains("past_stride = 3"));
+    let plain_meta = std::fs::read_to_string(dir.join("plain.toml")).unwrap();
+    assert!(!plain_meta.contains("past_scans") && !plain_meta.contains("past_stride"));
+    let path = dir.join("past.safetensors");
+    let p = Policy::load(path.to_str().unwrap(), &cfg.sim).unwrap();
+    let mut ctrl = p.controller("p".into(), &cfg.sim);
+    let map = navtui::map::Map::resolve("env2").unwrap();
+    let mut drawer = navtui::sim::Drawer::new(&map, &cfg.sim).unwrap();
+    let mut env = Env::new(&map, &cfg.sim);
+    let mut memory = ScanMemory::new(20, 2, 3);
+    let mut c = p.net.cache(1);
+    let mut differs = false;
+    for k in 0..3 {
+        let spec = drawer.eval_episode(0, k).unwrap();
+        memory.start(env.reset(&spec));
+        ctrl.begin(&env);
+        for _ in 0..30 {
+            let want = f64::from(p.net.forward(&p.params, memory.input(), 1, &mut c)[0]);
+            let got = ctrl.act(env.observation());
+            assert_eq!(got, want);
+            // The scans matter: the observation alone, as at a start, acts otherwise.
+            let mut alone = ScanMemory::new(20, 2, 3);
+            let fresh = p
+                .net
+                .forward(&p.params, alone.start(env.observation()), 1, &mut c)[0];
+            differs |= f64::from(fresh) != want;
+            if env.step(got).done() {
+                break;
+            }
+            memory.push(env.observation());
+        }
+    }
+    assert!(differs, "the earlier scans never changed an action");
+    // A file whose network sizes and config disagree on the memory is not one run's.
+    std::fs::write(
+        dir.join("past.toml"),
+        meta.replacen("past_stride = 3", "past_stride = 2", 1),
+    )
+    .unwrap();
+    let e = Policy::load(path.to_str().unwrap(), &cfg.sim).unwrap_err();
+    assert!(
+        e.to_string().contains("contradict its config's train.net"),
+        "{e}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
