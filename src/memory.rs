@@ -18,24 +18,34 @@ pub struct ScanMemory {
     /// The last `past · stride` scans before the current one, a ring written at `next`.
     ring: Vec<f32>,
     next: usize,
+    /// Steps since the episode's first observation, and that observation's scan (which
+    /// stands in for the scans before it: the ring is not filled at a start, so a start
+    /// costs `past` scans' copies, not the ring's).
+    steps: usize,
+    first: Vec<f32>,
     input: Vec<f32>,
     previous: Vec<f32>,
 }
 
 impl ScanMemory {
-    /// A memory of `past` earlier scans, `stride` steps apart, for observations of `beams`
-    /// ranges and 3 target inputs.
+    /// A memory of `past` earlier scans, `stride` (≥ 1) steps apart, for observations of
+    /// `beams` (≥ 1) ranges and 3 target inputs.
     pub fn new(beams: usize, past: usize, stride: usize) -> ScanMemory {
+        assert!(
+            beams > 0 && stride > 0,
+            "a memory of {beams} beams, stride {stride}"
+        );
         let obs_len = beams + 3;
-        let depth = past * stride.max(1);
         let len = obs_len + past * beams;
         ScanMemory {
             beams,
             obs_len,
             past,
-            stride: stride.max(1),
-            ring: vec![0.0; depth * beams],
+            stride,
+            ring: vec![0.0; past * stride * beams],
             next: 0,
+            steps: 0,
+            first: vec![0.0; beams],
             input: vec![0.0; len],
             previous: vec![0.0; len],
         }
@@ -48,10 +58,9 @@ impl ScanMemory {
 
     /// A new episode whose first observation is `obs`: every earlier scan is this one.
     pub fn start(&mut self, obs: &[f32]) -> &[f32] {
-        let b = self.beams;
-        for slot in self.ring.chunks_exact_mut(b) {
-            slot.copy_from_slice(&obs[..b]);
-        }
+        assert_eq!(obs.len(), self.obs_len, "an observation of another layout");
+        self.first.copy_from_slice(&obs[..self.beams]);
+        self.steps = 0;
         self.next = 0;
         self.fill(obs);
         &self.input
@@ -59,6 +68,7 @@ impl ScanMemory {
 
     /// The episode's next observation; the input before it becomes [`ScanMemory::previous`].
     pub fn push(&mut self, obs: &[f32]) -> &[f32] {
+        assert_eq!(obs.len(), self.obs_len, "an observation of another layout");
         std::mem::swap(&mut self.input, &mut self.previous);
         let b = self.beams;
         if !self.ring.is_empty() {
@@ -66,6 +76,7 @@ impl ScanMemory {
             self.ring[at..at + b].copy_from_slice(&self.previous[..b]);
             self.next = (self.next + 1) % (self.ring.len() / b);
         }
+        self.steps += 1;
         self.fill(obs);
         &self.input
     }
@@ -82,13 +93,19 @@ impl ScanMemory {
 
     fn fill(&mut self, obs: &[f32]) {
         let (b, n) = (self.beams, self.obs_len);
-        self.input[..n].copy_from_slice(&obs[..n]);
-        let depth = self.ring.len() / b.max(1);
+        self.input[..n].copy_from_slice(obs);
+        let depth = self.ring.len() / b;
         for i in 1..=self.past {
-            // The scan `i · stride` steps ago was written `i · stride` slots before `next`.
-            let slot = (self.next + depth - i * self.stride) % depth;
+            let ago = i * self.stride;
             let out = n + (i - 1) * b;
-            self.input[out..out + b].copy_from_slice(&self.ring[slot * b..(slot + 1) * b]);
+            let scan = if ago > self.steps {
+                &self.first[..]
+            } else {
+                // The scan `ago` steps back was written `ago` slots before `next`.
+                let slot = (self.next + depth - ago) % depth;
+                &self.ring[slot * b..(slot + 1) * b]
+            };
+            self.input[out..out + b].copy_from_slice(scan);
         }
     }
 }

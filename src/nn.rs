@@ -1,6 +1,7 @@
 //! Networks on hand-written dense layers over `matrixmultiply` (see `gemm` for why): three
 //! layer types, PyTorch's layout and initialisation, batched forward and backward, and Adam.
-//! Knows nothing of the simulator: an observation is just `obs_len` floats.
+//! Knows nothing of the simulator beyond the input's layout: `beams` ranges, 3 target inputs,
+//! then `past_scans` earlier scans of `beams` each (the hierarchical actor splits it so).
 
 pub mod actor;
 pub mod adam;
@@ -124,6 +125,12 @@ impl NetConfig {
         if !(1..=MAX_PAST_STRIDE).contains(&self.past_stride) {
             return Err(format!(
                 "train.net.past_stride must be between 1 and {MAX_PAST_STRIDE}, got {}",
+                self.past_stride
+            ));
+        }
+        if self.past_scans == 0 && self.past_stride != 1 {
+            return Err(format!(
+                "train.net.past_stride = {} needs train.net.past_scans > 0 (there are no earlier scans to space)",
                 self.past_stride
             ));
         }

@@ -363,12 +363,7 @@ impl Policy {
     /// The noiseless actor as a controller for a simulator configured by `sim` (which
     /// [`Policy::load`] checked it can read).
     pub fn controller(&self, name: String, sim: &SimConfig) -> PolicyController {
-        let mut c = PolicyController::new(
-            name,
-            self.net.clone(),
-            self.params.clone(),
-            self.meta.sizes.past_stride,
-        );
+        let mut c = PolicyController::new(name, self.net.clone(), self.params.clone());
         let trained = &self.meta.config.sim;
         let goal = (trained.observation != sim.observation).then_some(trained.observation);
         // Log gaps are measured from a body: another body (or scale) needs the conversion.
@@ -442,16 +437,10 @@ pub struct PolicyController {
 }
 
 impl PolicyController {
-    /// `past_stride`: the steps between the earlier scans the actor reads, if it reads any.
-    pub fn new(
-        name: String,
-        net: ActorNet,
-        params: Vec<f32>,
-        past_stride: usize,
-    ) -> PolicyController {
+    pub fn new(name: String, net: ActorNet, params: Vec<f32>) -> PolicyController {
         let cache = net.cache(1);
-        let memory =
-            (net.past_scans > 0).then(|| ScanMemory::new(net.beams, net.past_scans, past_stride));
+        let memory = (net.past_scans > 0)
+            .then(|| ScanMemory::new(net.beams, net.past_scans, net.past_stride));
         PolicyController {
             name,
             net: Arc::new((net, params)),
@@ -525,7 +514,10 @@ pub fn about(dir: &Path, name: &str) -> String {
                 s.push_str(", log ranges");
             }
             if m.sizes.past_scans > 0 {
-                s.push_str(&format!(", {} past scans", m.sizes.past_scans));
+                s.push_str(&format!(
+                    ", {} past scans {} apart",
+                    m.sizes.past_scans, m.sizes.past_stride
+                ));
             }
             if let Some(e) = &m.evaluation {
                 s.push_str(&format!(", {:.0}% {}", 100.0 * e.success, e.map));

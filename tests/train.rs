@@ -244,8 +244,8 @@ fn policy_round_trip_reproduces_actions() {
     let q = Policy::load(path.to_str().unwrap(), &Default::default()).unwrap();
     assert!(p.params == q.params);
     assert_eq!(p.meta, q.meta);
-    let mut a = PolicyController::new("a".into(), p.net.clone(), p.params.clone(), 1);
-    let mut b = PolicyController::new("b".into(), q.net, q.params, 1);
+    let mut a = PolicyController::new("a".into(), p.net.clone(), p.params.clone());
+    let mut b = PolicyController::new("b".into(), q.net, q.params);
     let obs: Vec<f32> = (0..23).map(|i| (i as f32 * 0.37).sin()).collect();
     assert_eq!(a.act(&obs), b.act(&obs));
     let _ = std::fs::remove_dir_all(&dir);
@@ -301,7 +301,11 @@ fn policy_files_refused_with_reasons() {
     // A memory of a million scans is refused before anything is built for it.
     std::fs::write(
         &meta,
-        toml_text.replacen("trunk = [16, 16]", "trunk = [16, 16]\npast_scans = 1000000", 1),
+        toml_text.replacen(
+            "trunk = [16, 16]",
+            "trunk = [16, 16]\npast_scans = 1000000",
+            1,
+        ),
     )
     .unwrap();
     let e = refused(&path);
@@ -1428,7 +1432,7 @@ fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchange
     use navtui::controller::Controller;
     let obs = vec![0.5f32; t.cfg.sim.obs_len()];
     let of = |params: &[f32]| {
-        navtui::policy::PolicyController::new("x".into(), t.agent.actor.clone(), params.to_vec(), 1)
+        navtui::policy::PolicyController::new("x".into(), t.agent.actor.clone(), params.to_vec())
             .act(&obs)
     };
     let shown = t.controller().act(&obs);

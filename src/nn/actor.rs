@@ -50,8 +50,10 @@ fn split_concat<'b>(
 pub struct ActorNet {
     pub kind: ActorKind,
     pub beams: usize,
-    /// Earlier scans after the observation in each input row.
+    /// Earlier scans after the observation in each input row, and the steps between them
+    /// (which the network never reads, but whoever builds its input must: `crate::memory`).
     pub past_scans: usize,
+    pub past_stride: usize,
     /// Hierarchical only: (obstacle module, goal module).
     pub modules: Option<(Mlp, Mlp)>,
     pub trunk: Mlp,
@@ -104,6 +106,7 @@ impl ActorNet {
             kind,
             beams,
             past_scans: net.past_scans,
+            past_stride: net.past_stride,
             modules,
             trunk,
             n_params: off,

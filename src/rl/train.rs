@@ -514,7 +514,6 @@ impl Trainer {
             "training".into(),
             self.agent.actor.clone(),
             self.actor_params().to_vec(),
-            self.cfg.train.net.past_stride,
         )
     }
 
