@@ -2,7 +2,7 @@
 //! Classical controllers here see only the observation, exactly like a learned actor.
 
 use crate::planner::Verdict;
-use crate::sim::{Env, Observation, RangeInputs, SimConfig};
+use crate::sim::{Env, Observation, RangeScale, SimConfig};
 
 pub trait Controller: Send + Sync {
     /// A short label for reports (`apf`, `policy:NAME`).
@@ -35,12 +35,10 @@ struct Geometry {
     beams: usize,
     /// Relative beam angles (radians).
     angles: Vec<f64>,
-    /// The body's edge along each beam, for the range inputs' scale.
-    edges: Vec<f64>,
-    max_range: f64,
+    /// How the ranges were written into the observation.
+    scale: RangeScale,
     max_turn: f64,
     observation: Observation,
-    range_inputs: RangeInputs,
 }
 
 impl Geometry {
@@ -49,18 +47,15 @@ impl Geometry {
         Geometry {
             beams: cfg.beams,
             angles: lidar.relative_angles().collect(),
-            edges: lidar.body_edges().to_vec(),
-            max_range: cfg.max_range,
+            scale: RangeScale::of(cfg),
             max_turn: cfg.max_turn_deg.to_radians(),
             observation: cfg.observation,
-            range_inputs: cfg.range_inputs,
         }
     }
 
     /// Beam `i`'s range from its input.
     fn range(&self, obs: &[f32], i: usize) -> f64 {
-        self.range_inputs
-            .range(obs[i], self.edges[i], self.max_range)
+        self.scale.range(i, obs[i])
     }
 
     fn decode(&self, obs: &[f32]) -> Decoded {

@@ -8,8 +8,7 @@ use crate::fsio::write_atomic;
 use crate::memory::ScanMemory;
 use crate::nn::io::{Loaded, named, serialize};
 use crate::nn::{ActorCache, ActorKind, ActorNet, NetConfig};
-use crate::sim::lidar::Lidar;
-use crate::sim::{Observation, RangeInputs, SimConfig};
+use crate::sim::{Observation, RangeScale, SimConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -370,13 +369,16 @@ impl Policy {
         let body = |c: &SimConfig| (c.agent_length, c.agent_width);
         let other_body = !trained.range_inputs.is_linear() && body(trained) != body(sim);
         let convert_ranges = trained.range_inputs != sim.range_inputs || other_body;
+        // The trained scale on this simulator's beams and reach (which loading checked are
+        // the trained ones) and the body it learned with: its inputs measured gaps from that.
         let ranges = convert_ranges.then(|| RangeConversion {
-            from: sim.range_inputs,
-            from_edges: Lidar::new(sim).body_edges().to_vec(),
-            to: trained.range_inputs,
-            // The edges of the body it learned with: its inputs measured gaps from that.
-            to_edges: Lidar::new(trained).body_edges().to_vec(),
-            max_range: sim.max_range,
+            from: RangeScale::of(sim),
+            to: RangeScale::of(&SimConfig {
+                range_inputs: trained.range_inputs,
+                agent_length: trained.agent_length,
+                agent_width: trained.agent_width,
+                ..sim.clone()
+            }),
         });
         if goal.is_some() || ranges.is_some() {
             c.convert = Some(Arc::new(Conversion {
@@ -399,11 +401,8 @@ struct Conversion {
 }
 
 struct RangeConversion {
-    from: RangeInputs,
-    from_edges: Vec<f64>,
-    to: RangeInputs,
-    to_edges: Vec<f64>,
-    max_range: f64,
+    from: RangeScale,
+    to: RangeScale,
 }
 
 impl Conversion {
@@ -415,8 +414,7 @@ impl Conversion {
         }
         if let Some(r) = &self.ranges {
             for i in 0..n {
-                let range = r.from.range(obs[i], r.from_edges[i], r.max_range);
-                out[i] = r.to.input(range, r.to_edges[i], r.max_range);
+                out[i] = r.to.input(i, r.from.range(i, obs[i]));
             }
         }
     }

@@ -19,4 +19,4 @@ pub use env::{Env, Event, Step};
 pub use episode::{DrawError, Drawer, EpisodeSpec};
 pub use geometry::Vec2;
 pub use observation::Observation;
-pub use range_inputs::RangeInputs;
+pub use range_inputs::{RangeInputs, RangeScale};

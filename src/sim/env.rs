@@ -6,6 +6,7 @@ use super::config::SimConfig;
 use super::episode::EpisodeSpec;
 use super::geometry::{Obb, Vec2};
 use super::lidar::Lidar;
+use super::range_inputs::RangeScale;
 use super::reward::{StepFacts, clearance, reward};
 use super::world::World;
 use crate::map::Map;
@@ -39,15 +40,14 @@ impl Step {
 
 fn fill_observation(
     cfg: &SimConfig,
-    lidar: &Lidar,
+    scale: &RangeScale,
     ranges: &[f64],
     target: Vec2,
     pose: &Pose,
     out: &mut [f32],
 ) {
     let n = cfg.beams;
-    cfg.range_inputs
-        .write(ranges, lidar.body_edges(), cfg.max_range, &mut out[..n]);
+    scale.write(ranges, &mut out[..n]);
     cfg.observation
         .write_goal(target - pose.pos, pose.heading, &mut out[n..n + 3]);
 }
@@ -58,6 +58,7 @@ pub struct Env {
     world: World,
     n_static: usize,
     lidar: Lidar,
+    scale: RangeScale,
     pose: Pose,
     start: Pose,
     target: Vec2,
@@ -83,6 +84,7 @@ impl Env {
             n_static: map.obstacles.len(),
             world,
             lidar: Lidar::new(cfg),
+            scale: RangeScale::of(cfg),
             pose,
             start: pose,
             target: pose.pos,
@@ -115,7 +117,7 @@ impl Env {
         self.lidar.scan(&self.world, &self.pose, &mut self.ranges);
         fill_observation(
             &self.cfg,
-            &self.lidar,
+            &self.scale,
             &self.ranges,
             self.target,
             &self.pose,
@@ -128,7 +130,7 @@ impl Env {
     /// [`Env::lidar`], `ranges` and `out` the observation's buffers.
     pub fn observe_at(&self, pose: &Pose, lidar: &mut Lidar, ranges: &mut [f64], out: &mut [f32]) {
         lidar.scan(&self.world, pose, ranges);
-        fill_observation(&self.cfg, lidar, ranges, self.target, pose, out);
+        fill_observation(&self.cfg, &self.scale, ranges, self.target, pose, out);
     }
 
     /// One step with action `a` in [-1, 1] (clipped). Stepping a finished episode is a bug in

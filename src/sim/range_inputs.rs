@@ -12,6 +12,8 @@
 //! policy's config, and a policy reads a simulator of the other range layout through the
 //! ranges its inputs stand for ([`RangeInputs::range`]).
 
+use super::config::SimConfig;
+use super::lidar::Lidar;
 use serde::{Deserialize, Serialize};
 
 /// The gap (units) at which the log scale's slope has halved from contact's: two steps.
@@ -40,33 +42,81 @@ impl RangeInputs {
 
     /// The input for a beam's `range`, whose body edge is `edge` (< `max_range`).
     pub fn input(self, range: f64, edge: f64, max_range: f64) -> f32 {
-        match self {
-            RangeInputs::Linear => (range / max_range) as f32,
-            RangeInputs::LogClearance => {
-                let span = max_range - edge;
-                let gap = (range - edge).clamp(0.0, span);
-                ((gap / LOG_SCALE).ln_1p() / (span / LOG_SCALE).ln_1p()) as f32
-            }
-        }
+        self.input_on(range, edge, max_range, log_span(edge, max_range))
     }
 
     /// The range an input stands for: the inverse of [`RangeInputs::input`], except that a
     /// range inside the body (a collision) reads as the body's edge.
     pub fn range(self, input: f32, edge: f64, max_range: f64) -> f64 {
-        let x = f64::from(input);
+        self.range_on(input, edge, max_range, log_span(edge, max_range))
+    }
+
+    /// `input` with the beam's `log_span` (`ln(1 + (max_range − edge) / LOG_SCALE)`) given.
+    fn input_on(self, range: f64, edge: f64, max_range: f64, log_span: f64) -> f32 {
         match self {
-            RangeInputs::Linear => x * max_range,
+            RangeInputs::Linear => (range / max_range) as f32,
             RangeInputs::LogClearance => {
-                let span = max_range - edge;
-                edge + LOG_SCALE * (x * (span / LOG_SCALE).ln_1p()).exp_m1()
+                let gap = (range - edge).clamp(0.0, max_range - edge);
+                ((gap / LOG_SCALE).ln_1p() / log_span) as f32
             }
         }
     }
 
+    fn range_on(self, input: f32, edge: f64, max_range: f64, log_span: f64) -> f64 {
+        let x = f64::from(input);
+        match self {
+            RangeInputs::Linear => x * max_range,
+            RangeInputs::LogClearance => edge + LOG_SCALE * (x * log_span).exp_m1(),
+        }
+    }
+}
+
+/// The log scale's divisor for a beam: the logarithm of the gap at the laser's reach.
+fn log_span(edge: f64, max_range: f64) -> f64 {
+    ((max_range - edge) / LOG_SCALE).ln_1p()
+}
+
+/// One simulator's range inputs, ready to use: the layout with each beam's body edge and its
+/// log scale's divisor, computed once (the simulator, `apf` and a policy's conversion would
+/// otherwise each carry the layout, the edges and the reach, and take two logarithms a beam
+/// each step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeScale {
+    pub layout: RangeInputs,
+    max_range: f64,
+    edges: Vec<f64>,
+    log_spans: Vec<f64>,
+}
+
+impl RangeScale {
+    /// The scale of the simulator `cfg` describes (its lidar's beams, its body).
+    pub fn of(cfg: &SimConfig) -> RangeScale {
+        let edges = Lidar::new(cfg).body_edges().to_vec();
+        let log_spans = edges.iter().map(|&e| log_span(e, cfg.max_range)).collect();
+        RangeScale {
+            layout: cfg.range_inputs,
+            max_range: cfg.max_range,
+            edges,
+            log_spans,
+        }
+    }
+
+    /// Beam `i`'s input for `range`.
+    pub fn input(&self, i: usize, range: f64) -> f32 {
+        let layout = self.layout;
+        layout.input_on(range, self.edges[i], self.max_range, self.log_spans[i])
+    }
+
+    /// The range beam `i`'s `input` stands for.
+    pub fn range(&self, i: usize, input: f32) -> f64 {
+        let layout = self.layout;
+        layout.range_on(input, self.edges[i], self.max_range, self.log_spans[i])
+    }
+
     /// Writes the inputs for `ranges` into `out`, one per beam.
-    pub fn write(self, ranges: &[f64], edges: &[f64], max_range: f64, out: &mut [f32]) {
-        for ((o, &r), &e) in out.iter_mut().zip(ranges).zip(edges) {
-            *o = self.input(r, e, max_range);
+    pub fn write(&self, ranges: &[f64], out: &mut [f32]) {
+        for (i, (o, &r)) in out.iter_mut().zip(ranges).enumerate() {
+            *o = self.input(i, r);
         }
     }
 }
@@ -118,30 +168,38 @@ mod tests {
                 assert!((back - r).abs() < 1e-4, "{layout:?} {r} -> {back}");
             }
         }
-        // One layout's inputs rewritten in the other through the ranges they stand for.
-        let edges = [5.0, 7.0, 10.0];
-        let ranges = [40.0, 7.5, 150.0];
-        let (mut lin, mut log) = ([0.0; 3], [0.0; 3]);
-        RangeInputs::Linear.write(&ranges, &edges, 150.0, &mut lin);
-        LOG.write(&ranges, &edges, 150.0, &mut log);
-        for i in 0..3 {
-            let to_log = LOG.input(
-                RangeInputs::Linear.range(lin[i], edges[i], 150.0),
-                edges[i],
-                150.0,
+        // One layout's inputs rewritten in the other through the ranges they stand for, on
+        // a simulator's beams (edges 5 to 10.9).
+        let cfg = |layout| SimConfig {
+            range_inputs: layout,
+            ..SimConfig::default()
+        };
+        let (lin_scale, log_scale) = (
+            RangeScale::of(&cfg(RangeInputs::Linear)),
+            RangeScale::of(&cfg(LOG)),
+        );
+        let ranges: Vec<f64> = (0..20).map(|i| 5.0 + 7.3 * f64::from(i)).collect();
+        let (mut lin, mut log) = ([0.0; 20], [0.0; 20]);
+        lin_scale.write(&ranges, &mut lin);
+        log_scale.write(&ranges, &mut log);
+        let edges = Lidar::new(&cfg(LOG)).body_edges().to_vec();
+        for i in 0..20 {
+            // The scale's inputs are the layout's, bit for bit.
+            assert_eq!(log[i], LOG.input(ranges[i], edges[i], 150.0));
+            assert_eq!(
+                lin[i],
+                RangeInputs::Linear.input(ranges[i], edges[i], 150.0)
             );
+            let to_log = log_scale.input(i, lin_scale.range(i, lin[i]));
             assert!(
                 (to_log - log[i]).abs() < 1e-5,
                 "{i}: {to_log} vs {}",
                 log[i]
             );
-            let to_lin =
-                RangeInputs::Linear.input(LOG.range(log[i], edges[i], 150.0), edges[i], 150.0);
-            assert!(
-                (to_lin - lin[i]).abs() < 1e-5,
-                "{i}: {to_lin} vs {}",
-                lin[i]
-            );
+            let to_lin = lin_scale.input(i, log_scale.range(i, log[i]));
+            // A range inside the body reads back as its edge.
+            let want = RangeInputs::Linear.input(ranges[i].max(edges[i]), 0.0, 150.0);
+            assert!((to_lin - want).abs() < 1e-5, "{i}: {to_lin} vs {want}");
         }
     }
 }
