@@ -5,9 +5,16 @@
 //! observations of one episode in order; the simulator knows nothing of it.
 //!
 //! Layout of the input (`obs_len + past · beams` floats): the observation as the simulator
-//! gives it (`beams` ranges, then the 3 target inputs), then for `i = 1 … past` the ranges of
-//! `i · stride` steps ago. Before an episode has that many steps, the oldest scan it has
-//! (its first) stands in.
+//! gives it (`beams` ranges, then the 3 target inputs), then for `i = 1 … past` the range
+//! inputs of `i · stride` steps ago less the current ones, beam by beam. Before an episode
+//! has that many steps, the oldest scan it has (its first) stands in.
+//!
+//! Differences, not the scans themselves: copies of ranges near 1 pull an Adam-stepped first
+//! layer's pre-activations in step with the current ones, and an actor fed the raw scans
+//! (`train.net.past_scans = 2`, seed 1 of experiment 5) sat saturated at ±1 for its first
+//! 800 episodes, where experiment 5's seeds leave saturation within 100. A difference is 0
+//! where nothing moved (every earlier scan at an episode's start), and says directly how the
+//! ranges moved.
 
 #[derive(Debug, Clone)]
 pub struct ScanMemory {
@@ -105,7 +112,9 @@ impl ScanMemory {
                 let slot = (self.next + depth - ago) % depth;
                 &self.ring[slot * b..(slot + 1) * b]
             };
-            self.input[out..out + b].copy_from_slice(scan);
+            for ((x, &then), &now) in self.input[out..out + b].iter_mut().zip(scan).zip(&obs[..b]) {
+                *x = then - now;
+            }
         }
     }
 }
@@ -114,9 +123,9 @@ impl ScanMemory {
 mod tests {
     use super::*;
 
-    /// An observation of 2 beams whose ranges read `t` and `t + 0.5`, and target inputs 9.
+    /// An observation of 2 beams whose ranges read `t` and `2t + 0.5`, and target inputs 9.
     fn obs(t: f32) -> [f32; 5] {
-        [t, t + 0.5, 9.0, 9.0, 9.0]
+        [t, 2.0 * t + 0.5, 9.0, 9.0, 9.0]
     }
 
     #[test]
@@ -128,33 +137,35 @@ mod tests {
     }
 
     #[test]
-    fn past_scans_are_the_ranges_of_earlier_steps_stride_apart() {
+    fn past_scans_are_earlier_ranges_stride_apart_less_the_current_ones() {
         let mut m = ScanMemory::new(2, 2, 3);
         assert_eq!(m.input_len(), 5 + 4);
-        // At the start the first scan stands in for every earlier one.
+        // At the start the first scan stands in for every earlier one: nothing moved.
         assert_eq!(
             m.start(&obs(0.0)),
-            [0.0, 0.5, 9.0, 9.0, 9.0, 0.0, 0.5, 0.0, 0.5]
+            [0.0, 0.5, 9.0, 9.0, 9.0, 0.0, 0.0, 0.0, 0.0]
         );
         for t in 1..=9 {
             let input = m.push(&obs(t as f32)).to_vec();
-            let ago = |k: i32| (t - k).max(0) as f32;
+            let now = t as f32;
+            // Steps back from step `at`, the first scan standing in before the episode.
+            let moved = |at: i32, k: i32| ((at - k).max(0) - at) as f32;
             let want = [
-                t as f32,
-                t as f32 + 0.5,
+                now,
+                2.0 * now + 0.5,
                 9.0,
                 9.0,
                 9.0,
-                ago(3),
-                ago(3) + 0.5,
-                ago(6),
-                ago(6) + 0.5,
+                moved(t, 3),
+                2.0 * moved(t, 3),
+                moved(t, 6),
+                2.0 * moved(t, 6),
             ];
             assert_eq!(input, want, "step {t}");
             // The input before this step's is kept for the transition.
             let before = (t - 1) as f32;
-            assert_eq!(m.previous()[..2], [before, before + 0.5]);
-            assert_eq!(m.previous()[5..7], [ago(4), ago(4) + 0.5]);
+            assert_eq!(m.previous()[..2], [before, 2.0 * before + 0.5]);
+            assert_eq!(m.previous()[5..7], [moved(t - 1, 3), 2.0 * moved(t - 1, 3)]);
         }
     }
 
@@ -164,7 +175,7 @@ mod tests {
         m.start(&obs(0.0));
         m.push(&obs(1.0));
         m.push(&obs(2.0));
-        assert_eq!(m.start(&obs(7.0))[5..], [7.0, 7.5]);
-        assert_eq!(m.push(&obs(8.0))[5..], [7.0, 7.5]);
+        assert_eq!(m.start(&obs(7.0))[5..], [0.0, 0.0]);
+        assert_eq!(m.push(&obs(8.0))[5..], [-1.0, -2.0]);
     }
 }
