@@ -185,6 +185,8 @@ impl Config {
                     .or_insert_with(|| (self.train.ddpg.n_step as i64).into());
                 ddpg.entry("updates_per_step")
                     .or_insert_with(|| (self.train.ddpg.updates_per_step as i64).into());
+                ddpg.entry("pre_tanh_cost")
+                    .or_insert_with(|| self.train.ddpg.pre_tanh_cost.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");

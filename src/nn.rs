@@ -467,6 +467,57 @@ mod tests {
         }
     }
 
+    #[test]
+    fn the_pre_tanh_cost_has_its_gradient_and_pulls_a_saturated_actor_back() {
+        let mut r = rng();
+        let mut net = ActorNet::new(ActorKind::Hierarchical, 5, &small());
+        net.trunk = net.trunk.with_pre_tanh_cost(0.05);
+        let mut p = vec![0.0; net.n_params];
+        net.init(&mut p, &mut r, 0.0);
+        let batch = 6;
+        let obs = observations(batch, &mut r);
+        let w = random(batch, &mut r);
+        let mut c = net.cache(batch);
+        net.forward(&p, &obs, batch, &mut c);
+        let mut g = vec![0.0; net.n_params];
+        net.backward(&p, &mut g, &w, batch, &mut c);
+        // The loss the backward differentiates: Σ w·a + 0.05 · mean u², u = atanh a.
+        let mut loss = |p: &[f32]| {
+            let mut c = net.cache(batch);
+            let a = net.forward(p, &obs, batch, &mut c);
+            let u2 = a.iter().map(|&a| f64::from(a).atanh().powi(2)).sum::<f64>();
+            a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>() + 0.05 * u2 / batch as f64
+        };
+        check(
+            "actor with a pre-tanh cost",
+            &mut p.clone(),
+            &g,
+            0..net.n_params,
+            &mut loss,
+        );
+
+        // Saturated (the output bias at 30: every action rounds to 1, tanh' is 0): no loss
+        // gradient on the actions reaches a weight, but the cost still lowers the bias.
+        let bias = {
+            let last = net.trunk.layers.last().unwrap();
+            last.offset + last.inp * last.out
+        };
+        p[bias] = 30.0;
+        let mut c = net.cache(batch);
+        assert!(
+            net.forward(&p, &obs, batch, &mut c)
+                .iter()
+                .all(|&a| a == 1.0)
+        );
+        for (cost, pulled) in [(0.0, false), (0.05, true)] {
+            net.trunk.pre_tanh_cost = cost;
+            net.forward(&p, &obs, batch, &mut c);
+            net.backward(&p, &mut g, &w, batch, &mut c);
+            assert_eq!(g[bias] > 0.0, pulled, "cost {cost}: {}", g[bias]);
+            assert_eq!(g.iter().any(|&x| x != 0.0), pulled, "cost {cost}");
+        }
+    }
+
     /// The critic variants the gradient checks go over: hidden activation, normalisation.
     const CRITICS: [(Act, CriticNorm); 3] = [
         (Act::Relu, CriticNorm::None),

@@ -16,6 +16,9 @@ pub struct Mlp {
     /// `Some(act)`: every hidden layer is layer-normalised (`nn::norm`) before its
     /// activation `act`; those layers are then affine (`Act::Identity`) themselves.
     pub norm: Option<Act>,
+    /// A cost `c · u²` on each sample's output pre-activation `u` (a tanh output layer only),
+    /// added to that layer's gradient by every backward (`with_pre_tanh_cost`).
+    pub pre_tanh_cost: f32,
 }
 
 /// Per-layer outputs and their gradients, sized once for the largest batch.
@@ -91,7 +94,11 @@ impl Mlp {
             layers.push(l);
             i = o;
         }
-        Mlp { layers, norm: None }
+        Mlp {
+            layers,
+            norm: None,
+            pre_tanh_cost: 0.0,
+        }
     }
 
     /// This chain with every hidden layer layer-normalised before its activation: the
@@ -123,10 +130,28 @@ impl Mlp {
 
     /// Turns `c.d[i]`, the gradient w.r.t. layer `i`'s output, into the gradient w.r.t.
     /// its pre-activation (through the normalisation too, where there is one).
+    /// This network with the cost `c · mean u²` on its tanh output's pre-activations `u`
+    /// added to every backward's loss (a batch of N samples: `2 c u / N` on each `u`).
+    pub fn with_pre_tanh_cost(mut self, c: f32) -> Mlp {
+        assert_eq!(self.layers.last().map(|l| l.act), Some(Act::Tanh));
+        self.pre_tanh_cost = c;
+        self
+    }
+
     fn pre_activation_grad(&self, i: usize, c: &mut MlpCache, batch: usize) {
         let l = &self.layers[i];
         let len = batch * l.out;
         l.activation_backward(&c.y[i][..len], &mut c.d[i][..len]);
+        if self.pre_tanh_cost > 0.0 && i + 1 == self.layers.len() {
+            // u from y = tanh u. A y that rounds to ±1 (|u| past ~9, where tanh' is 0 in f32
+            // and no gradient of the loss reaches the actor again) reads as |u| = 8.3, so the
+            // cost still pulls it back.
+            let k = 2.0 * self.pre_tanh_cost / batch as f32;
+            let edge = 1.0 - f32::EPSILON;
+            for (d, &y) in c.d[i][..len].iter_mut().zip(&c.y[i][..len]) {
+                *d += k * y.clamp(-edge, edge).atanh();
+            }
+        }
         if let Some(act) = self.normed(i) {
             let (y, d) = (&c.y[i][..len], &mut c.d[i][..len]);
             norm::backward(act, y, &c.xhat[i][..len], &c.rstd[i], l.out, d);

@@ -33,10 +33,21 @@ pub struct DdpgConfig {
     /// Left out of written files at 1, like `n_step`.
     #[serde(skip_serializing_if = "is_one")]
     pub updates_per_step: usize,
+    /// Not in the paper (its 0 is left out of written files): a cost `c · mean u²` on the
+    /// actor's tanh pre-activation `u`, added to the actor's loss (SAC's reference
+    /// implementation regularises its pre-tanh mean with 1e-3). Its job is the saturation
+    /// trap: an actor whose output rounds to ±1 gets no gradient from the critic at all (f32
+    /// tanh' is 0 past |u| ≈ 9), and stays there; the cost still pulls it back.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub pre_tanh_cost: f64,
 }
 
 fn is_one(n: &usize) -> bool {
     *n == 1
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// `train.ddpg.n_step` at most: each pending step holds an observation.
@@ -57,6 +68,7 @@ impl Default for DdpgConfig {
             warmup: 32,
             n_step: 1,
             updates_per_step: 1,
+            pre_tanh_cost: 0.0,
         }
     }
 }
@@ -80,6 +92,12 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg.n_step must be between 1 and {MAX_N_STEP}, got {}",
                 self.n_step
+            ));
+        }
+        if !(self.pre_tanh_cost.is_finite() && (0.0..=1.0).contains(&self.pre_tanh_cost)) {
+            return Err(format!(
+                "train.ddpg.pre_tanh_cost must be in [0, 1], got {}",
+                self.pre_tanh_cost
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -274,7 +292,10 @@ impl Ddpg {
         cfg: &DdpgConfig,
         rng: &mut impl rand::Rng,
     ) -> Ddpg {
-        let actor = ActorNet::new(kind, beams, net);
+        let mut actor = ActorNet::new(kind, beams, net);
+        if cfg.pre_tanh_cost > 0.0 {
+            actor.trunk = actor.trunk.with_pre_tanh_cost(cfg.pre_tanh_cost as f32);
+        }
         let critic = CriticNet::new(net.input_len(beams), net);
         let mut actor_p = vec![0.0; actor.n_params];
         let mut critic_p = vec![0.0; critic.n_params];
