@@ -360,6 +360,23 @@ mod tests {
     }
 
     #[test]
+    fn the_pre_tanh_cost_takes_a_set_is_bounded_and_written_only_when_on() {
+        assert!(!Config::default().to_toml().contains("pre_tanh_cost"));
+        let cfg =
+            Config::load_with_overrides(None, &sets(&["train.ddpg.pre_tanh_cost=1e-3"])).unwrap();
+        assert_eq!(cfg.train.ddpg.pre_tanh_cost, 1e-3);
+        assert!(cfg.to_toml().contains("pre_tanh_cost = 0.001"));
+        for bad in ["-0.1", "2", "nan", "inf"] {
+            let set = format!("train.ddpg.pre_tanh_cost={bad}");
+            let e = Config::load_with_overrides(None, &sets(&[&set])).unwrap_err();
+            assert!(
+                e.to_string().contains("pre_tanh_cost must be in [0, 1]"),
+                "{bad}: {e}"
+            );
+        }
+    }
+
+    #[test]
     fn past_scans_take_a_set_are_bounded_and_written_only_when_on() {
         let text = Config::default().to_toml();
         assert!(!text.contains("past_scans") && !text.contains("past_stride"));

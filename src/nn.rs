@@ -386,32 +386,40 @@ mod tests {
             .collect()
     }
 
+    /// An actor's parameters (initialised from `r`), a batch of 6 observations of its input
+    /// length and loss weights w; its weight gradients for the loss Σ w·a + `extra(a)` are
+    /// checked against finite differences, `extra` being what its backward adds itself.
+    fn check_actor(
+        name: &str,
+        net: &ActorNet,
+        r: &mut ChaCha8Rng,
+        extra: &dyn Fn(&[f32]) -> f64,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let mut p = vec![0.0; net.n_params];
+        net.init(&mut p, r, 0.0);
+        let batch = 6;
+        let obs: Vec<f32> = (0..batch * net.obs_len())
+            .map(|_| r.random_range(0.0f32..1.0))
+            .collect();
+        let w = random(batch, r);
+        let mut c = net.cache(batch);
+        net.forward(&p, &obs, batch, &mut c);
+        let mut g = vec![0.0; net.n_params];
+        net.backward(&p, &mut g, &w, batch, &mut c);
+        let mut loss = |p: &[f32]| {
+            let mut c = net.cache(batch);
+            let a = net.forward(p, &obs, batch, &mut c);
+            a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>() + extra(a)
+        };
+        check(name, &mut p.clone(), &g, 0..net.n_params, &mut loss);
+        (p, obs, w)
+    }
+
     #[test]
     fn actor_gradients_both_kinds() {
         for kind in [ActorKind::Hierarchical, ActorKind::Flat] {
-            let mut r = rng();
             let net = ActorNet::new(kind, 5, &small());
-            let mut p = vec![0.0; net.n_params];
-            net.init(&mut p, &mut r, 0.0);
-            let batch = 6;
-            let obs = observations(batch, &mut r);
-            let w = random(batch, &mut r);
-            let mut c = net.cache(batch);
-            net.forward(&p, &obs, batch, &mut c);
-            let mut g = vec![0.0; net.n_params];
-            net.backward(&p, &mut g, &w, batch, &mut c);
-            let mut loss = |p: &[f32]| {
-                let mut c = net.cache(batch);
-                let a = net.forward(p, &obs, batch, &mut c);
-                a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
-            };
-            check(
-                &format!("{kind} actor"),
-                &mut p,
-                &g,
-                0..net.n_params,
-                &mut loss,
-            );
+            check_actor(&format!("{kind} actor"), &net, &mut rng(), &|_| 0.0);
         }
     }
 
@@ -423,7 +431,6 @@ mod tests {
             ..small()
         };
         for kind in [ActorKind::Hierarchical, ActorKind::Flat] {
-            let mut r = rng();
             let net = ActorNet::new(kind, 5, &net_cfg);
             assert_eq!(net.obs_len(), 5 * 3 + 3);
             if kind == ActorKind::Hierarchical {
@@ -431,31 +438,10 @@ mod tests {
                 let (o, _) = net.modules.as_ref().unwrap();
                 assert_eq!(o.inp(), 5 * 3 + 1);
             }
-            let mut p = vec![0.0; net.n_params];
-            net.init(&mut p, &mut r, 0.0);
-            let batch = 4;
-            let n = net.obs_len();
-            let obs: Vec<f32> = (0..batch * n)
-                .map(|_| r.random_range(0.0f32..1.0))
-                .collect();
-            let w = random(batch, &mut r);
-            let mut c = net.cache(batch);
-            net.forward(&p, &obs, batch, &mut c);
-            let mut g = vec![0.0; net.n_params];
-            net.backward(&p, &mut g, &w, batch, &mut c);
-            let mut loss = |p: &[f32]| {
-                let mut c = net.cache(batch);
-                let a = net.forward(p, &obs, batch, &mut c);
-                a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>()
-            };
-            check(
-                &format!("{kind} actor, past scans"),
-                &mut p.clone(),
-                &g,
-                0..net.n_params,
-                &mut loss,
-            );
+            let name = format!("{kind} actor, past scans");
+            let (p, obs, _) = check_actor(&name, &net, &mut rng(), &|_| 0.0);
             // Each earlier scan moves the action (row 0's last beam of each).
+            let n = net.obs_len();
             let mut c = net.cache(1);
             let a0 = net.forward(&p, &obs[..n], 1, &mut c)[0];
             for scan in 1..=2 {
@@ -469,32 +455,14 @@ mod tests {
 
     #[test]
     fn the_pre_tanh_cost_has_its_gradient_and_pulls_a_saturated_actor_back() {
-        let mut r = rng();
         let mut net = ActorNet::new(ActorKind::Hierarchical, 5, &small());
         net.trunk = net.trunk.with_pre_tanh_cost(0.05);
-        let mut p = vec![0.0; net.n_params];
-        net.init(&mut p, &mut r, 0.0);
-        let batch = 6;
-        let obs = observations(batch, &mut r);
-        let w = random(batch, &mut r);
-        let mut c = net.cache(batch);
-        net.forward(&p, &obs, batch, &mut c);
-        let mut g = vec![0.0; net.n_params];
-        net.backward(&p, &mut g, &w, batch, &mut c);
-        // The loss the backward differentiates: Σ w·a + 0.05 · mean u², u = atanh a.
-        let mut loss = |p: &[f32]| {
-            let mut c = net.cache(batch);
-            let a = net.forward(p, &obs, batch, &mut c);
+        // The cost 0.05 · mean u², u = atanh a, over the batch of 6.
+        let cost = |a: &[f32]| {
             let u2 = a.iter().map(|&a| f64::from(a).atanh().powi(2)).sum::<f64>();
-            a.iter().zip(&w).map(|(a, b)| f64::from(a * b)).sum::<f64>() + 0.05 * u2 / batch as f64
+            0.05 * u2 / a.len() as f64
         };
-        check(
-            "actor with a pre-tanh cost",
-            &mut p.clone(),
-            &g,
-            0..net.n_params,
-            &mut loss,
-        );
+        let (mut p, obs, w) = check_actor("actor with a pre-tanh cost", &net, &mut rng(), &cost);
 
         // Saturated (the output bias at 30: every action rounds to 1, tanh' is 0): no loss
         // gradient on the actions reaches a weight, but the cost still lowers the bias.
@@ -503,7 +471,9 @@ mod tests {
             last.offset + last.inp * last.out
         };
         p[bias] = 30.0;
+        let batch = w.len();
         let mut c = net.cache(batch);
+        let mut g = vec![0.0; net.n_params];
         assert!(
             net.forward(&p, &obs, batch, &mut c)
                 .iter()
