@@ -48,9 +48,12 @@ wait_for "key 2 switches to Env-2" "map +Env-2"
 tmux send-keys -t "$S" Space
 wait_for "space pauses" "eval +paused"
 capture
-before=$(grep -Eo "step [0-9]+" "$OUT/pane" | head -1 | awk '{print $2}')
+# One step on from where it paused: the next step of the episode, or, when the pause caught an
+# episode at its last step (the first Env-2 episode ends at step 2, 0.2 s at 1x: a loaded
+# machine pauses there), the first step of the next.
+read -r ep st < <(grep -Eo "episode +[0-9]+ +step [0-9]+" "$OUT/pane" | head -1 | awk '{print $2, $4}')
 tmux send-keys -t "$S" .
-wait_for "'.' advances one step" "step $((before + 1))\b"
+wait_for "'.' advances one step" "episode +$ep +step $((st + 1))\b|episode +$((ep + 1)) +step 1\b"
 
 tmux send-keys -t "$S" '?'
 wait_for "? shows the help" "show or hide this help"
