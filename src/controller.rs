@@ -10,7 +10,8 @@ pub trait Controller: Send + Sync {
     /// The action for `obs` (in the layout of the simulator's `observation`).
     fn act(&mut self, obs: &[f32]) -> f64;
     /// Called when an episode starts, with the environment just reset. Only a privileged
-    /// controller (the planner, which sees the whole map) looks at it.
+    /// controller (the planner, which sees the whole map) looks at it; a policy reading past
+    /// scans starts its memory afresh.
     fn begin(&mut self, _env: &Env) {}
     /// The next `act` starts a new memory, as at an episode's start, without the episode
     /// (the session's field view asks about positions no episode passed through). Only a
