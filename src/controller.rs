@@ -48,7 +48,7 @@ impl Geometry {
         Geometry {
             beams: cfg.beams,
             angles: lidar.relative_angles().collect(),
-            scale: RangeScale::of(cfg),
+            scale: RangeScale::of_lidar(cfg, &lidar),
             max_turn: cfg.max_turn_deg.to_radians(),
             observation: cfg.observation,
         }

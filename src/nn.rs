@@ -57,7 +57,8 @@ fn is_zero(v: &usize) -> bool {
     *v == 0
 }
 
-fn is_one(v: &usize) -> bool {
+/// For `skip_serializing_if` (here and in `rl::ddpg`): a count whose default is 1.
+pub(crate) fn is_one(v: &usize) -> bool {
     *v == 1
 }
 

@@ -7,9 +7,11 @@
 use super::replay::Batch;
 use crate::nn::aligned::Aligned;
 use crate::nn::bf16::{NetParams, Role, adam_layer_packed};
+use crate::nn::is_one;
 use crate::nn::{
     ActorCache, ActorKind, ActorNet, Adam, CriticCache, CriticNet, NetConfig, NetW16, Precision,
 };
+use crate::sim::config::is_zero;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -40,14 +42,6 @@ pub struct DdpgConfig {
     /// tanh' is 0 past |u| ≈ 9), and stays there; the cost still pulls it back.
     #[serde(skip_serializing_if = "is_zero")]
     pub pre_tanh_cost: f64,
-}
-
-fn is_one(n: &usize) -> bool {
-    *n == 1
-}
-
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
 
 /// `train.ddpg.n_step` at most: each pending step holds an observation.

@@ -74,6 +74,7 @@ pub struct Env {
 impl Env {
     pub fn new(map: &Map, cfg: &SimConfig) -> Env {
         let world = World::new(map);
+        let lidar = Lidar::new(cfg);
         let n = cfg.beams;
         let pose = Pose {
             pos: Vec2::new(map.size[0] / 2.0, map.size[1] / 2.0),
@@ -83,8 +84,8 @@ impl Env {
             cfg: cfg.clone(),
             n_static: map.obstacles.len(),
             world,
-            lidar: Lidar::new(cfg),
-            scale: RangeScale::of(cfg),
+            scale: RangeScale::of_lidar(cfg, &lidar),
+            lidar,
             pose,
             start: pose,
             target: pose.pos,

@@ -40,14 +40,18 @@ impl RangeInputs {
         *self == RangeInputs::Linear
     }
 
-    /// The input for a beam's `range`, whose body edge is `edge` (< `max_range`).
-    pub fn input(self, range: f64, edge: f64, max_range: f64) -> f32 {
+    /// The input for a beam's `range`, whose body edge is `edge` (< `max_range`), its
+    /// divisor computed afresh: the reference [`RangeScale`] is tested against (the
+    /// simulator and the controllers use the scale).
+    #[cfg(test)]
+    fn input(self, range: f64, edge: f64, max_range: f64) -> f32 {
         self.input_on(range, edge, max_range, log_span(edge, max_range))
     }
 
     /// The range an input stands for: the inverse of [`RangeInputs::input`], except that a
     /// range inside the body (a collision) reads as the body's edge.
-    pub fn range(self, input: f32, edge: f64, max_range: f64) -> f64 {
+    #[cfg(test)]
+    fn range(self, input: f32, edge: f64, max_range: f64) -> f64 {
         self.range_on(input, edge, max_range, log_span(edge, max_range))
     }
 
@@ -91,7 +95,12 @@ pub struct RangeScale {
 impl RangeScale {
     /// The scale of the simulator `cfg` describes (its lidar's beams, its body).
     pub fn of(cfg: &SimConfig) -> RangeScale {
-        let edges = Lidar::new(cfg).body_edges().to_vec();
+        RangeScale::of_lidar(cfg, &Lidar::new(cfg))
+    }
+
+    /// The same, with the simulator's lidar already built (its beams' body edges).
+    pub fn of_lidar(cfg: &SimConfig, lidar: &Lidar) -> RangeScale {
+        let edges = lidar.body_edges().to_vec();
         let log_spans = edges.iter().map(|&e| log_span(e, cfg.max_range)).collect();
         RangeScale {
             layout: cfg.range_inputs,
