@@ -136,6 +136,33 @@ fn bench(c: &mut Criterion) {
             black_box(bufs[0].2[0])
         })
     });
+    // The same products on matrixmultiply, which `nn::gemm` replaced with the same bits.
+    g.bench_function("gemm_shapes_alone_matrixmultiply", |bench| {
+        bench.iter(|| {
+            for (s, (a, bb, cc)) in shapes.iter().zip(bufs.iter_mut()) {
+                // SAFETY: each buffer is a dense m×k, k×n or m×n matrix under its strides.
+                unsafe {
+                    matrixmultiply::sgemm(
+                        s.m,
+                        s.k,
+                        s.n,
+                        1.0,
+                        a.as_ptr(),
+                        s.sa.row as isize,
+                        s.sa.col as isize,
+                        bb.as_ptr(),
+                        s.sb.row as isize,
+                        s.sb.col as isize,
+                        0.0,
+                        cc.as_mut_ptr(),
+                        s.n as isize,
+                        1,
+                    );
+                }
+            }
+            black_box(bufs[0].2[0])
+        })
+    });
     let amx_ok = amx::support()
         .map_err(|e| eprintln!("bf16 rows skipped: {e}"))
         .is_ok();

@@ -11,7 +11,8 @@
 //! - [`planner`]: the privileged planner (sees the whole map), the ceiling of an episode set.
 //! - [`eval`]: the parallel runner over fixed episode sets, its reports and traces.
 //! - [`config`]: the run's whole configuration (`[sim]`, `[train]`).
-//! - [`nn`]: dense layers over matrixmultiply, the actors and the critic, Adam, tensor files.
+//! - [`nn`]: dense layers over one f32 product (matrixmultiply's bits), the actors and the
+//!   critic, Adam, tensor files.
 //! - [`rl`]: replay, noise, the DDPG update, the training loop, checkpoints.
 //! - [`policy`]: policy files and the policy controller.
 //! - [`worker`]: the thread that owns env + agent: commands in, reports and snapshots out.

@@ -1,5 +1,6 @@
-//! Networks on hand-written dense layers over `matrixmultiply` (see `gemm` for why): three
-//! layer types, PyTorch's layout and initialisation, batched forward and backward, and Adam.
+//! Networks on hand-written dense layers over one f32 product (`gemm`: matrixmultiply's
+//! arithmetic, computed in place where it packs slowly): three layer types, PyTorch's layout
+//! and initialisation, batched forward and backward, and Adam.
 //! Knows nothing of the simulator beyond the input's layout: `beams` ranges, 3 target inputs,
 //! then `past_scans` earlier scans of `beams` each (the hierarchical actor splits it so).
 

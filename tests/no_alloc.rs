@@ -1,7 +1,8 @@
 //! After warm-up, a training step (act, simulate, store, sample, update) allocates nothing of
-//! its own: the only allocations are matrixmultiply's packing buffers, one per matrix product
-//! (it takes no caller-provided buffer). A counting global allocator sees every allocation of
-//! this test binary; `nn::gemm::PRODUCTS` counts the products. In bf16 mode the products run
+//! its own: the only allocations are matrixmultiply's packing buffers, one per product it
+//! computes (it takes no caller-provided buffer; the forward products are computed in place,
+//! `nn::gemm::IN_PLACE`, and allocate nothing). A counting global allocator sees every
+//! allocation of this test binary; `nn::gemm::PRODUCTS` counts matrixmultiply's products. In bf16 mode the products run
 //! on the matrix unit (`nn::amx::PRODUCTS`), which allocates nothing: a step allocates zero.
 //!
 //! With two threads, one thing more: each update enters the trainer's rayon pool from
@@ -12,7 +13,7 @@
 
 use navtui::config::Config;
 use navtui::nn::amx::PRODUCTS as AMX_PRODUCTS;
-use navtui::nn::gemm::PRODUCTS;
+use navtui::nn::gemm::{IN_PLACE, PRODUCTS};
 use navtui::rl::train::Trainer;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -81,12 +82,13 @@ fn training_steps_do_not_allocate() {
         t.step().unwrap();
         // Count steps inside the episode; the step that ends it (its summary owns a String)
         // is left out.
-        let (mut steps, mut during, mut products, mut tiles) = (0u64, 0, 0, 0);
+        let (mut steps, mut during, mut products, mut tiles, mut in_place) = (0u64, 0, 0, 0, 0);
         while steps < 30 {
-            let (a0, p0, t0) = (
+            let (a0, p0, t0, i0) = (
                 ALLOCATIONS.load(Ordering::SeqCst),
                 PRODUCTS.load(Ordering::SeqCst),
                 AMX_PRODUCTS.load(Ordering::SeqCst),
+                IN_PLACE.load(Ordering::SeqCst),
             );
             if t.step().unwrap().is_some() {
                 break;
@@ -94,6 +96,7 @@ fn training_steps_do_not_allocate() {
             during += ALLOCATIONS.load(Ordering::SeqCst) - a0;
             products += PRODUCTS.load(Ordering::SeqCst) - p0;
             tiles += AMX_PRODUCTS.load(Ordering::SeqCst) - t0;
+            in_place += IN_PLACE.load(Ordering::SeqCst) - i0;
             steps += 1;
         }
         assert!(steps >= 5, "episode too short to measure");
@@ -112,15 +115,19 @@ fn training_steps_do_not_allocate() {
                 tiles >= 40 * steps,
                 "{mode}: {tiles} AMX products in {steps} steps"
             );
-            assert_eq!(products, 0, "{mode}: no f32 GEMM in a bf16 update");
+            assert_eq!(
+                products + in_place,
+                0,
+                "{mode}: no f32 GEMM in a bf16 update"
+            );
             assert!(
                 during <= injector,
                 "{mode}: {during} allocations in {steps} steps"
             );
         } else {
             assert!(
-                products >= 40 * steps,
-                "{mode}: {products} products in {steps} steps"
+                products + in_place >= 40 * steps && in_place >= 10 * steps,
+                "{mode}: {products} + {in_place} products in {steps} steps"
             );
             assert!(
                 (products..=products + injector).contains(&during),
