@@ -187,6 +187,8 @@ impl Config {
                     .or_insert_with(|| (self.train.ddpg.updates_per_step as i64).into());
                 ddpg.entry("pre_tanh_cost")
                     .or_insert_with(|| self.train.ddpg.pre_tanh_cost.into());
+                ddpg.entry("pre_tanh_free")
+                    .or_insert_with(|| self.train.ddpg.pre_tanh_free.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
@@ -371,6 +373,32 @@ mod tests {
             let e = Config::load_with_overrides(None, &sets(&[&set])).unwrap_err();
             assert!(
                 e.to_string().contains("pre_tanh_cost must be in [0, 1]"),
+                "{bad}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_pre_tanh_cost_free_zone_is_bounded_needs_the_cost_and_is_written_only_when_on() {
+        assert!(!Config::default().to_toml().contains("pre_tanh_free"));
+        let on = [
+            "train.ddpg.pre_tanh_cost=1e-3",
+            "train.ddpg.pre_tanh_free=3",
+        ];
+        let cfg = Config::load_with_overrides(None, &sets(&on)).unwrap();
+        assert_eq!(cfg.train.ddpg.pre_tanh_free, 3.0);
+        assert!(cfg.to_toml().contains("pre_tanh_free = 3.0"));
+        let e =
+            Config::load_with_overrides(None, &sets(&["train.ddpg.pre_tanh_free=3"])).unwrap_err();
+        assert!(
+            e.to_string().contains("set train.ddpg.pre_tanh_cost too"),
+            "{e}"
+        );
+        for bad in ["-1", "9", "nan", "inf"] {
+            let set = format!("train.ddpg.pre_tanh_free={bad}");
+            let e = Config::load_with_overrides(None, &sets(&[on[0], &set])).unwrap_err();
+            assert!(
+                e.to_string().contains("pre_tanh_free must be in [0, 8]"),
                 "{bad}: {e}"
             );
         }

@@ -458,35 +458,76 @@ mod tests {
     #[test]
     fn the_pre_tanh_cost_has_its_gradient_and_pulls_a_saturated_actor_back() {
         let mut net = ActorNet::new(ActorKind::Hierarchical, 5, &small());
-        net.trunk = net.trunk.with_pre_tanh_cost(0.05);
-        // The cost 0.05 · mean u², u = atanh a, over the batch of 6.
-        let cost = |a: &[f32]| {
-            let u2 = a.iter().map(|&a| f64::from(a).atanh().powi(2)).sum::<f64>();
-            0.05 * u2 / a.len() as f64
+        // The cost 0.05 · mean max(|u| − free, 0)², u = atanh a, over the batch of 6: on every
+        // u, and shifted by a free zone (0.5: this draw's |u| are all ~0.57, clear of its
+        // edge, where a finite difference would straddle the kink; the zone's inside is
+        // checked below, as no change at all).
+        for free in [0.0, 0.5] {
+            net.trunk = net.trunk.with_pre_tanh_cost(0.05, free as f32);
+            let cost = |a: &[f32]| {
+                let e = |a: f32| (f64::from(a).atanh().abs() - free).max(0.0).powi(2);
+                0.05 * a.iter().map(|&a| e(a)).sum::<f64>() / a.len() as f64
+            };
+            let what = format!("actor with a pre-tanh cost free to {free}");
+            let (p, obs, w) = check_actor(&what, &net, &mut rng(), &cost);
+            let mut c = net.cache(w.len());
+            let u: Vec<f64> = net
+                .forward(&p, &obs, w.len(), &mut c)
+                .iter()
+                .map(|&a| f64::from(a).atanh().abs())
+                .collect();
+            assert!(u.iter().all(|&u| u > free + 0.05), "{u:?}");
+        }
+        net.trunk = net.trunk.with_pre_tanh_cost(0.05, 0.0);
+        let (mut p, obs, w) = check_actor("actor with a pre-tanh cost", &net, &mut rng(), &|a| {
+            0.05 * a.iter().map(|&a| f64::from(a).atanh().powi(2)).sum::<f64>() / a.len() as f64
+        });
+
+        // A cost free to |u| = 8 leaves an actor short of saturation exactly as without it.
+        let batch = w.len();
+        let mut c = net.cache(batch);
+        let grads = |net: &ActorNet, p: &[f32], c: &mut ActorCache| {
+            let mut g = vec![0.0; net.n_params];
+            net.forward(p, &obs, batch, c);
+            net.backward(p, &mut g, &w, batch, c);
+            g
         };
-        let (mut p, obs, w) = check_actor("actor with a pre-tanh cost", &net, &mut rng(), &cost);
+        let (cost, free) = (net.trunk.pre_tanh_cost, net.trunk.pre_tanh_free);
+        net.trunk.pre_tanh_cost = 0.0;
+        let plain = grads(&net, &p, &mut c);
+        net.trunk.pre_tanh_cost = cost;
+        net.trunk.pre_tanh_free = 8.0;
+        assert_eq!(grads(&net, &p, &mut c), plain);
+        net.trunk.pre_tanh_free = free;
 
         // Saturated (the output bias at 30: every action rounds to 1, tanh' is 0): no loss
-        // gradient on the actions reaches a weight, but the cost still lowers the bias.
+        // gradient on the actions reaches a weight, but the cost still lowers the bias, free
+        // zone or not (a saturated u reads as 8.3).
         let bias = {
             let last = net.trunk.layers.last().unwrap();
             last.offset + last.inp * last.out
         };
         p[bias] = 30.0;
-        let batch = w.len();
-        let mut c = net.cache(batch);
-        let mut g = vec![0.0; net.n_params];
         assert!(
             net.forward(&p, &obs, batch, &mut c)
                 .iter()
                 .all(|&a| a == 1.0)
         );
-        for (cost, pulled) in [(0.0, false), (0.05, true)] {
+        for (cost, free, pulled) in [(0.0, 0.0, false), (0.05, 0.0, true), (0.05, 8.0, true)] {
             net.trunk.pre_tanh_cost = cost;
-            net.forward(&p, &obs, batch, &mut c);
-            net.backward(&p, &mut g, &w, batch, &mut c);
-            assert_eq!(g[bias] > 0.0, pulled, "cost {cost}: {}", g[bias]);
-            assert_eq!(g.iter().any(|&x| x != 0.0), pulled, "cost {cost}");
+            net.trunk.pre_tanh_free = free;
+            let g = grads(&net, &p, &mut c);
+            assert_eq!(
+                g[bias] > 0.0,
+                pulled,
+                "cost {cost}, free {free}: {}",
+                g[bias]
+            );
+            assert_eq!(
+                g.iter().any(|&x| x != 0.0),
+                pulled,
+                "cost {cost}, free {free}"
+            );
         }
     }
 

@@ -19,6 +19,8 @@ pub struct Mlp {
     /// A cost `c · u²` on each sample's output pre-activation `u` (a tanh output layer only),
     /// added to that layer's gradient by every backward (`with_pre_tanh_cost`).
     pub pre_tanh_cost: f32,
+    /// The |u| below which that cost is 0 (`c · mean max(|u| − free, 0)²`): 0 costs every u.
+    pub pre_tanh_free: f32,
 }
 
 /// Per-layer outputs and their gradients, sized once for the largest batch.
@@ -98,6 +100,7 @@ impl Mlp {
             layers,
             norm: None,
             pre_tanh_cost: 0.0,
+            pre_tanh_free: 0.0,
         }
     }
 
@@ -130,11 +133,14 @@ impl Mlp {
 
     /// Turns `c.d[i]`, the gradient w.r.t. layer `i`'s output, into the gradient w.r.t.
     /// its pre-activation (through the normalisation too, where there is one).
-    /// This network with the cost `c · mean u²` on its tanh output's pre-activations `u`
-    /// added to every backward's loss (a batch of N samples: `2 c u / N` on each `u`).
-    pub fn with_pre_tanh_cost(mut self, c: f32) -> Mlp {
+    /// This network with the cost `c · mean max(|u| − free, 0)²` on its tanh output's
+    /// pre-activations `u` added to every backward's loss (a batch of N samples, `free` 0:
+    /// `2 c u / N` on each `u`). With `free` > 0 only an output near ±1 pays, where tanh'
+    /// vanishes (`free` 3: |a| past 0.995), so the hard turns below it stay free.
+    pub fn with_pre_tanh_cost(mut self, c: f32, free: f32) -> Mlp {
         assert_eq!(self.layers.last().map(|l| l.act), Some(Act::Tanh));
         self.pre_tanh_cost = c;
+        self.pre_tanh_free = free;
         self
     }
 
@@ -148,8 +154,14 @@ impl Mlp {
             // cost still pulls it back.
             let k = 2.0 * self.pre_tanh_cost / batch as f32;
             let edge = 1.0 - f32::EPSILON;
+            let free = self.pre_tanh_free;
             for (d, &y) in c.d[i][..len].iter_mut().zip(&c.y[i][..len]) {
-                *d += k * y.clamp(-edge, edge).atanh();
+                let u = y.clamp(-edge, edge).atanh();
+                if free == 0.0 {
+                    *d += k * u;
+                } else if u.abs() > free {
+                    *d += k * (u.abs() - free).copysign(u);
+                }
             }
         }
         if let Some(act) = self.normed(i) {

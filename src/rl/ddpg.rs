@@ -42,7 +42,15 @@ pub struct DdpgConfig {
     /// tanh' is 0 past |u| ≈ 9), and stays there; the cost still pulls it back.
     #[serde(skip_serializing_if = "is_zero")]
     pub pre_tanh_cost: f64,
+    /// Not in the paper (0, left out of written files): the |u| up to which that cost is 0,
+    /// so that it acts only where the actor saturates (`max(|u| − free, 0)²`), not on the
+    /// hard turns short of it (the cost on every u measured as costing them, README).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub pre_tanh_free: f64,
 }
+
+/// `train.ddpg.pre_tanh_free` at most: a saturated output reads as |u| = 8.3.
+pub const MAX_PRE_TANH_FREE: f64 = 8.0;
 
 /// `train.ddpg.n_step` at most: each pending step holds an observation.
 pub const MAX_N_STEP: usize = 64;
@@ -63,6 +71,7 @@ impl Default for DdpgConfig {
             n_step: 1,
             updates_per_step: 1,
             pre_tanh_cost: 0.0,
+            pre_tanh_free: 0.0,
         }
     }
 }
@@ -92,6 +101,21 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg.pre_tanh_cost must be in [0, 1], got {}",
                 self.pre_tanh_cost
+            ));
+        }
+        if !(self.pre_tanh_free.is_finite()
+            && (0.0..=MAX_PRE_TANH_FREE).contains(&self.pre_tanh_free))
+        {
+            return Err(format!(
+                "train.ddpg.pre_tanh_free must be in [0, {MAX_PRE_TANH_FREE}], got {}",
+                self.pre_tanh_free
+            ));
+        }
+        if self.pre_tanh_free > 0.0 && self.pre_tanh_cost == 0.0 {
+            return Err(format!(
+                "train.ddpg.pre_tanh_free ({}) shapes the pre-tanh cost, which is 0: set \
+                 train.ddpg.pre_tanh_cost too",
+                self.pre_tanh_free
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -288,7 +312,9 @@ impl Ddpg {
     ) -> Ddpg {
         let mut actor = ActorNet::new(kind, beams, net);
         if cfg.pre_tanh_cost > 0.0 {
-            actor.trunk = actor.trunk.with_pre_tanh_cost(cfg.pre_tanh_cost as f32);
+            actor.trunk = actor
+                .trunk
+                .with_pre_tanh_cost(cfg.pre_tanh_cost as f32, cfg.pre_tanh_free as f32);
         }
         let critic = CriticNet::new(net.input_len(beams), net);
         let mut actor_p = vec![0.0; actor.n_params];
