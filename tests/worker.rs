@@ -69,10 +69,16 @@ fn worker_obeys_its_commands() {
     h.commands.send(Command::Step).unwrap();
     wait_for(&h, "two steps", |s| s.step == 2);
 
-    // Resume at max speed: episodes go by. The rate is measured afresh after the change.
+    // Resume at max speed: episodes go by. The rate is measured afresh after the change: no
+    // rate of the paused time (0 steps a second) shows once running (None until the first
+    // half-second window ends; a test thread held up past that window sees a real rate).
     h.commands.send(Command::TogglePause).unwrap();
     let s = wait_for(&h, "resumed", |s| !s.paused);
-    assert_eq!(s.steps_per_second, None);
+    assert!(
+        s.steps_per_second.is_none_or(|r| r > 0.0),
+        "{:?}",
+        s.steps_per_second
+    );
     let s = wait_for(&h, "episodes", |s| !s.paused && s.history.ratios().0 >= 3);
     assert_eq!(s.history.label(), "Env-1");
     wait_for(&h, "a rate", |s| {
