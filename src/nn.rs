@@ -478,6 +478,39 @@ mod tests {
                 .collect();
             assert!(u.iter().all(|&u| u > free + 0.05), "{u:?}");
         }
+        // The cost alone (no gradient on the actions, a cost 20× larger): the free zone's
+        // shift is the whole gradient here, not a small part of it.
+        {
+            let net = ActorNet {
+                trunk: net.trunk.clone().with_pre_tanh_cost(1.0, 0.5),
+                ..net.clone()
+            };
+            let mut r = rng();
+            let mut p = vec![0.0; net.n_params];
+            net.init(&mut p, &mut r, 0.0);
+            let batch = 6;
+            let obs: Vec<f32> = (0..batch * net.obs_len())
+                .map(|_| r.random_range(0.0f32..1.0))
+                .collect();
+            let mut c = net.cache(batch);
+            let mut g = vec![0.0; net.n_params];
+            net.forward(&p, &obs, batch, &mut c);
+            net.backward(&p, &mut g, &vec![0.0; batch], batch, &mut c);
+            assert!(g.iter().any(|&x| x != 0.0));
+            let mut loss = |p: &[f32]| {
+                let mut c = net.cache(batch);
+                let a = net.forward(p, &obs, batch, &mut c);
+                let e = |a: f32| (f64::from(a).atanh().abs() - 0.5).max(0.0).powi(2);
+                a.iter().map(|&a| e(a)).sum::<f64>() / batch as f64
+            };
+            check(
+                "the pre-tanh cost alone, free to 0.5",
+                &mut p,
+                &g,
+                0..net.n_params,
+                &mut loss,
+            );
+        }
         net.trunk = net.trunk.with_pre_tanh_cost(0.05, 0.0);
         let (mut p, obs, w) = check_actor("actor with a pre-tanh cost", &net, &mut rng(), &|a| {
             0.05 * a.iter().map(|&a| f64::from(a).atanh().powi(2)).sum::<f64>() / a.len() as f64

@@ -69,16 +69,22 @@ fn worker_obeys_its_commands() {
     h.commands.send(Command::Step).unwrap();
     wait_for(&h, "two steps", |s| s.step == 2);
 
-    // Resume at max speed: episodes go by. The rate is measured afresh after the change: no
-    // rate of the paused time (0 steps a second) shows once running (None until the first
-    // half-second window ends; a test thread held up past that window sees a real rate).
+    // Resume at max speed: episodes go by. The rate is measured afresh after the change: for
+    // the first half-second window there is none (a window straddling the pause would show
+    // the few paused steps), unless this thread was held up past that window, when the rate
+    // is a running one (thousands a second, where the paused steps were 2 in a window).
+    let resumed_at = Instant::now();
     h.commands.send(Command::TogglePause).unwrap();
     let s = wait_for(&h, "resumed", |s| !s.paused);
-    assert!(
-        s.steps_per_second.is_none_or(|r| r > 0.0),
-        "{:?}",
-        s.steps_per_second
-    );
+    if resumed_at.elapsed() < Duration::from_millis(450) {
+        assert_eq!(s.steps_per_second, None);
+    } else {
+        assert!(
+            s.steps_per_second.is_none_or(|r| r > 50.0),
+            "{:?}",
+            s.steps_per_second
+        );
+    }
     let s = wait_for(&h, "episodes", |s| !s.paused && s.history.ratios().0 >= 3);
     assert_eq!(s.history.label(), "Env-1");
     wait_for(&h, "a rate", |s| {

@@ -9,15 +9,18 @@
 //!
 //! Who computes what, by measurement (`cargo bench --bench ddpg -- gemm_shapes_alone`, and
 //! the shapes one by one): where B's rows are contiguous (the two backward products, `dz·W`
-//! and `dzᵀ·x`) matrixmultiply, whose packed AVX2 kernel beat the in-place one there on the
-//! machines measured. Where they are not (the forward product `x·Wᵀ`, B = Wᵀ), matrixmultiply
+//! and `dzᵀ·x`) matrixmultiply, whose packed kernels were as fast or faster there on the
+//! machine measured. Where they are not (the forward product `x·Wᵀ`, B = Wᵀ), matrixmultiply
 //! packs the whole weight matrix column by column on every call, and that costs it 2–3×:
 //! there the product is taken transposed (Yᵀ = W·Xᵀ), W read in place as broadcasts and the
 //! small batch-side operand Xᵀ copied into a per-thread scratch allocated once, on a tile
-//! picked for the CPU at run time (AVX-512, or AVX2 with FMA, or plain code whose `mul_add`
-//! is the same fused operation). Why not nalgebra's `gemm`: when any dimension is ≤ 5 it
-//! leaves matrixmultiply for a slow loop, and with a transposed view it writes out of bounds
-//! (see PERF-NOTES.md).
+//! picked for the CPU at run time (AVX-512: 12 × 32, or 6 × 64 from a batch of 64; AVX2 with
+//! FMA: 6 × 16). On a CPU with neither, matrixmultiply computes every product (its kernel
+//! there does not fuse). The one exception to "bit for bit" is a chain ending on −0 with
+//! beta 0, which matrixmultiply's own kernels leave −0 or turn to +0 depending on which runs:
+//! a chain starts from +0, so that takes a negative sum underflowing to zero.
+//! Why not nalgebra's `gemm`: when any dimension is ≤ 5 it leaves matrixmultiply for a slow
+//! loop, and with a transposed view it writes out of bounds (see PERF-NOTES.md).
 
 use std::cell::RefCell;
 use std::sync::OnceLock;
@@ -61,12 +64,21 @@ impl Strides {
     }
 }
 
-fn extent(rows: usize, cols: usize, s: Strides) -> usize {
+/// One past the last element a view addresses; None where that does not fit a usize.
+fn extent(rows: usize, cols: usize, s: Strides) -> Option<usize> {
     if rows == 0 || cols == 0 {
-        0
-    } else {
-        (rows - 1) * s.row + (cols - 1) * s.col + 1
+        return Some(0);
     }
+    (rows - 1)
+        .checked_mul(s.row)?
+        .checked_add((cols - 1).checked_mul(s.col)?)?
+        .checked_add(1)
+}
+
+/// A view fits its slice, its strides pointer offsets (matrixmultiply takes them as isize).
+fn fits(rows: usize, cols: usize, s: Strides, len: usize) -> bool {
+    let small = |x: usize| isize::try_from(x).is_ok();
+    small(s.row) && small(s.col) && extent(rows, cols, s).is_some_and(|e| e <= len)
 }
 
 thread_local! {
@@ -90,48 +102,82 @@ pub fn gemm(
     c: &mut [f32],
     sc: Strides,
 ) {
-    assert!(extent(m, k, sa) <= a.len(), "gemm: A view out of bounds");
-    assert!(extent(k, n, sb) <= b.len(), "gemm: B view out of bounds");
-    assert!(extent(m, n, sc) <= c.len(), "gemm: C view out of bounds");
+    assert!(fits(m, k, sa, a.len()), "gemm: A view out of bounds");
+    assert!(fits(k, n, sb, b.len()), "gemm: B view out of bounds");
+    assert!(fits(m, n, sc, c.len()), "gemm: C view out of bounds");
     if m == 0 || n == 0 {
         return;
     }
-    if sb.col == 1 || k == 0 {
-        PRODUCTS.fetch_add(1, Ordering::Relaxed);
-        // SAFETY: the asserts above keep every element the views address inside the slices,
-        // and `c` is borrowed mutably, so it aliases neither `a` nor `b`.
-        unsafe {
-            matrixmultiply::sgemm(
-                m,
-                k,
-                n,
-                1.0,
-                a.as_ptr(),
-                sa.row as isize,
-                sa.col as isize,
-                b.as_ptr(),
-                sb.row as isize,
-                sb.col as isize,
-                beta,
-                c.as_mut_ptr(),
-                sc.row as isize,
-                sc.col as isize,
-            );
+    match kernel() {
+        Some(kern) if sb.col != 1 && k > 0 => in_place(kern, m, k, n, a, sa, b, sb, beta, c, sc),
+        _ => {
+            PRODUCTS.fetch_add(1, Ordering::Relaxed);
+            // SAFETY: the asserts above keep every element the views address inside the
+            // slices (and every stride an isize), and `c` is borrowed mutably, so it aliases
+            // neither `a` nor `b`.
+            unsafe {
+                matrixmultiply::sgemm(
+                    m,
+                    k,
+                    n,
+                    1.0,
+                    a.as_ptr(),
+                    sa.row as isize,
+                    sa.col as isize,
+                    b.as_ptr(),
+                    sb.row as isize,
+                    sb.col as isize,
+                    beta,
+                    c.as_mut_ptr(),
+                    sc.row as isize,
+                    sc.col as isize,
+                );
+            }
         }
-        return;
     }
+}
+
+/// `gemm` on `kern`, for views `gemm` has checked (k > 0). The kernel reads its second
+/// operand by rows, so the product is taken transposed (Cᵀ = Bᵀ·Aᵀ) with Aᵀ as that operand:
+/// in place if its rows are contiguous, else copied so (for the forward product that is the
+/// batch × inputs matrix, not the weights).
+#[allow(clippy::too_many_arguments)]
+fn in_place(
+    kern: Kernel,
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    sa: Strides,
+    b: &[f32],
+    sb: Strides,
+    beta: f32,
+    c: &mut [f32],
+    sc: Strides,
+) {
     IN_PLACE.fetch_add(1, Ordering::Relaxed);
-    // The kernel reads its second operand by rows, so the product is taken transposed
-    // (Cᵀ = Bᵀ·Aᵀ), with Aᵀ as that operand: in place if its rows are contiguous, else
-    // copied so (for the forward product that is the batch × inputs matrix, not the weights).
     let op = Op {
         m: n,
         k,
         n: m,
         beta,
     };
+    // SAFETY (both calls): the views were checked against their slices by `gemm`, the
+    // transposed ones address the same elements, the copy is k × m with row stride m, `c`
+    // is borrowed mutably so it aliases neither input, and `kernel` hands out a kernel only
+    // where the CPU has the features it was compiled for.
     if sa.row == 1 {
-        run(op, b, sb.t(), a, sa.col, c, sc.t());
+        unsafe {
+            kern(
+                op,
+                b.as_ptr(),
+                sb.t(),
+                a.as_ptr(),
+                sa.col,
+                c.as_mut_ptr(),
+                sc.t(),
+            )
+        }
     } else {
         SCRATCH.with_borrow_mut(|s| {
             if s.len() < k * m {
@@ -142,7 +188,17 @@ pub fn gemm(
                     s[p * m + i] = a[i * sa.row + p * sa.col];
                 }
             }
-            run(op, b, sb.t(), &s[..k * m], m, c, sc.t());
+            unsafe {
+                kern(
+                    op,
+                    b.as_ptr(),
+                    sb.t(),
+                    s.as_ptr(),
+                    m,
+                    c.as_mut_ptr(),
+                    sc.t(),
+                )
+            }
         });
     }
 }
@@ -157,33 +213,26 @@ struct Op {
 
 type Kernel = unsafe fn(Op, *const f32, Strides, *const f32, usize, *mut f32, Strides);
 
-/// The kernel for this CPU, chosen once.
-fn kernel() -> Kernel {
-    static K: OnceLock<Kernel> = OnceLock::new();
+/// The kernel for this CPU, chosen once: None where matrixmultiply computes every product.
+/// Only where matrixmultiply's own kernel fuses (AVX-512, AVX2 with FMA) is a fused chain its
+/// arithmetic; on an x86 CPU without them it multiplies and adds apart, and its bits are
+/// then its own.
+fn kernel() -> Option<Kernel> {
+    static K: OnceLock<Option<Kernel>> = OnceLock::new();
     *K.get_or_init(|| {
         #[cfg(target_arch = "x86_64")]
         {
             if std::arch::is_x86_feature_detected!("avx512f") {
-                return avx512 as Kernel;
+                return Some(avx512 as Kernel);
             }
             if std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma")
             {
-                return avx2 as Kernel;
+                return Some(avx2 as Kernel);
             }
         }
-        portable as Kernel
+        None
     })
-}
-
-/// `C = A·B (+ beta·C)` with B's rows contiguous (row stride `bs`). The views were checked
-/// against their slices by `gemm`.
-fn run(op: Op, a: &[f32], sa: Strides, b: &[f32], bs: usize, c: &mut [f32], sc: Strides) {
-    // SAFETY: `gemm` asserted that every element the three views address lies inside its
-    // slice (for the copied operand, the copy is k × m with row stride m), `c` is borrowed
-    // mutably so it aliases neither input, and `kernel` returns a variant only when the CPU
-    // has the features it was compiled for.
-    unsafe { kernel()(op, a.as_ptr(), sa, b.as_ptr(), bs, c.as_mut_ptr(), sc) }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -220,18 +269,6 @@ unsafe fn avx2(
 ) {
     // 16 vector registers: 12 accumulators.
     unsafe { blocks::<6, 16>(op, a, sa, b, bs, c, sc) }
-}
-
-unsafe fn portable(
-    op: Op,
-    a: *const f32,
-    sa: Strides,
-    b: *const f32,
-    bs: usize,
-    c: *mut f32,
-    sc: Strides,
-) {
-    unsafe { blocks::<4, 4>(op, a, sa, b, bs, c, sc) }
 }
 
 /// The product in blocks of `KC` along k; in each, tiles of R rows × C columns of C, then
@@ -326,8 +363,9 @@ unsafe fn tile<const R: usize, const C: usize>(
                 }
             }
         }
-        // The combine is the same per element either way; rows of C that are contiguous
-        // (every product but the transposed forward one) go as whole vectors.
+        // The combine is the same per element either way. The forward product's Yᵀ is
+        // strided (a row of Yᵀ is a column of Y); a C with contiguous rows (a 1-wide layer's
+        // Yᵀ, or a product handed over transposed) goes as whole vectors.
         let combine = |v: f32, s: f32| {
             if k0 > 0 {
                 v + s
@@ -383,8 +421,8 @@ mod tests {
     /// The layers' three products (forward `x·Wᵀ`, data `dz·W`, weights `dzᵀ·x`) and a
     /// product with both operands transposed, over the shapes the networks have (1-wide
     /// outputs, the 3-input goal module, k past one and two blocks of 256) and odd ones:
-    /// every bit equal to matrixmultiply's, through `gemm` and through each kernel this CPU
-    /// can run (the portable one too) on the layouts a kernel takes directly.
+    /// every bit equal to matrixmultiply's, through `gemm` and on each kernel this CPU can
+    /// run, each on every layout (with the transposition and copy `gemm` gives it).
     #[test]
     fn every_bit_matches_matrixmultiply_on_every_kernel() {
         let shapes = [
@@ -397,22 +435,24 @@ mod tests {
             (32, 10, 300),
             (5, 1, 9),
             (64, 600, 17),
+            (100, 40, 48),
         ];
-        let kernels: Vec<(&str, Kernel)> = {
-            let mut v: Vec<(&str, Kernel)> = vec![("portable", portable as Kernel)];
-            #[cfg(target_arch = "x86_64")]
-            {
-                if std::arch::is_x86_feature_detected!("avx512f") {
-                    v.push(("avx512", avx512 as Kernel));
-                }
-                if std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-                {
-                    v.push(("avx2", avx2 as Kernel));
-                }
+        #[allow(unused_mut)]
+        let mut kernels: Vec<(&str, Kernel)> = Vec::new();
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                kernels.push(("avx512", avx512 as Kernel));
             }
-            v
-        };
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                kernels.push(("avx2", avx2 as Kernel));
+            }
+        }
+        if kernels.is_empty() {
+            eprintln!("no in-place kernel on this CPU: matrixmultiply computes every product");
+        }
         for (m, k, n) in shapes {
             // (A strides, B strides, C strides) for C (m×n) = A (m×k) · B (k×n).
             let layouts = [
@@ -424,7 +464,8 @@ mod tests {
             for (name, sa, sb, sc) in layouts {
                 let a = filled(m * k, 1);
                 let b = filled(k * n, 2);
-                for beta in [0.0f32, 0.5] {
+                // 0.3: not a power of two, so beta · C rounds.
+                for beta in [0.0f32, 0.3] {
                     let mut want = filled(m * n, 3);
                     // SAFETY: the views are dense m×k, k×n and m×n matrices.
                     unsafe {
@@ -445,29 +486,22 @@ mod tests {
                             sc.col as isize,
                         );
                     }
+                    let same = |got: &[f32]| {
+                        got.iter()
+                            .zip(&want)
+                            .all(|(g, w)| g.to_bits() == w.to_bits())
+                    };
                     let mut got = filled(m * n, 3);
                     gemm(m, k, n, &a, sa, &b, sb, beta, &mut got, sc);
                     assert!(
-                        got.iter()
-                            .zip(&want)
-                            .all(|(g, w)| g.to_bits() == w.to_bits()),
+                        same(&got),
                         "{name} {m}×{k}×{n} beta {beta}: differs from matrixmultiply"
                     );
                     for (kname, kern) in &kernels {
-                        // Through each kernel directly, on the row-operand layout.
-                        if sb.col != 1 {
-                            continue;
-                        }
                         let mut got = filled(m * n, 3);
-                        let op = Op { m, k, n, beta };
-                        // SAFETY: as in `run`: dense views inside their slices.
-                        unsafe {
-                            kern(op, a.as_ptr(), sa, b.as_ptr(), sb.row, got.as_mut_ptr(), sc)
-                        };
+                        in_place(*kern, m, k, n, &a, sa, &b, sb, beta, &mut got, sc);
                         assert!(
-                            got.iter()
-                                .zip(&want)
-                                .all(|(g, w)| g.to_bits() == w.to_bits()),
+                            same(&got),
                             "{name} {m}×{k}×{n} beta {beta} on {kname}: differs"
                         );
                     }
@@ -491,5 +525,17 @@ mod tests {
         let a = vec![0.0; 5];
         let mut c = vec![0.0; 4];
         gemm(2, 3, 2, &a, rm(3), &a, rm(2), 0.0, &mut c, rm(2));
+    }
+
+    #[test]
+    #[should_panic(expected = "out of bounds")]
+    fn refuses_strides_whose_reach_overflows() {
+        let a = vec![0.0; 8];
+        let mut c = vec![0.0; 4];
+        let wild = Strides {
+            row: usize::MAX / 2 + 2,
+            col: 1,
+        };
+        gemm(3, 2, 2, &a, wild, &a, rm(2), 0.0, &mut c, rm(2));
     }
 }
