@@ -1,9 +1,10 @@
 //! After warm-up, a training step (act, simulate, store, sample, update) allocates nothing of
 //! its own: the only allocations are matrixmultiply's packing buffers, one per product it
-//! computes (it takes no caller-provided buffer; the forward products are computed in place,
-//! `nn::gemm::IN_PLACE`, and allocate nothing). A counting global allocator sees every
-//! allocation of this test binary; `nn::gemm::PRODUCTS` counts matrixmultiply's products. In bf16 mode the products run
-//! on the matrix unit (`nn::amx::PRODUCTS`), which allocates nothing: a step allocates zero.
+//! computes (it takes no caller-provided buffer; the forward products are computed in place
+//! where the CPU has the kernel, `nn::gemm::IN_PLACE`, and allocate nothing). A counting
+//! global allocator sees every allocation of this test binary; `nn::gemm::PRODUCTS` counts
+//! matrixmultiply's products. In bf16 mode the products run on the matrix unit
+//! (`nn::amx::PRODUCTS`), which allocates nothing: a step allocates zero.
 //!
 //! With two threads, one thing more: each update enters the trainer's rayon pool from
 //! outside (`ThreadPool::install`), which queues one job on the pool's injector, and that
@@ -126,7 +127,7 @@ fn training_steps_do_not_allocate() {
             );
         } else {
             assert!(
-                products + in_place >= 40 * steps && in_place >= 10 * steps,
+                products + in_place >= 40 * steps,
                 "{mode}: {products} + {in_place} products in {steps} steps"
             );
             assert!(
