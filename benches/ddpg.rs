@@ -6,7 +6,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use navtui::nn::aligned::Aligned;
 use navtui::nn::amx::{self, pad};
-use navtui::nn::gemm::{Strides, gemm, rm, tr};
+use navtui::nn::gemm::{Strides, gemm, on_matrixmultiply, rm, tr};
 use navtui::nn::linear::Linear;
 use navtui::nn::{ActorKind, NetConfig, Precision};
 use navtui::rl::ddpg::{Ddpg, DdpgConfig};
@@ -140,25 +140,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("gemm_shapes_alone_matrixmultiply", |bench| {
         bench.iter(|| {
             for (s, (a, bb, cc)) in shapes.iter().zip(bufs.iter_mut()) {
-                // SAFETY: each buffer is a dense m×k, k×n or m×n matrix under its strides.
-                unsafe {
-                    matrixmultiply::sgemm(
-                        s.m,
-                        s.k,
-                        s.n,
-                        1.0,
-                        a.as_ptr(),
-                        s.sa.row as isize,
-                        s.sa.col as isize,
-                        bb.as_ptr(),
-                        s.sb.row as isize,
-                        s.sb.col as isize,
-                        0.0,
-                        cc.as_mut_ptr(),
-                        s.n as isize,
-                        1,
-                    );
-                }
+                on_matrixmultiply(s.m, s.k, s.n, a, s.sa, bb, s.sb, 0.0, cc, rm(s.n));
             }
             black_box(bufs[0].2[0])
         })

@@ -102,38 +102,88 @@ pub fn gemm(
     c: &mut [f32],
     sc: Strides,
 ) {
-    assert!(fits(m, k, sa, a.len()), "gemm: A view out of bounds");
-    assert!(fits(k, n, sb, b.len()), "gemm: B view out of bounds");
-    assert!(fits(m, n, sc, c.len()), "gemm: C view out of bounds");
-    if m == 0 || n == 0 {
+    if !checked(m, k, n, a, sa, b, sb, c, sc) {
         return;
     }
     match kernel() {
         Some(kern) if sb.col != 1 && k > 0 => in_place(kern, m, k, n, a, sa, b, sb, beta, c, sc),
-        _ => {
-            PRODUCTS.fetch_add(1, Ordering::Relaxed);
-            // SAFETY: the asserts above keep every element the views address inside the
-            // slices (and every stride an isize), and `c` is borrowed mutably, so it aliases
-            // neither `a` nor `b`.
-            unsafe {
-                matrixmultiply::sgemm(
-                    m,
-                    k,
-                    n,
-                    1.0,
-                    a.as_ptr(),
-                    sa.row as isize,
-                    sa.col as isize,
-                    b.as_ptr(),
-                    sb.row as isize,
-                    sb.col as isize,
-                    beta,
-                    c.as_mut_ptr(),
-                    sc.row as isize,
-                    sc.col as isize,
-                );
-            }
-        }
+        _ => sgemm(m, k, n, a, sa, b, sb, beta, c, sc),
+    }
+}
+
+/// The same product always on matrixmultiply, with the same checks (the reference the tests
+/// and the bench hold `gemm` against).
+#[allow(clippy::too_many_arguments)]
+pub fn on_matrixmultiply(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    sa: Strides,
+    b: &[f32],
+    sb: Strides,
+    beta: f32,
+    c: &mut [f32],
+    sc: Strides,
+) {
+    if checked(m, k, n, a, sa, b, sb, c, sc) {
+        sgemm(m, k, n, a, sa, b, sb, beta, c, sc);
+    }
+}
+
+/// Panics unless every view fits its slice; false when C is empty (nothing to compute).
+#[allow(clippy::too_many_arguments)]
+fn checked(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    sa: Strides,
+    b: &[f32],
+    sb: Strides,
+    c: &[f32],
+    sc: Strides,
+) -> bool {
+    assert!(fits(m, k, sa, a.len()), "gemm: A view out of bounds");
+    assert!(fits(k, n, sb, b.len()), "gemm: B view out of bounds");
+    assert!(fits(m, n, sc, c.len()), "gemm: C view out of bounds");
+    m > 0 && n > 0
+}
+
+/// matrixmultiply's `sgemm`, for views `checked` has passed.
+#[allow(clippy::too_many_arguments)]
+fn sgemm(
+    m: usize,
+    k: usize,
+    n: usize,
+    a: &[f32],
+    sa: Strides,
+    b: &[f32],
+    sb: Strides,
+    beta: f32,
+    c: &mut [f32],
+    sc: Strides,
+) {
+    PRODUCTS.fetch_add(1, Ordering::Relaxed);
+    // SAFETY: `checked` kept every element the views address inside the slices (and every
+    // stride an isize), and `c` is borrowed mutably, so it aliases neither `a` nor `b`.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            sa.row as isize,
+            sa.col as isize,
+            b.as_ptr(),
+            sb.row as isize,
+            sb.col as isize,
+            beta,
+            c.as_mut_ptr(),
+            sc.row as isize,
+            sc.col as isize,
+        );
     }
 }
 
@@ -467,25 +517,7 @@ mod tests {
                 // 0.3: not a power of two, so beta · C rounds.
                 for beta in [0.0f32, 0.3] {
                     let mut want = filled(m * n, 3);
-                    // SAFETY: the views are dense m×k, k×n and m×n matrices.
-                    unsafe {
-                        matrixmultiply::sgemm(
-                            m,
-                            k,
-                            n,
-                            1.0,
-                            a.as_ptr(),
-                            sa.row as isize,
-                            sa.col as isize,
-                            b.as_ptr(),
-                            sb.row as isize,
-                            sb.col as isize,
-                            beta,
-                            want.as_mut_ptr(),
-                            sc.row as isize,
-                            sc.col as isize,
-                        );
-                    }
+                    on_matrixmultiply(m, k, n, &a, sa, &b, sb, beta, &mut want, sc);
                     let same = |got: &[f32]| {
                         got.iter()
                             .zip(&want)
