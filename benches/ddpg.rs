@@ -202,6 +202,29 @@ fn bench(c: &mut Criterion) {
     g.bench_function("adam_all_params", |bench| {
         bench.iter(|| adam.step(&mut p, &gr))
     });
+    // One batch drawn from a full memory of the recipe's 100 000 transitions, uniformly and by
+    // priority (with the priorities of those drawn set again after, as the trainer does).
+    for (name, alpha) in [
+        ("replay_sample_uniform", 0.0),
+        ("replay_sample_prioritised", 0.6),
+    ] {
+        let mut r = navtui::rl::replay::Replay::new(100_000, 23).with_priorities(alpha);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let o = [0.5f32; 23];
+        for _ in 0..r.capacity {
+            r.push(&o, 0.1, 0.0, &o, false);
+        }
+        let ids: Vec<usize> = (0..r.capacity).collect();
+        let errors: Vec<f32> = ids.iter().map(|_| rng.random_range(-2.0f32..2.0)).collect();
+        r.reprioritise(&ids, errors.iter().copied());
+        let mut batch = Batch::new(32, 23);
+        g.bench_function(name, |bench| {
+            bench.iter(|| {
+                r.sample(&mut rng, 0.7, &mut batch);
+                r.reprioritise(&batch.idx, errors[..32].iter().copied());
+            })
+        });
+    }
     // A whole training step at the paper's sizes on Env-2: act (batch-1 forward) + noise,
     // simulate, store, sample, update. Episode starts (draws) are included as they come.
     let mut cfg = navtui::config::Config::default();

@@ -107,8 +107,10 @@ impl Config {
         let gib = |b: f64| b / f64::from(1u32 << 30);
         let obs = self.input_len() as f64;
         let d = &self.train.ddpg;
-        // Per transition: observation, next observation, action, reward, terminal flag.
-        let replay = d.replay_capacity as f64 * (2.0 * obs + 3.0) * 4.0;
+        // Per transition: observation, next observation, action, reward, terminal flag; with
+        // prioritised replay its f32 priority and at most 4 f64 sums (a power-of-two tree).
+        let priority = if d.priority_alpha > 0.0 { 36.0 } else { 0.0 };
+        let replay = d.replay_capacity as f64 * ((2.0 * obs + 3.0) * 4.0 + priority);
         if replay > REPLAY_BUDGET {
             return Err(format!(
                 "train.ddpg.replay_capacity = {} needs {:.1} GiB of replay memory, over the {:.0} GiB budget",
@@ -189,6 +191,10 @@ impl Config {
                     .or_insert_with(|| self.train.ddpg.pre_tanh_cost.into());
                 ddpg.entry("pre_tanh_free")
                     .or_insert_with(|| self.train.ddpg.pre_tanh_free.into());
+                ddpg.entry("priority_alpha")
+                    .or_insert_with(|| self.train.ddpg.priority_alpha.into());
+                ddpg.entry("priority_beta")
+                    .or_insert_with(|| self.train.ddpg.priority_beta.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
@@ -402,6 +408,32 @@ mod tests {
                 "{bad}: {e}"
             );
         }
+    }
+
+    #[test]
+    fn prioritised_replay_is_bounded_written_only_when_on_and_counted_in_the_memory_budget() {
+        let text = Config::default().to_toml();
+        assert!(!text.contains("priority"), "{text}");
+        let on = [
+            "train.ddpg.priority_alpha=0.6",
+            "train.ddpg.priority_beta=0.5",
+        ];
+        let cfg = Config::load_with_overrides(None, &sets(&on)).unwrap();
+        let text = cfg.to_toml();
+        assert!(text.contains("priority_alpha = 0.6") && text.contains("priority_beta = 0.5"));
+        assert_eq!(Config::parse(&text, "t").unwrap(), cfg);
+        // β₀ rises linearly to 1 at the last episode.
+        let d = &cfg.train.ddpg;
+        assert_eq!(d.priority_beta_at(0, 100), 0.5);
+        assert_eq!(d.priority_beta_at(50, 100), 0.75);
+        assert_eq!(d.priority_beta_at(100, 100), 1.0);
+        assert_eq!(d.priority_beta_at(500, 100), 1.0);
+        // A capacity within the budget without priorities, over it with their tree.
+        let cap = (REPLAY_BUDGET / ((2.0 * cfg.input_len() as f64 + 3.0) * 4.0 + 18.0)) as u64;
+        let set = format!("train.ddpg.replay_capacity={cap}");
+        assert!(Config::load_with_overrides(None, &sets(&[&set])).is_ok());
+        let e = Config::load_with_overrides(None, &sets(&[on[0], &set])).unwrap_err();
+        assert!(e.to_string().contains("GiB of replay memory"), "{e}");
     }
 
     #[test]

@@ -6,6 +6,7 @@ pub mod config;
 pub mod ddpg;
 pub mod noise;
 pub mod nstep;
+pub mod priority;
 pub mod replay;
 pub mod run;
 pub mod train;

@@ -1597,3 +1597,70 @@ fn an_actor_reading_past_scans_trains_resumes_and_its_policy_remembers_as_the_tr
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn prioritised_replay_ranks_by_td_error_and_resumes_byte_identically() {
+    let dir = tmp("priority");
+    let cfg = |alpha: f64| {
+        let mut c = small(8);
+        c.train.ddpg.priority_alpha = alpha;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str| train_into(&dir, c, 5, stem, None);
+    let (off, _) = train(cfg(0.0), "off");
+    let (on, _) = train(cfg(0.6), "on");
+    assert!(off.replay.priorities.is_none());
+    // The draws differ, and so does what is learned from them.
+    assert!(on.agent.critic_p != off.agent.critic_p);
+    // Every transition held has a priority; those drawn since took their error's, so they
+    // are no longer all the starting one.
+    let p = on.replay.priorities.as_ref().unwrap();
+    let held = &p.leaf[..on.replay.len];
+    assert!(held.iter().all(|&x| x > 0.0) && p.leaf[on.replay.len..].iter().all(|&x| x == 0.0));
+    let distinct: std::collections::BTreeSet<u32> = held.iter().map(|x| x.to_bits()).collect();
+    assert!(
+        distinct.len() > held.len() / 2,
+        "{} distinct of {}",
+        distinct.len(),
+        held.len()
+    );
+    // A resume restores the priorities with the memory, for DDPG and TD3.
+    let td3 = || {
+        let mut c = cfg(0.6);
+        c.train.algo = navtui::rl::ddpg::Algo::Td3;
+        c
+    };
+    let (on_td3, _) = train(td3(), "on-td3");
+    resumes_into(&dir, cfg(0.6), 5, (&on, "on"), "part");
+    resumes_into(&dir, td3(), 5, (&on_td3, "on-td3"), "part-td3");
+    // A checkpoint whose embedded config was edited to sample uniformly says why it is refused.
+    let ckpt = dir.join("on.ckpt.safetensors");
+    let edited = dir.join("edited.ckpt.safetensors");
+    edit_checkpoint_config(&ckpt, &edited, |c| c.replace("priority_alpha = 0.6\n", ""));
+    let Err(e) = checkpoint::load(&edited) else {
+        panic!("an edited checkpoint loaded")
+    };
+    assert!(e.to_string().contains("holds replay priorities"), "{e}");
+    // The policy records it; the paper's uniform sampling writes nothing.
+    let meta = std::fs::read_to_string(dir.join("on.toml")).unwrap();
+    assert!(meta.contains("priority_alpha = 0.6"), "{meta}");
+    assert!(
+        !std::fs::read_to_string(dir.join("off.toml"))
+            .unwrap()
+            .contains("priority")
+    );
+    set_refused(
+        &dir,
+        "train.ddpg.priority_alpha",
+        &["-0.1", "1.5", "nan"],
+        "train.ddpg.priority_alpha must be in [0, 1]",
+    );
+    set_refused(
+        &dir,
+        "train.ddpg.priority_beta",
+        &["0.5"],
+        "weighs prioritised replay, which is off",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

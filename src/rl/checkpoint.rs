@@ -28,6 +28,9 @@ struct State {
     twin_adam_t: Option<u64>,
     replay_len: usize,
     replay_pos: usize,
+    /// Prioritised replay's largest priority so far (what a new transition gets).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    replay_max_priority: Option<f32>,
     best_episode: Option<u64>,
     best_report: Option<MapReport>,
     #[serde(default)]
@@ -86,6 +89,9 @@ fn tensors(t: &Trainer) -> Vec<Out<'_>> {
             data,
         });
     }
+    if let Some(p) = &r.priorities {
+        out.push(flat("replay.priority", &p.leaf));
+    }
     out
 }
 
@@ -127,6 +133,7 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         twin_adam_t: a.twin.as_ref().map(|t| t.adam.t),
         replay_len: r.len,
         replay_pos: r.pos,
+        replay_max_priority: r.priorities.as_ref().map(|p| p.max),
         best_episode: t.best.as_ref().map(|b| b.episode),
         best_report: t.best.as_ref().map(|b| b.report.clone()),
         best_steps: t.best.as_ref().map_or(0, |b| b.steps),
@@ -236,6 +243,22 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
         }
         r.len = state.replay_len;
         r.pos = state.replay_pos;
+        match (&mut r.priorities, state.replay_max_priority) {
+            (Some(p), Some(max)) => {
+                file.read_into("replay.priority", &[cap], &mut p.leaf)
+                    .map_err(err)?;
+                p.rebuild(r.len, max).map_err(err)?;
+            }
+            (None, None) if !file.names().iter().any(|n| n == "replay.priority") => {}
+            (Some(_), None) => bail!(
+                "{shown}: its embedded config samples the replay memory by priority, but it \
+                 records no largest priority"
+            ),
+            (None, _) => bail!(
+                "{shown}: it holds replay priorities, but its embedded config has \
+                 train.ddpg.priority_alpha = 0: a run cannot resume under another config"
+            ),
+        }
     }
     if let (Some(episode), Some(report)) = (state.best_episode, state.best_report) {
         let mut params = vec![0.0; t.agent.actor_p.len()];

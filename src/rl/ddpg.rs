@@ -47,6 +47,22 @@ pub struct DdpgConfig {
     /// hard turns short of it (the cost on every u measured as costing them, README).
     #[serde(skip_serializing_if = "is_zero")]
     pub pre_tanh_free: f64,
+    /// Not in the paper (its 0, uniform sampling, is left out of written files): prioritised
+    /// replay's exponent α (Schaul et al., 2016, proportional: slot i drawn with probability
+    /// ∝ (|δ_i| + ε)^α; their 0.6), `rl::priority`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub priority_alpha: f64,
+    /// The importance weights' exponent β at the run's first episode, rising linearly to 1 at
+    /// its last (Schaul et al.'s 0.4, left out of written files).
+    #[serde(skip_serializing_if = "is_default_priority_beta")]
+    pub priority_beta: f64,
+}
+
+/// `train.ddpg.priority_beta` unless set: Schaul et al.'s β₀.
+pub const DEFAULT_PRIORITY_BETA: f64 = 0.4;
+
+fn is_default_priority_beta(v: &f64) -> bool {
+    *v == DEFAULT_PRIORITY_BETA
 }
 
 /// `train.ddpg.pre_tanh_free` at most: a saturated output reads as |u| = 8.3.
@@ -72,11 +88,24 @@ impl Default for DdpgConfig {
             updates_per_step: 1,
             pre_tanh_cost: 0.0,
             pre_tanh_free: 0.0,
+            priority_alpha: 0.0,
+            priority_beta: DEFAULT_PRIORITY_BETA,
         }
     }
 }
 
 impl DdpgConfig {
+    /// Prioritised replay's β for `episode` of a run of `total`: β₀ rising linearly to 1 at
+    /// the last episode (and 1 past it).
+    pub fn priority_beta_at(&self, episode: u64, total: u64) -> f64 {
+        let f = if total == 0 {
+            1.0
+        } else {
+            (episode as f64 / total as f64).min(1.0)
+        };
+        self.priority_beta + (1.0 - self.priority_beta) * f
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         for (key, v) in [("gamma", self.gamma), ("tau", self.tau)] {
             if !(0.0..=1.0).contains(&v) {
@@ -116,6 +145,21 @@ impl DdpgConfig {
                 "train.ddpg.pre_tanh_free ({}) shapes the pre-tanh cost, which is 0: set \
                  train.ddpg.pre_tanh_cost too",
                 self.pre_tanh_free
+            ));
+        }
+        for (key, v) in [
+            ("priority_alpha", self.priority_alpha),
+            ("priority_beta", self.priority_beta),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return Err(format!("train.ddpg.{key} must be in [0, 1], got {v}"));
+            }
+        }
+        if self.priority_alpha == 0.0 && self.priority_beta != DEFAULT_PRIORITY_BETA {
+            return Err(format!(
+                "train.ddpg.priority_beta ({}) weighs prioritised replay, which is off: set \
+                 train.ddpg.priority_alpha too",
+                self.priority_beta
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -476,6 +520,12 @@ impl Ddpg {
     /// update, as OpenAI Baselines' DDPG does (the paper does not say which). That makes the
     /// critic step and the actor step independent, which is what lets `parallel` run them
     /// side by side.
+    /// The last update's TD errors `δ_i = Q(s_i, a_i) − y_i` (TD3: the first critic's), before
+    /// its step: what prioritised replay ranks the samples by.
+    pub fn td_errors(&self) -> impl Iterator<Item = f32> + '_ {
+        self.buf.q.iter().zip(&self.buf.y).map(|(q, y)| q - y)
+    }
+
     pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);
@@ -619,11 +669,13 @@ impl Ddpg {
             stats.critic_loss += f64::from(e * e) / n as f64;
             stats.mean_q += f64::from(q[i]) / n as f64;
             stats.max_q = stats.max_q.max(f64::from(q[i]));
-            dq[i] = 2.0 * e / n as f32;
+            // Prioritised replay weighs each sample's loss; uniform weights are exactly 1, and
+            // a product with 1 changes no bit.
+            dq[i] = 2.0 * e / n as f32 * b.weight[i];
         }
         if twin.is_some() {
             for i in 0..n {
-                dq2[i] = 2.0 * (q2[i] - y[i]) / n as f32;
+                dq2[i] = 2.0 * (q2[i] - y[i]) / n as f32 * b.weight[i];
             }
         }
 
@@ -840,6 +892,37 @@ mod tests {
             d.update(&b, false);
         }
         assert!(q_of_policy(&mut d) > before);
+    }
+
+    #[test]
+    fn an_importance_weight_of_zero_removes_a_sample_and_td_errors_are_q_less_y() {
+        let mut b = batch(4, 8, 0.0);
+        b.weight[3] = 0.0;
+        // The same sample 3 but for what only the critic's loss reads: its action, reward and
+        // next state.
+        let mut other = b.clone();
+        other.act[3] = -other.act[3];
+        other.rew[3] = 5.0;
+        other.next[3 * 8..].fill(0.9);
+        let (mut d, mut e) = (agent(4), agent(4));
+        let y = targets(&mut d, &b);
+        let mut cc = d.critic.cache(4);
+        let q = d
+            .critic
+            .forward(&d.critic_p, &b.obs, &b.act, 4, &mut cc)
+            .to_vec();
+        d.update(&b, false);
+        e.update(&other, false);
+        assert_eq!(d.critic_p, e.critic_p);
+        assert_eq!(d.actor_p, e.actor_p);
+        for (i, got) in d.td_errors().enumerate() {
+            assert!((got - (q[i] - y[i])).abs() < 1e-6, "sample {i}: {got}");
+        }
+        // Weighed 1, the other sample 3 moves the critic.
+        other.weight[3] = 1.0;
+        let mut f = agent(4);
+        f.update(&other, false);
+        assert_ne!(f.critic_p, d.critic_p);
     }
 
     #[test]

@@ -1,6 +1,8 @@
-//! The replay memory: a ring of transitions in flat buffers, sampled uniformly with
-//! replacement into a preallocated batch.
+//! The replay memory: a ring of transitions in flat buffers, sampled with replacement into a
+//! preallocated batch: uniformly (the paper), or in proportion to each transition's last TD
+//! error (`train.ddpg.priority_alpha` > 0, `rl::priority`).
 
+use super::priority::Priorities;
 use rand::RngExt;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -16,6 +18,8 @@ pub struct Replay {
     pub len: usize,
     /// Where the next transition goes.
     pub pos: usize,
+    /// Prioritised replay's priorities (none: uniform sampling).
+    pub priorities: Option<Priorities>,
 }
 
 /// A sampled batch (row-major), sized once.
@@ -29,6 +33,10 @@ pub struct Batch {
     pub term: Vec<f32>,
     /// TD3's target-policy smoothing noise, one clipped draw per sample (zero for DDPG).
     pub smooth: Vec<f32>,
+    /// The replay slot each sample came from, for its new priority after the update.
+    pub idx: Vec<usize>,
+    /// Each sample's importance weight on the critic's loss: 1 when sampled uniformly.
+    pub weight: Vec<f32>,
 }
 
 impl Batch {
@@ -41,6 +49,8 @@ impl Batch {
             smooth: vec![0.0; n],
             rew: vec![0.0; n],
             term: vec![0.0; n],
+            idx: vec![0; n],
+            weight: vec![1.0; n],
         }
     }
 }
@@ -57,7 +67,14 @@ impl Replay {
             term: vec![0.0; capacity],
             len: 0,
             pos: 0,
+            priorities: None,
         }
+    }
+
+    /// With prioritised replay at exponent `alpha` (0: uniform, and no tree).
+    pub fn with_priorities(mut self, alpha: f64) -> Replay {
+        self.priorities = (alpha > 0.0).then(|| Priorities::new(self.capacity, alpha));
+        self
     }
 
     pub fn push(&mut self, obs: &[f32], act: f32, rew: f32, next: &[f32], terminated: bool) {
@@ -68,20 +85,42 @@ impl Replay {
         self.act[i] = act;
         self.rew[i] = rew;
         self.term[i] = if terminated { 1.0 } else { 0.0 };
+        if let Some(p) = &mut self.priorities {
+            p.set(i, p.max);
+        }
         self.pos = (self.pos + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    pub fn sample(&self, rng: &mut impl rand::Rng, out: &mut Batch) {
+    /// Fills `out` with `out.n` transitions. Prioritised, `beta` is the importance weights'
+    /// exponent (unused when uniform).
+    pub fn sample(&self, rng: &mut impl rand::Rng, beta: f64, out: &mut Batch) {
         assert!(self.len > 0, "sampling an empty replay memory");
+        if let Some(p) = &self.priorities {
+            p.sample(self.len, beta, rng, &mut out.idx, &mut out.weight);
+        }
         let n = self.obs_len;
         for r in 0..out.n {
-            let i = rng.random_range(0..self.len);
+            let i = match self.priorities {
+                Some(_) => out.idx[r],
+                None => rng.random_range(0..self.len),
+            };
+            out.idx[r] = i;
             out.obs[r * n..(r + 1) * n].copy_from_slice(&self.obs[i * n..(i + 1) * n]);
             out.next[r * n..(r + 1) * n].copy_from_slice(&self.next[i * n..(i + 1) * n]);
             out.act[r] = self.act[i];
             out.rew[r] = self.rew[i];
             out.term[r] = self.term[i];
+        }
+    }
+
+    /// After an update: each sampled slot's priority from its TD error `δ = Q − y`
+    /// (nothing to do when uniform).
+    pub fn reprioritise(&mut self, idx: &[usize], td_errors: impl Iterator<Item = f32>) {
+        if let Some(p) = &mut self.priorities {
+            for (&i, e) in idx.iter().zip(td_errors) {
+                p.set_error(i, e);
+            }
         }
     }
 }
@@ -104,12 +143,61 @@ mod tests {
         assert_eq!(r.term, vec![0.0, 1.0, 0.0]);
         assert_eq!(&r.next[2..4], &[5.0, 5.0]);
         let mut b = Batch::new(64, 2);
-        r.sample(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1), &mut b);
+        r.sample(&mut rand_chacha::ChaCha8Rng::seed_from_u64(1), 0.0, &mut b);
         for i in 0..64 {
             assert!([2.0, 3.0, 4.0].contains(&b.act[i]));
             assert_eq!(b.obs[2 * i], b.act[i]);
             assert_eq!(b.next[2 * i], b.act[i] + 1.0);
             assert_eq!(b.term[i], if b.act[i] == 4.0 { 1.0 } else { 0.0 });
         }
+    }
+
+    #[test]
+    fn prioritised_sampling_favours_large_errors_and_new_transitions_start_at_the_largest() {
+        let mut r = Replay::new(4, 1).with_priorities(1.0);
+        for k in 0..3 {
+            let k = k as f32;
+            r.push(&[k], k, 0.0, &[k], false);
+        }
+        let p = r.priorities.as_ref().unwrap();
+        assert_eq!(&p.leaf, &[1.0, 1.0, 1.0, 0.0]);
+        // Slot 1's error is far the largest; slot 3 was never written and is never drawn.
+        r.reprioritise(&[0, 1, 2], [0.0, 9.0, 0.0].into_iter());
+        let mut b = Batch::new(8, 1);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut ones = 0;
+        for _ in 0..100 {
+            r.sample(&mut rng, 1.0, &mut b);
+            for s in 0..8 {
+                assert!(b.idx[s] < 3);
+                assert_eq!(b.act[s], b.idx[s] as f32);
+                ones += usize::from(b.idx[s] == 1);
+                // The rarest draw weighs 1, the favoured one p_min / p_1.
+                if b.idx[s] == 1 && b.idx.iter().any(|&j| j != 1) {
+                    assert!(b.weight[s] < 0.01);
+                }
+            }
+        }
+        assert!(ones > 790, "slot 1 drawn {ones} of 800 times");
+        // A new transition takes the largest priority so far (9.001).
+        r.push(&[3.0], 3.0, 0.0, &[3.0], false);
+        let p = r.priorities.as_ref().unwrap();
+        assert_eq!(p.leaf[3], p.leaf[1]);
+    }
+
+    #[test]
+    fn uniform_sampling_weighs_every_sample_one_and_records_its_slot() {
+        let mut r = Replay::new(5, 1);
+        for k in 0..5 {
+            r.push(&[k as f32], k as f32, 0.0, &[0.0], false);
+        }
+        let mut b = Batch::new(16, 1);
+        r.sample(&mut rand_chacha::ChaCha8Rng::seed_from_u64(2), 0.7, &mut b);
+        assert!(b.weight.iter().all(|&w| w == 1.0));
+        for s in 0..16 {
+            assert_eq!(b.act[s], b.idx[s] as f32);
+        }
+        r.reprioritise(&b.idx, std::iter::repeat(1.0));
+        assert!(r.priorities.is_none());
     }
 }

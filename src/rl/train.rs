@@ -111,6 +111,8 @@ struct Current {
     noise_rng: ChaCha8Rng,
     replay_rng: ChaCha8Rng,
     sigma: f64,
+    /// Prioritised replay's importance-weight exponent this episode.
+    beta: f64,
     ret: f64,
     updates: u64,
     loss: f64,
@@ -236,7 +238,8 @@ impl Trainer {
         let actor_avg = (t.actor_average > 0.0).then(|| agent.actor_p.clone());
         Ok(Trainer {
             actor_avg,
-            replay: Replay::new(t.ddpg.replay_capacity, obs_len),
+            replay: Replay::new(t.ddpg.replay_capacity, obs_len)
+                .with_priorities(t.ddpg.priority_alpha),
             window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
             memory: ScanMemory::new(cfg.sim.beams, t.net.past_scans, t.net.past_stride),
@@ -375,6 +378,7 @@ impl Trainer {
             noise_rng: seed::rng(self.seed, Stream::Noise, 0, e),
             replay_rng: seed::rng(self.seed, Stream::Replay, 0, e),
             sigma: self.cfg.train.noise.sigma(e, total),
+            beta: self.cfg.train.ddpg.priority_beta_at(e, total),
             ret: 0.0,
             updates: 0,
             loss: 0.0,
@@ -427,7 +431,8 @@ impl Trainer {
             0
         };
         for _ in 0..updates {
-            self.replay.sample(&mut cur.replay_rng, &mut self.batch);
+            self.replay
+                .sample(&mut cur.replay_rng, cur.beta, &mut self.batch);
             if self.agent.twin.is_some() {
                 // TD3's target smoothing, from the same per-episode stream as the sample.
                 let td3 = &self.cfg.train.td3;
@@ -457,6 +462,8 @@ impl Trainer {
                     self.updates + 1
                 );
             }
+            self.replay
+                .reprioritise(&self.batch.idx, self.agent.td_errors());
             if let Some(avg) = &mut self.actor_avg {
                 // In this form a rate of 1 gives the online actor exactly.
                 let rate = self.cfg.train.actor_average as f32;
