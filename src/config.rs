@@ -424,10 +424,11 @@ mod tests {
         assert_eq!(Config::parse(&text, "t").unwrap(), cfg);
         // β₀ rises linearly to 1 at the last episode.
         let d = &cfg.train.ddpg;
-        assert_eq!(d.priority_beta_at(0, 100), 0.5);
-        assert_eq!(d.priority_beta_at(50, 100), 0.75);
-        assert_eq!(d.priority_beta_at(100, 100), 1.0);
-        assert_eq!(d.priority_beta_at(500, 100), 1.0);
+        assert_eq!(d.priority_beta_at(0, 101), 0.5);
+        assert_eq!(d.priority_beta_at(50, 101), 0.75);
+        assert_eq!(d.priority_beta_at(100, 101), 1.0);
+        assert_eq!(d.priority_beta_at(500, 101), 1.0);
+        assert_eq!(d.priority_beta_at(0, 1), 1.0);
         // A capacity within the budget without priorities, over it with their tree.
         let cap = (REPLAY_BUDGET / ((2.0 * cfg.input_len() as f64 + 3.0) * 4.0 + 18.0)) as u64;
         let set = format!("train.ddpg.replay_capacity={cap}");

@@ -944,15 +944,20 @@ fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
 /// Copies a checkpoint with its embedded config rewritten (navtui's metadata is one JSON
 /// string, `__metadata__.navtui`, in the safetensors header).
 fn edit_checkpoint_config(from: &Path, to: &Path, edit: impl Fn(&str) -> String) {
+    edit_checkpoint(from, to, "config", edit)
+}
+
+/// Copies a checkpoint with its metadata string `key` (`config`, `state`) rewritten.
+fn edit_checkpoint(from: &Path, to: &Path, key: &str, edit: impl Fn(&str) -> String) {
     let bytes = std::fs::read(from).unwrap();
     let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
     let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
     let text = header["__metadata__"]["navtui"].as_str().unwrap();
     let mut md: serde_json::Value = serde_json::from_str(text).unwrap();
-    let config = md["config"].as_str().unwrap().to_string();
-    let changed = edit(&config);
-    assert_ne!(changed, config, "the edit changed nothing");
-    md["config"] = changed.into();
+    let old = md[key].as_str().unwrap().to_string();
+    let changed = edit(&old);
+    assert_ne!(changed, old, "the edit changed nothing");
+    md[key] = changed.into();
     header["__metadata__"]["navtui"] = md.to_string().into();
     let mut h = serde_json::to_vec(&header).unwrap();
     // The data that follows stays 8-byte aligned (spaces pad a safetensors header).
@@ -1642,6 +1647,27 @@ fn prioritised_replay_ranks_by_td_error_and_resumes_byte_identically() {
         panic!("an edited checkpoint loaded")
     };
     assert!(e.to_string().contains("holds replay priorities"), "{e}");
+    // A ring not yet full whose next slot is not the count held (a slot past it would be
+    // drawn with priority 0) is refused.
+    let state = |c: &str| {
+        let v: serde_json::Value = serde_json::from_str(c).unwrap();
+        (
+            v["replay_len"].as_u64().unwrap(),
+            v["replay_pos"].as_u64().unwrap(),
+        )
+    };
+    edit_checkpoint(&ckpt, &edited, "state", |c| {
+        let (len, pos) = state(c);
+        assert_eq!(len, pos, "a small run's ring is not full");
+        c.replace(
+            &format!("\"replay_pos\":{pos}"),
+            &format!("\"replay_pos\":{}", pos + 2),
+        )
+    });
+    let Err(e) = checkpoint::load(&edited) else {
+        panic!("an edited checkpoint loaded")
+    };
+    assert!(e.to_string().contains("is not one a run reaches"), "{e}");
     // The policy records it; the paper's uniform sampling writes nothing.
     let meta = std::fs::read_to_string(dir.join("on.toml")).unwrap();
     assert!(meta.contains("priority_alpha = 0.6"), "{meta}");

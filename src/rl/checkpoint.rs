@@ -238,8 +238,16 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .map_err(err)?;
         file.read_into("replay.term", &[cap, 1], &mut r.term)
             .map_err(err)?;
-        if state.replay_len > cap || state.replay_pos >= cap {
-            bail!("{shown}: replay position out of range");
+        // The ring fills from slot 0: until it is full the next slot is the count held.
+        if state.replay_len > cap
+            || state.replay_pos >= cap
+            || (state.replay_len < cap && state.replay_pos != state.replay_len)
+        {
+            bail!(
+                "{shown}: replay position {} with {} of {cap} transitions held is not one a run reaches",
+                state.replay_pos,
+                state.replay_len
+            );
         }
         r.len = state.replay_len;
         r.pos = state.replay_pos;

@@ -95,13 +95,13 @@ impl Default for DdpgConfig {
 }
 
 impl DdpgConfig {
-    /// Prioritised replay's β for `episode` of a run of `total`: β₀ rising linearly to 1 at
-    /// the last episode (and 1 past it).
+    /// Prioritised replay's β for `episode` (from 0) of a run of `total`: β₀ at the first,
+    /// rising linearly to 1 at the last (and 1 past it).
     pub fn priority_beta_at(&self, episode: u64, total: u64) -> f64 {
-        let f = if total == 0 {
+        let f = if total <= 1 {
             1.0
         } else {
-            (episode as f64 / total as f64).min(1.0)
+            (episode as f64 / (total - 1) as f64).min(1.0)
         };
         self.priority_beta + (1.0 - self.priority_beta) * f
     }
@@ -514,18 +514,18 @@ impl Ddpg {
         (a, q)
     }
 
-    /// One update on `b` (DDPG, or TD3 when the twin is present).
-    ///
-    /// The actor's gradient (eq. 3) is taken through the critic as it is at the start of the
-    /// update, as OpenAI Baselines' DDPG does (the paper does not say which). That makes the
-    /// critic step and the actor step independent, which is what lets `parallel` run them
-    /// side by side.
     /// The last update's TD errors `δ_i = Q(s_i, a_i) − y_i` (TD3: the first critic's), before
     /// its step: what prioritised replay ranks the samples by.
     pub fn td_errors(&self) -> impl Iterator<Item = f32> + '_ {
         self.buf.q.iter().zip(&self.buf.y).map(|(q, y)| q - y)
     }
 
+    /// One update on `b` (DDPG, or TD3 when the twin is present).
+    ///
+    /// The actor's gradient (eq. 3) is taken through the critic as it is at the start of the
+    /// update, as OpenAI Baselines' DDPG does (the paper does not say which). That makes the
+    /// critic step and the actor step independent, which is what lets `parallel` run them
+    /// side by side.
     pub fn update(&mut self, b: &Batch, parallel: bool) -> UpdateStats {
         let n = b.n;
         assert_eq!(n, self.cfg.batch);

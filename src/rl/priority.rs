@@ -54,10 +54,19 @@ impl Priorities {
         self.max = self.max.max(p);
     }
 
+    /// A TD error's priority `(|δ| + ε)^α`.
+    fn of_error(td_error: f32, alpha: f64) -> f32 {
+        (f64::from(td_error).abs() + PRIORITY_EPS).powf(alpha) as f32
+    }
+
+    /// The smallest priority an error gives (δ = 0).
+    fn least(alpha: f64) -> f32 {
+        Self::of_error(0.0, alpha)
+    }
+
     /// Slot `i`'s priority from its TD error.
     pub fn set_error(&mut self, i: usize, td_error: f32) {
-        let p = (f64::from(td_error).abs() + PRIORITY_EPS).powf(self.alpha) as f32;
-        self.set(i, p);
+        self.set(i, Self::of_error(td_error, self.alpha));
     }
 
     /// After the leaves were written from outside (a checkpoint): every sum again, bottom up.
@@ -67,6 +76,7 @@ impl Priorities {
         if !(max.is_finite() && max > 0.0) {
             return Err(format!("the largest replay priority {max} is not positive"));
         }
+        let least = Self::least(self.alpha);
         for (i, &p) in self.leaf.iter().enumerate() {
             if !(p.is_finite() && p >= 0.0 && p <= max) {
                 return Err(format!(
@@ -78,9 +88,11 @@ impl Priorities {
                     "replay priority {p} at slot {i}, past the {len} transitions held"
                 ));
             }
-            if i < len && p == 0.0 {
+            if i < len && p < least {
                 return Err(format!(
-                    "replay slot {i} holds a transition with priority 0"
+                    "replay priority {p} at slot {i}, below (0 + {PRIORITY_EPS})^{} = {least}, \
+                     the least an error gives",
+                    self.alpha
                 ));
             }
         }
@@ -112,8 +124,10 @@ impl Priorities {
     }
 
     /// Draws `idx.len()` slots, one from each of as many equal slices of the total (stratified,
-    /// as Schaul et al. do), and their importance weights `(len · P(i))^−β`, divided by the
-    /// batch's largest so that no weight exceeds 1.
+    /// as Schaul et al. do), and their importance weights `(len · P(i))^−β` divided by the
+    /// batch's largest: `(p_min / p_i)^β`, in f64, exactly 1 for the batch's smallest
+    /// priority. `len` is the slots held, which the ring fills from 0, so no slot at or past
+    /// it has a priority and none is drawn.
     pub fn sample(
         &self,
         len: usize,
@@ -124,19 +138,16 @@ impl Priorities {
     ) {
         let total = self.total();
         assert!(total > 0.0, "sampling an empty prioritised replay memory");
-        let n = idx.len();
-        let slice = total / n as f64;
-        let mut largest = 0.0f64;
-        for (r, (i, w)) in idx.iter_mut().zip(weight.iter_mut()).enumerate() {
+        let slice = total / idx.len() as f64;
+        let mut smallest = f32::INFINITY;
+        for (r, i) in idx.iter_mut().enumerate() {
             let u = ((r as f64 + rng.random::<f64>()) * slice).min(total);
-            *i = self.find(u).min(len - 1);
-            let p = f64::from(self.leaf[*i]) / total;
-            let iw = (len as f64 * p).powf(-beta);
-            largest = largest.max(iw);
-            *w = iw as f32;
+            *i = self.find(u);
+            debug_assert!(*i < len && self.leaf[*i] > 0.0);
+            smallest = smallest.min(self.leaf[*i]);
         }
-        for w in weight.iter_mut() {
-            *w = (f64::from(*w) / largest) as f32;
+        for (&i, w) in idx.iter().zip(weight.iter_mut()) {
+            *w = (f64::from(smallest) / f64::from(self.leaf[i])).powf(beta) as f32;
         }
     }
 }
@@ -153,7 +164,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for _ in 0..200 {
             let i = rng.random_range(0..13);
-            p.set(i, rng.random_range(0.01f32..2.0));
+            p.set(i, rng.random_range(0.02f32..2.0));
         }
         let brute: f64 = p.leaf.iter().map(|&x| f64::from(x)).sum();
         assert!((p.total() - brute).abs() < 1e-12 * brute);
@@ -188,27 +199,34 @@ mod tests {
     #[test]
     fn sampling_follows_the_priorities_and_weights_undo_them() {
         let mut p = Priorities::new(4, 1.0);
-        for (i, x) in [1.0, 2.0, 3.0, 4.0].into_iter().enumerate() {
+        let prio = [1.0, 2.5, 3.0, 3.5];
+        for (i, x) in prio.into_iter().enumerate() {
             p.set(i, x);
         }
         let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let (mut idx, mut w) = (vec![0; 10], vec![0.0; 10]);
+        // Seven slices of the total 10 end inside slots, so which slot a slice's draw lands
+        // in is up to the draw.
+        let (mut idx, mut w) = (vec![0; 7], vec![0.0; 7]);
         let mut count = [0u32; 4];
-        for _ in 0..4000 {
-            p.sample(4, 1.0, &mut rng, &mut idx, &mut w);
+        for _ in 0..6000 {
+            p.sample(4, 0.5, &mut rng, &mut idx, &mut w);
+            let smallest = idx.iter().map(|&j| prio[j]).fold(f32::MAX, f32::min);
             for (&i, &wi) in idx.iter().zip(&w) {
                 count[i] += 1;
-                // β = 1: w ∝ 1/p_i, the batch's largest (the smallest p drawn) at 1.
-                let smallest = idx.iter().map(|&j| p.leaf[j]).fold(f32::MAX, f32::min);
-                assert!((wi - smallest / p.leaf[i]).abs() < 1e-6, "{wi}");
+                // w ∝ (1/p_i)^β, the batch's smallest p at exactly 1.
+                let want = (smallest / prio[i]).sqrt();
+                assert!((wi - want).abs() < 1e-6 && wi <= 1.0, "{wi} against {want}");
+                if prio[i] == smallest {
+                    assert_eq!(wi, 1.0);
+                }
             }
         }
-        // Slot i holds (i + 1) / 10 of the mass: 4 000 per 10 % over 40 000 draws.
+        // Slot i holds p_i / 10 of the mass, of 42 000 draws.
         for (i, &c) in count.iter().enumerate() {
-            let want = 4000.0 * (i + 1) as f64;
+            let want = 4200.0 * f64::from(prio[i]);
             assert!(
-                (f64::from(c) - want).abs() < 0.05 * want,
-                "slot {i}: {c} of 40 000"
+                (f64::from(c) - want).abs() < 0.03 * want,
+                "slot {i}: {c} of 42 000"
             );
         }
     }
@@ -238,7 +256,8 @@ mod tests {
             ([1.0, -0.5, 0.0, 0.0], 2, 1.0, "not in"),
             ([1.0, 2.0, 0.0, 0.0], 2, 1.0, "not in"),
             ([1.0, 0.5, 0.3, 0.0], 2, 1.0, "past the 2"),
-            ([1.0, 0.0, 0.0, 0.0], 2, 1.0, "priority 0"),
+            ([1.0, 0.0, 0.0, 0.0], 2, 1.0, "the least an error gives"),
+            ([1.0, 1e-4, 0.0, 0.0], 2, 1.0, "the least an error gives"),
             ([1.0, 0.5, 0.0, 0.0], 2, f32::INFINITY, "not positive"),
         ] {
             p.leaf.copy_from_slice(&leaf);

@@ -172,10 +172,10 @@ mod tests {
                 assert!(b.idx[s] < 3);
                 assert_eq!(b.act[s], b.idx[s] as f32);
                 ones += usize::from(b.idx[s] == 1);
-                // The rarest draw weighs 1, the favoured one p_min / p_1.
-                if b.idx[s] == 1 && b.idx.iter().any(|&j| j != 1) {
-                    assert!(b.weight[s] < 0.01);
-                }
+                // β = 1: each weighs p_min / p_i over the batch's priorities.
+                let leaf = &r.priorities.as_ref().unwrap().leaf;
+                let least = b.idx.iter().map(|&j| leaf[j]).fold(f32::MAX, f32::min);
+                assert!((b.weight[s] - least / leaf[b.idx[s]]).abs() < 1e-6);
             }
         }
         assert!(ones > 790, "slot 1 drawn {ones} of 800 times");
@@ -197,7 +197,8 @@ mod tests {
         for s in 0..16 {
             assert_eq!(b.act[s], b.idx[s] as f32);
         }
+        let before = r.clone();
         r.reprioritise(&b.idx, std::iter::repeat(1.0));
-        assert!(r.priorities.is_none());
+        assert_eq!(r, before);
     }
 }
