@@ -409,7 +409,17 @@ fn ctrl_c_saves_a_checkpoint_and_exits_130() {
 
 #[test]
 fn learns_to_reach_targets_on_an_empty_map() {
-    let dir = tmp("learn");
+    learns_on_an_empty_map("learn", 0.0);
+}
+
+#[test]
+fn learns_to_reach_targets_on_an_empty_map_with_prioritised_replay() {
+    learns_on_an_empty_map("learn-per", 0.6);
+}
+
+/// 300 episodes on an empty map learn to reach the target (prioritised at `alpha` > 0).
+fn learns_on_an_empty_map(name: &str, alpha: f64) {
+    let dir = tmp(name);
     let map = dir.join("empty.toml");
     std::fs::write(&map, "name = \"empty\"\n").unwrap();
     let mut cfg = Config::default();
@@ -425,6 +435,7 @@ fn learns_to_reach_targets_on_an_empty_map() {
     cfg.train.select_episodes = 50;
     cfg.train.select_map = map.to_str().unwrap().into();
     cfg.train.checkpoint_every = 0;
+    cfg.train.ddpg.priority_alpha = alpha;
     let mut t = Trainer::new(cfg, 1).unwrap();
     let mut outcomes = Vec::new();
     while !t.finished() {
@@ -442,7 +453,7 @@ fn learns_to_reach_targets_on_an_empty_map() {
         .filter(|e| **e == navtui::sim::Event::Reach)
         .count();
     let best = t.best.as_ref().unwrap().report.success;
-    eprintln!("learning: first {first}/50, last {last}/100, best {best}");
+    eprintln!("learning (alpha {alpha}): first {first}/50, last {last}/100, best {best}");
     // An untrained actor (output layer near 0) drives straight, which on an empty map
     // sometimes hits the target: the test asks for a clear gain, not for zero at the start.
     let (before, after) = (first as f64 / 50.0, last as f64 / 100.0);
