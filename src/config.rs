@@ -86,7 +86,7 @@ impl Config {
     pub fn validate(&self) -> Result<(), String> {
         self.sim.validate()?;
         self.train.validate()?;
-        let scans = self.sim.beams * (1 + self.train.net.past_scans);
+        let scans = self.train.net.scan_len(self.sim.beams);
         if scans > crate::sim::config::MAX_BEAMS {
             return Err(format!(
                 "sim.beams × (1 + train.net.past_scans) = {scans} laser inputs, over the {} a network may read",

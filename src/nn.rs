@@ -114,7 +114,12 @@ impl NetConfig {
     /// Floats a network reads for `beams` laser ranges: the observation (`beams + 3`), then
     /// `past_scans` earlier scans.
     pub fn input_len(&self, beams: usize) -> usize {
-        beams * (1 + self.past_scans) + 3
+        self.scan_len(beams) + 3
+    }
+
+    /// The laser inputs among them: the current scan and the earlier ones.
+    pub fn scan_len(&self, beams: usize) -> usize {
+        beams * (1 + self.past_scans)
     }
 
     pub fn validate(&self) -> Result<(), String> {

@@ -75,7 +75,7 @@ impl ActorNet {
     pub fn new(kind: ActorKind, beams: usize, net: &NetConfig) -> ActorNet {
         let mut off = 0;
         let obs_len = net.input_len(beams);
-        let scans = beams * (1 + net.past_scans);
+        let scans = net.scan_len(beams);
         let mut trunk_sizes = net.trunk.clone();
         trunk_sizes.push(1);
         let (modules, trunk_in) = match kind {
