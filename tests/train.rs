@@ -1296,6 +1296,16 @@ fn resumes_into(dir: &Path, c: Config, seed: u64, whole: (&Trainer, &str), stem:
     same_files(dir, whole.1, stem, &["safetensors", "csv"], stem);
 }
 
+/// The policy metadata `dir/ON.toml` holds the line `set`, and `dir/OFF.toml` (a run at the
+/// paper's value) does not mention `key` at all.
+fn written_only_when_on(dir: &Path, (on, set): (&str, &str), (off, key): (&str, &str)) {
+    let meta = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.toml"))).unwrap();
+    let m = meta(on);
+    assert!(m.contains(set), "{on}.toml lacks `{set}`: {m}");
+    let m = meta(off);
+    assert!(!m.contains(key), "{off}.toml mentions `{key}`: {m}");
+}
+
 /// `navtui train --set KEY=V` refuses each of `bad` before training, saying `why`.
 fn set_refused(dir: &Path, key: &str, bad: &[&str], why: &str) {
     for v in bad {
@@ -1336,10 +1346,7 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
     resumes_into(&dir, cfg(3), 5, (&full, "full"), "part");
     resumes_into(&dir, td3(), 5, (&full_td3, "full-td3"), "part-td3");
     // The policy records it; the paper's 1 is not written at all.
-    let meta = std::fs::read_to_string(dir.join("full.toml")).unwrap();
-    assert!(meta.contains("n_step = 3"), "{meta}");
-    let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
-    assert!(!meta.contains("n_step"), "{meta}");
+    written_only_when_on(&dir, ("full", "n_step = 3"), ("one", "n_step"));
     // Out of range: a clear refusal before training.
     set_refused(
         &dir,
@@ -1379,10 +1386,11 @@ fn updates_per_step_takes_that_many_updates_each_step_and_resumes_byte_identical
     resumes_into(&dir, cfg(2), 5, (&two, "two"), "part");
     resumes_into(&dir, td3(), 5, (&two_td3, "two-td3"), "part-td3");
     // The policy records it; the paper's 1 is not written at all.
-    let meta = std::fs::read_to_string(dir.join("two.toml")).unwrap();
-    assert!(meta.contains("updates_per_step = 2"), "{meta}");
-    let meta = std::fs::read_to_string(dir.join("one.toml")).unwrap();
-    assert!(!meta.contains("updates_per_step"), "{meta}");
+    written_only_when_on(
+        &dir,
+        ("two", "updates_per_step = 2"),
+        ("one", "updates_per_step"),
+    );
     // Out of range: a clear refusal before training.
     set_refused(
         &dir,
@@ -1478,12 +1486,10 @@ fn an_averaged_actor_is_what_the_run_selects_and_writes_and_training_is_unchange
         "{e}"
     );
     // The policy records it; the paper's 0 is not written at all.
-    let meta = std::fs::read_to_string(dir.join("avg.toml")).unwrap();
-    assert!(meta.contains("actor_average = 0.05"), "{meta}");
-    assert!(
-        !std::fs::read_to_string(dir.join("off.toml"))
-            .unwrap()
-            .contains("actor_average")
+    written_only_when_on(
+        &dir,
+        ("avg", "actor_average = 0.05"),
+        ("off", "actor_average"),
     );
     set_refused(
         &dir,
@@ -1528,10 +1534,11 @@ fn a_layer_normalised_critic_trains_repeats_on_two_threads_and_resumes_byte_iden
         same_files(&dir, stem, &part_stem, &["safetensors", "csv"], "resume");
     }
     // Written to the run's config only when on.
-    let meta = std::fs::read_to_string(dir.join("normed.toml")).unwrap();
-    assert!(meta.contains("critic_norm = \"layer\""), "{meta}");
-    let meta = std::fs::read_to_string(dir.join("plain-normed.toml")).unwrap();
-    assert!(!meta.contains("critic_norm"), "{meta}");
+    written_only_when_on(
+        &dir,
+        ("normed", "critic_norm = \"layer\""),
+        ("plain-normed", "critic_norm"),
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -1680,13 +1687,7 @@ fn prioritised_replay_ranks_by_td_error_and_resumes_byte_identically() {
     };
     assert!(e.to_string().contains("is not one a run reaches"), "{e}");
     // The policy records it; the paper's uniform sampling writes nothing.
-    let meta = std::fs::read_to_string(dir.join("on.toml")).unwrap();
-    assert!(meta.contains("priority_alpha = 0.6"), "{meta}");
-    assert!(
-        !std::fs::read_to_string(dir.join("off.toml"))
-            .unwrap()
-            .contains("priority")
-    );
+    written_only_when_on(&dir, ("on", "priority_alpha = 0.6"), ("off", "priority"));
     set_refused(
         &dir,
         "train.ddpg.priority_alpha",
