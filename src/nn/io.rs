@@ -84,6 +84,11 @@ impl<'a> Loaded<'a> {
         n
     }
 
+    /// Whether the file has a tensor `name`.
+    pub fn holds(&self, name: &str) -> bool {
+        self.st.tensor(name).is_ok()
+    }
+
     /// Copies tensor `name`, which must be f32 of `shape`, into `out`.
     pub fn read_into(&self, name: &str, shape: &[usize], out: &mut [f32]) -> Result<(), String> {
         let t = self

@@ -257,7 +257,7 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
                     .map_err(err)?;
                 p.rebuild(r.len, max).map_err(err)?;
             }
-            (None, None) if !file.names().iter().any(|n| n == "replay.priority") => {}
+            (None, None) if !file.holds("replay.priority") => {}
             (Some(_), None) => bail!(
                 "{shown}: its embedded config samples the replay memory by priority, but it \
                  records no largest priority"
@@ -286,7 +286,7 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .read_into("actor.average", &[avg.len()], avg)
             .map_err(err)?,
         // Else the checksum, which covers the average, would call an edited config damage.
-        None if file.names().iter().any(|n| n == "actor.average") => bail!(
+        None if file.holds("actor.average") => bail!(
             "{shown}: it holds an averaged actor (`actor.average`), but its embedded config has \
              train.actor_average = 0: a run cannot resume under another config"
         ),
