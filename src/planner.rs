@@ -18,8 +18,8 @@
 //! solved / total ≤ ceiling ≤ 1 − unsolvable / total.
 
 use crate::controller::Controller;
-use crate::sim::agent::{Pose, swept_footprint, wrap_angle};
-use crate::sim::geometry::{Obb, Vec2};
+use crate::sim::agent::{Pose, sweep_bound, sweep_touches, wrap_angle};
+use crate::sim::geometry::Vec2;
 use crate::sim::world::World;
 use crate::sim::{Env, SimConfig};
 use serde::{Deserialize, Serialize};
@@ -244,18 +244,18 @@ impl Ord for Ordered {
 }
 
 /// One step exactly as `Env::step` takes it: the next pose, whether it collides, whether
-/// it reaches the target (reaching wins over colliding, as there).
+/// it reaches the target (reaching wins over colliding, as there). `near`: the shapes within
+/// `sweep_bound` of the pose.
 fn step(
     world: &World,
     pose: &Pose,
     a: f64,
     target: Vec2,
     cfg: &SimConfig,
-    boxes: &mut Vec<Obb>,
+    near: &[u32],
 ) -> (Pose, bool, bool) {
     let next = pose.stepped(a, cfg);
-    swept_footprint(pose, &next, cfg, boxes);
-    let collided = world.collides(boxes, pose.pos, cfg.clearance() + cfg.step_length());
+    let collided = sweep_touches(pose, &next, cfg, |b| world.touches(b, near));
     let reached = (target - next.pos).norm() <= cfg.reach_radius;
     (next, collided, reached)
 }
@@ -285,7 +285,6 @@ fn search(
     cfg: &SimConfig,
     h: &Heuristic,
 ) -> (Option<Vec<f64>>, usize) {
-    let mut boxes = Vec::with_capacity(16);
     let mut nodes = vec![Node {
         pose: start,
         steps: 0,
@@ -296,6 +295,7 @@ fn search(
     seen.insert(merge_key(&start));
     let mut open = BinaryHeap::new();
     open.push((Reverse(Ordered(h.steps(start.pos, cfg))), 0u32));
+    let mut near = Vec::new();
     let mut expanded = 0;
     while let Some((_, i)) = open.pop() {
         if expanded >= scaled(SEARCH_BUDGET, world.shapes().len()) {
@@ -306,8 +306,9 @@ fn search(
         if steps >= cfg.max_steps {
             continue;
         }
+        world.near(pose.pos, sweep_bound(cfg), &mut near);
         for (k, &a) in ACTIONS.iter().enumerate() {
-            let (next, collided, reached) = step(world, &pose, a, target, cfg, &mut boxes);
+            let (next, collided, reached) = step(world, &pose, a, target, cfg, &near);
             if reached {
                 let mut plan = vec![a];
                 let mut j = i;

@@ -10,7 +10,8 @@
 //! outside (`ThreadPool::install`), which queues one job on the pool's injector, and that
 //! queue (crossbeam-deque's `Injector`) allocates a block every `INJECTOR_BLOCK` jobs. So a
 //! two-thread run allocates one block per 63 updates, not per step; the test allows
-//! exactly that many (a per-step allocation would still add one for every step).
+//! exactly that many, and the two one-time registrations of the pool's threads with
+//! crossbeam-epoch (a per-step allocation would still add one for every step).
 
 use navtui::config::Config;
 use navtui::nn::amx::PRODUCTS as AMX_PRODUCTS;
@@ -108,8 +109,11 @@ fn training_steps_do_not_allocate() {
             t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm, t.cfg.train.ddpg.updates_per_step
         );
         let injector = if parallel {
-            // One block per 63 jobs, a job per update.
-            (steps * t.cfg.train.ddpg.updates_per_step as u64).div_ceil(INJECTOR_BLOCK)
+            // One block per 63 jobs, a job per update; and each of the pool's two threads
+            // registers once with crossbeam-epoch (one allocation) at its first steal attempt,
+            // which can fall inside the window when the threads share one core (seen once in
+            // twelve runs under `taskset -c 0`).
+            (steps * t.cfg.train.ddpg.updates_per_step as u64).div_ceil(INJECTOR_BLOCK) + 2
         } else {
             0
         };

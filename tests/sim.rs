@@ -333,12 +333,87 @@ fn a_walled_off_map_is_a_clear_error_not_a_hang() {
     );
 }
 
+/// One step from (x, y, h) with action `a` beside one rectangle (offset, size, angle), against
+/// 400 poses sampled along the turn and 400 along the move: whether some pose overlaps it by
+/// more than the sweep's tolerance (the footprint shrunk by twice it still touches), whether
+/// some pose comes within 0.02 of it (grown by that: the samples are 0.003 apart at a corner),
+/// and whether `Env::step` reports a collision; `None` when the start already touches it.
+fn step_against_dense_sampling(
+    x: f64,
+    y: f64,
+    h: f64,
+    a: f64,
+    obstacle: (f64, f64, f64, f64, f64),
+) -> Option<(bool, bool, bool)> {
+    use navtui::sim::agent::SWEEP_TOLERANCE;
+    use navtui::sim::geometry::Obb;
+    let (ox, oy, ow, oh, oa) = obstacle;
+    let m = map(&rect(x + ox, y + oy, ow, oh, oa));
+    let cfg = SimConfig::default();
+    let start = Pose {
+        pos: Vec2::new(x, y),
+        heading: h,
+    };
+    let world = navtui::sim::world::World::new(&m);
+    let shape = world.shapes()[0];
+    if shape.intersects_obb(&start.footprint(&cfg)) {
+        return None;
+    }
+    let end = start.stepped(a, &cfg);
+    let turn = end.heading - start.heading;
+    let turn =
+        (turn + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let half = Vec2::new(cfg.agent_length / 2.0, cfg.agent_width / 2.0);
+    let grown = |p: &Pose, by: f64| Obb::new(p.pos, half + Vec2::new(by, by), p.heading);
+    let (mut dense, mut loose) = (false, false);
+    for i in 0..=400 {
+        let f = i as f64 / 400.0;
+        let rot = Pose {
+            pos: start.pos,
+            heading: start.heading + turn * f,
+        };
+        let mov = Pose {
+            pos: start.pos + (end.pos - start.pos) * f,
+            heading: end.heading,
+        };
+        for p in [rot, mov] {
+            dense |= shape.intersects_obb(&grown(&p, -2.0 * SWEEP_TOLERANCE));
+            loose |= shape.intersects_obb(&grown(&p, 0.02));
+        }
+    }
+    let mut env = Env::new(&m, &cfg);
+    env.reset(&EpisodeSpec {
+        start,
+        target: Vec2::new(10_000.0, 0.0),
+        random: vec![],
+    });
+    Some((dense, loose, env.step(a).event == Event::Collision))
+}
+
+#[test]
+fn a_corner_grazing_between_turn_samples_collides() {
+    // Found by a random proptest seed in session 17: a thin rectangle's corner reaches into the
+    // footprint only between the headings the turn used to be sampled at (a fifth of the turn
+    // apart), 0.05 units deep; the bisecting sweep finds it.
+    let (dense, _, got) = step_against_dense_sampling(
+        100.0,
+        100.0,
+        -1.1482398232070126,
+        -0.9911730310278072,
+        (
+            0.297922467171459,
+            12.684070162315157,
+            4.841666174350507,
+            1.0078536959847997,
+            46.85298321882946,
+        ),
+    )
+    .unwrap();
+    assert!(dense && got);
+}
+
 proptest! {
-    // A fixed seed, as every test here: the same cases on every run. A random seed found, once
-    // in session 17, a case the collision test below fails on and that is not yet explained:
-    // x = y = 100, h = -1.1482398232070126, a = -0.9911730310278072, obstacle offset
-    // (0.297922467171459, 12.684070162315157), 4.841666174350507 x 1.0078536959847997 at
-    // 46.85298321882946 degrees: dense sampling collides and the step does not.
+    // A fixed seed, as every test here: the same cases on every run.
     #![proptest_config(ProptestConfig {
         cases: 256,
         rng_seed: proptest::test_runner::RngSeed::Fixed(17),
@@ -369,25 +444,10 @@ proptest! {
         x in 100.0f64..700.0, y in 100.0f64..700.0, h in -3.0f64..3.0, a in -1.0f64..1.0,
         ox in -25.0f64..25.0, oy in -25.0f64..25.0, ow in 0.5f64..6.0, oh in 0.5f64..6.0, oa in 0.0f64..90.0,
     ) {
-        let m = map(&rect(x + ox, y + oy, ow, oh, oa));
-        let cfg = SimConfig::default();
-        let start = Pose { pos: Vec2::new(x, y), heading: h };
-        let world = navtui::sim::world::World::new(&m);
-        let shape = world.shapes()[0];
-        prop_assume!(!shape.intersects_obb(&start.footprint(&cfg)));
-        let end = start.stepped(a, &cfg);
-        let turn = end.heading - start.heading;
-        let turn = (turn + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-        let mut dense = false;
-        for i in 0..=400 {
-            let f = i as f64 / 400.0;
-            let rot = Pose { pos: start.pos, heading: start.heading + turn * f };
-            let mov = Pose { pos: start.pos + (end.pos - start.pos) * f, heading: end.heading };
-            dense |= shape.intersects_obb(&rot.footprint(&cfg)) || shape.intersects_obb(&mov.footprint(&cfg));
-        }
-        let mut env = Env::new(&m, &cfg);
-        env.reset(&EpisodeSpec { start, target: Vec2::new(10_000.0, 0.0), random: vec![] });
-        let got = env.step(a).event == Event::Collision;
-        prop_assert!(!dense || got, "dense sampling collides but the step did not");
+        let r = step_against_dense_sampling(x, y, h, a, (ox, oy, ow, oh, oa));
+        prop_assume!(r.is_some());
+        let (dense, loose, got) = r.unwrap();
+        prop_assert!(!dense || got, "overlapping by more than the tolerance, the step did not collide");
+        prop_assert!(!got || loose, "the step collided where no pose comes near");
     }
 }

@@ -43,29 +43,74 @@ impl Pose {
     }
 }
 
-/// Boxes whose union covers every pose the agent passes through between `from` and `to`
-/// (`to = from.stepped(..)`), written into `out`.
+/// How deep the agent may overlap an obstacle during a step's turn without the step counting as
+/// a collision: the sweep's tolerance, in map units (far less than the thinnest barrier a map
+/// may hold, 1 unit).
+pub const SWEEP_TOLERANCE: f64 = 1e-3;
+
+/// A radius around a step's start that holds every box `sweep_touches` asks about: the half
+/// diagonal, the step, and the largest growth of the turn's boxes (at a corner, √2 times it).
+pub fn sweep_bound(cfg: &SimConfig) -> f64 {
+    let grow = cfg.clearance() * cfg.max_turn_deg.to_radians().min(PI) / 2.0;
+    cfg.clearance() + cfg.step_length() + grow * std::f64::consts::SQRT_2
+}
+
+/// Whether the agent touches anything `hits` reports between `from` and `to`
+/// (`to = from.stepped(..)`): during the in-place turn, then the move along the new heading.
 ///
-/// The move is along the new heading, so its sweep is exactly one box stretched by the step
-/// length. The in-place turn before it is sampled at intermediate headings, close enough that a
-/// corner moves at most `ROTATION_SAMPLE` units between samples: far less than the thinnest
-/// barrier we guarantee (1 unit).
-pub fn swept_footprint(from: &Pose, to: &Pose, cfg: &SimConfig, out: &mut Vec<Obb>) {
-    const ROTATION_SAMPLE: f64 = 0.25;
-    out.clear();
+/// The move's sweep is exactly one box stretched by the step length. The turn's is not a box:
+/// it is covered by bisection. Every point of the footprint lies within `r·|Δ|/2` of where it
+/// is at the middle heading of an interval of width `Δ` (`r` the half diagonal), so the box at
+/// that middle, grown by this, holds every pose of the interval: where it touches nothing the
+/// interval is clear; where the box itself touches, the step collides; else the interval is
+/// halved, down to a growth of `SWEEP_TOLERANCE`. So a collision is found whenever the agent
+/// overlaps by more than the tolerance, and never reported where no pose touches. Most steps
+/// are far from everything and cost two box queries.
+pub fn sweep_touches(
+    from: &Pose,
+    to: &Pose,
+    cfg: &SimConfig,
+    mut hits: impl FnMut(&Obb) -> bool,
+) -> bool {
     let half = Vec2::new(cfg.agent_length / 2.0, cfg.agent_width / 2.0);
-    let turn = wrap_angle(to.heading - from.heading);
-    let samples = (turn.abs() * half.norm() / ROTATION_SAMPLE).ceil() as usize;
-    for i in 1..samples {
-        let h = from.heading + turn * i as f64 / samples as f64;
-        out.push(Obb::new(from.pos, half, h));
-    }
     let travel = to.pos - from.pos;
-    out.push(Obb::new(
+    let moved = Obb::new(
         from.pos + travel / 2.0,
         Vec2::new(half.x + travel.norm() / 2.0, half.y),
         to.heading,
-    ));
+    );
+    if hits(&moved) {
+        return true;
+    }
+    let turn = wrap_angle(to.heading - from.heading);
+    if turn == 0.0 {
+        return false;
+    }
+    // Depth-first over (start, width) of heading intervals; a growth halves with each level,
+    // from at most r·6°/2 (0.6 units for the paper's agent), so the stack stays shallow.
+    let radius = half.norm();
+    let mut stack = [(0.0f64, 0.0f64); 64];
+    stack[0] = (from.heading, turn);
+    let mut len = 1;
+    while len > 0 {
+        len -= 1;
+        let (start, width) = stack[len];
+        let mid = start + width / 2.0;
+        let grow = radius * width.abs() / 2.0;
+        if !hits(&Obb::new(from.pos, half + Vec2::new(grow, grow), mid)) {
+            continue;
+        }
+        if hits(&Obb::new(from.pos, half, mid)) {
+            return true;
+        }
+        if grow <= SWEEP_TOLERANCE || len + 2 > stack.len() {
+            continue;
+        }
+        stack[len] = (mid, width / 2.0);
+        stack[len + 1] = (start, width / 2.0);
+        len += 2;
+    }
+    false
 }
 
 #[cfg(test)]
@@ -113,19 +158,57 @@ mod tests {
     }
 
     #[test]
-    fn sweep_covers_start_and_end() {
+    fn sweep_far_from_everything_asks_two_boxes_that_cover_start_and_end() {
         let cfg = SimConfig::default();
         let p = Pose {
             pos: Vec2::new(50.0, 50.0),
             heading: 0.2,
         };
         let q = p.stepped(-1.0, &cfg);
-        let mut boxes = Vec::new();
-        swept_footprint(&p, &q, &cfg, &mut boxes);
-        assert!(boxes.len() >= 2);
-        let last = boxes.last().unwrap();
-        for c in q.footprint(&cfg).corners() {
-            assert!(last.distance_to_point(c) < 1e-9);
+        let mut asked = Vec::new();
+        assert!(!sweep_touches(&p, &q, &cfg, |b| {
+            asked.push(*b);
+            false
+        }));
+        assert_eq!(asked.len(), 2);
+        for b in &asked {
+            for c in b.corners() {
+                assert!((c - p.pos).norm() <= sweep_bound(&cfg));
+            }
         }
+        for c in q.footprint(&cfg).corners() {
+            assert!(asked[0].distance_to_point(c) < 1e-9);
+        }
+        for c in p.footprint(&cfg).corners() {
+            assert!(asked[1].distance_to_point(c) < 1e-9);
+        }
+        // Going straight has no turn to cover.
+        let mut n = 0;
+        assert!(!sweep_touches(&p, &p.stepped(0.0, &cfg), &cfg, |_| {
+            n += 1;
+            false
+        }));
+        assert_eq!(n, 1);
+    }
+
+    #[test]
+    fn sweep_refines_only_down_to_its_tolerance() {
+        // A predicate that touches only the grown boxes: the bisection must stop by itself
+        // (at the tolerance) and report no collision, having asked a bounded number of boxes.
+        let cfg = SimConfig::default();
+        let p = Pose {
+            pos: Vec2::new(50.0, 50.0),
+            heading: 0.2,
+        };
+        let q = p.stepped(1.0, &cfg);
+        let plain = Vec2::new(cfg.agent_length / 2.0, cfg.agent_width / 2.0);
+        let mut asked = 0usize;
+        let touched = sweep_touches(&p, &q, &cfg, |b| {
+            asked += 1;
+            b.half != plain && b.half.y > plain.y
+        });
+        assert!(!touched);
+        // 0.59 units down to 1e-3 is 10 halvings: at most 2^11 intervals, two boxes each.
+        assert!(asked > 100 && asked < 5000, "{asked}");
     }
 }

@@ -1,10 +1,10 @@
 //! The environment: `reset` to an episode, `step` with an action, read the observation
 //! (`beams + 3` floats in the layout `sim.observation` names, see [`super::observation`]).
 
-use super::agent::{Pose, swept_footprint};
+use super::agent::{Pose, sweep_bound, sweep_touches};
 use super::config::SimConfig;
 use super::episode::EpisodeSpec;
-use super::geometry::{Obb, Vec2};
+use super::geometry::Vec2;
 use super::lidar::Lidar;
 use super::range_inputs::RangeScale;
 use super::reward::{StepFacts, clearance, reward};
@@ -68,7 +68,8 @@ pub struct Env {
     done: bool,
     ranges: Vec<f64>,
     obs: Vec<f32>,
-    boxes: Vec<Obb>,
+    /// The shapes near the current step, reused so a step does not allocate.
+    near: Vec<u32>,
 }
 
 impl Env {
@@ -95,7 +96,7 @@ impl Env {
             done: true,
             ranges: vec![0.0; n],
             obs: vec![0.0; n + 3],
-            boxes: Vec::with_capacity(16),
+            near: Vec::with_capacity(map.obstacles.len()),
         }
     }
 
@@ -103,6 +104,8 @@ impl Env {
         if !spec.random.is_empty() || self.world.obstacles.len() != self.n_static {
             self.world.set_random(&spec.random);
         }
+        self.near.clear();
+        self.near.reserve(self.world.shapes().len());
         self.pose = spec.start;
         self.start = spec.start;
         self.target = spec.target;
@@ -139,9 +142,10 @@ impl Env {
     pub fn step(&mut self, a: f64) -> Step {
         debug_assert!(!self.done, "step after the episode ended");
         let next = self.pose.stepped(a, &self.cfg);
-        swept_footprint(&self.pose, &next, &self.cfg, &mut self.boxes);
-        let bound = self.cfg.clearance() + self.cfg.step_length();
-        let collided = self.world.collides(&self.boxes, self.pose.pos, bound);
+        let world = &self.world;
+        world.near(self.pose.pos, sweep_bound(&self.cfg), &mut self.near);
+        let near = &self.near;
+        let collided = sweep_touches(&self.pose, &next, &self.cfg, |b| world.touches(b, near));
         self.path_length += (next.pos - self.pose.pos).norm();
         self.pose = next;
         self.t += 1;

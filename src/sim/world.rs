@@ -53,17 +53,24 @@ impl World {
             .fold(border, f64::min)
     }
 
-    /// Whether any of `boxes` touches an obstacle or the border. `center`/`radius` bound all
-    /// the boxes and serve as the broad phase.
-    pub fn collides(&self, boxes: &[Obb], center: Vec2, radius: f64) -> bool {
-        if boxes.iter().any(|b| obb_leaves_map(b, self.size)) {
-            return true;
-        }
-        self.shapes.iter().any(|s| {
+    /// Indices of the shapes whose bounding circle meets the disc at `center`, into `out`:
+    /// the broad phase of a step's collision queries.
+    pub fn near(&self, center: Vec2, radius: f64, out: &mut Vec<u32>) {
+        out.clear();
+        for (i, s) in self.shapes.iter().enumerate() {
             let reach = radius + s.bounding_radius();
-            (s.center() - center).norm_squared() <= reach * reach
-                && boxes.iter().any(|b| s.intersects_obb(b))
-        })
+            if (s.center() - center).norm_squared() <= reach * reach {
+                out.push(i as u32);
+            }
+        }
+    }
+
+    /// Whether `obb` touches the border or one of the shapes `among` lists.
+    pub fn touches(&self, obb: &Obb, among: &[u32]) -> bool {
+        obb_leaves_map(obb, self.size)
+            || among
+                .iter()
+                .any(|&i| self.shapes[i as usize].intersects_obb(obb))
     }
 
     /// Indices of the shapes a forward scan from `origin` along `heading` within `range` can
