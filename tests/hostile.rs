@@ -679,6 +679,14 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
             "sim.target_redraw_every=0",
             "sim.target_redraw_every must be positive, got 0",
         ),
+        (
+            "sim.max_turn_deg=181",
+            "sim.max_turn_deg must be at most 180, got 181",
+        ),
+        (
+            "sim.agent_length=1e9",
+            "sim.agent_length must be at most 100000 units (a map's largest side), got 1000000000",
+        ),
         ("=5", "`=5`: the key before `=` is empty"),
         (
             "train.select_seed=9223372036854775808",

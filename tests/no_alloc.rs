@@ -10,8 +10,8 @@
 //! outside (`ThreadPool::install`), which queues one job on the pool's injector, and that
 //! queue (crossbeam-deque's `Injector`) allocates a block every `INJECTOR_BLOCK` jobs. So a
 //! two-thread run allocates one block per 63 updates, not per step; the test allows
-//! exactly that many, and the two one-time registrations of the pool's threads with
-//! crossbeam-epoch (a per-step allocation would still add one for every step).
+//! exactly that many, and one more per pool thread for crossbeam-epoch's bookkeeping (a
+//! per-step allocation would still add one for every step).
 
 use navtui::config::Config;
 use navtui::nn::amx::PRODUCTS as AMX_PRODUCTS;
@@ -42,6 +42,8 @@ static GLOBAL: Counting = Counting;
 
 /// Jobs per block of crossbeam-deque's `Injector` (its `BLOCK_CAP`, version 0.8).
 const INJECTOR_BLOCK: u64 = 63;
+/// Threads of a two-thread trainer's pool (`rl::train`).
+const POOL_THREADS: u64 = 2;
 
 #[test]
 fn training_steps_do_not_allocate() {
@@ -109,11 +111,15 @@ fn training_steps_do_not_allocate() {
             t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm, t.cfg.train.ddpg.updates_per_step
         );
         let injector = if parallel {
-            // One block per 63 jobs, a job per update; and each of the pool's two threads
-            // registers once with crossbeam-epoch (one allocation) at its first steal attempt,
-            // which can fall inside the window when the threads share one core (seen once in
-            // twelve runs under `taskset -c 0`).
-            (steps * t.cfg.train.ddpg.updates_per_step as u64).div_ceil(INJECTOR_BLOCK) + 2
+            // One block per 63 jobs, a job per update; and one allocation per pool thread of
+            // crossbeam-epoch's bookkeeping, which with every thread on one core can land in
+            // this window: seen once in twelve runs under `taskset -c 0` (TD3 on two threads:
+            // 1 052 allocations for 1 050 products, one block allowed), never in twenty after.
+            // Not pinned down; crossbeam-epoch
+            // 0.9 allocates where a thread first pins (its `Local`) and where one exits (its
+            // garbage bag's node; rayon does not join an earlier trainer's pool threads).
+            (steps * t.cfg.train.ddpg.updates_per_step as u64).div_ceil(INJECTOR_BLOCK)
+                + POOL_THREADS
         } else {
             0
         };

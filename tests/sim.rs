@@ -336,8 +336,9 @@ fn a_walled_off_map_is_a_clear_error_not_a_hang() {
 /// One step from (x, y, h) with action `a` beside one rectangle (offset, size, angle), against
 /// 400 poses sampled along the turn and 400 along the move: whether some pose overlaps it by
 /// more than the sweep's tolerance (the footprint shrunk by twice it still touches), whether
-/// some pose comes within 0.02 of it (grown by that: the samples are 0.003 apart at a corner),
-/// and whether `Env::step` reports a collision; `None` when the start already touches it.
+/// some pose comes within 0.02 of it (grown by that: samples are at most 0.0125 units apart,
+/// a move of 5 over 400), and whether `Env::step` reports a collision; `None` when the start
+/// already touches it.
 fn step_against_dense_sampling(
     x: f64,
     y: f64,
@@ -419,6 +420,35 @@ proptest! {
         rng_seed: proptest::test_runner::RngSeed::Fixed(17),
         ..ProptestConfig::default()
     })]
+
+    #[test]
+    fn a_disc_grazing_a_corner_mid_turn_collides(
+        x in 100.0f64..700.0, y in 100.0f64..700.0, h in -3.0f64..3.0,
+        a in prop_oneof![-1.0f64..-0.3, 0.3f64..1.0], f in 0.02f64..0.98, corner in 0usize..4,
+        depth in 0.01f64..0.05, r in 0.02f64..0.3,
+    ) {
+        // A small disc reaching `depth` along the diagonal into one corner of the body at the
+        // heading a fraction `f` through the turn: between any fixed samples of the turn, so
+        // the sweep must find it (the fixed samples, 1.2 degrees apart, missed such a disc).
+        let cfg = SimConfig::default();
+        let start = Pose { pos: Vec2::new(x, y), heading: h };
+        let end = start.stepped(a, &cfg);
+        let turn = navtui::sim::agent::wrap_angle(end.heading - h);
+        let at = Pose { pos: start.pos, heading: h + turn * f };
+        let c = at.footprint(&cfg).corners()[corner];
+        let centre = c + (c - start.pos).normalize() * (r - depth);
+        let m = map(&format!(
+            "[[obstacle]]\nshape = \"circle\"\nx = {}\ny = {}\nr = {r}\n",
+            centre.x, centre.y
+        ));
+        let world = navtui::sim::world::World::new(&m);
+        let disc = world.shapes()[0];
+        prop_assume!(!disc.intersects_obb(&start.footprint(&cfg)));
+        prop_assert!(disc.intersects_obb(&at.footprint(&cfg)));
+        let mut env = Env::new(&m, &cfg);
+        env.reset(&EpisodeSpec { start, target: Vec2::new(10_000.0, 0.0), random: vec![] });
+        prop_assert_eq!(env.step(a).event, Event::Collision);
+    }
 
     #[test]
     fn ranges_stay_in_bounds(map_i in 0usize..5, k in 0u64..40, actions in prop::collection::vec(-2.0f64..2.0, 1..60)) {

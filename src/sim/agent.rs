@@ -43,16 +43,16 @@ impl Pose {
     }
 }
 
-/// How deep the agent may overlap an obstacle during a step's turn without the step counting as
-/// a collision: the sweep's tolerance, in map units (far less than the thinnest barrier a map
-/// may hold, 1 unit).
+/// How far an obstacle may reach into the agent's body during a step's turn without the step
+/// counting as a collision, in map units: the sweep's tolerance.
 pub const SWEEP_TOLERANCE: f64 = 1e-3;
 
 /// A radius around a step's start that holds every box `sweep_touches` asks about: the half
-/// diagonal, the step, and the largest growth of the turn's boxes (at a corner, √2 times it).
+/// diagonal, the step, and the largest growth of the turn's boxes (at a corner, √2 times it),
+/// with the tolerance as a margin for rounding.
 pub fn sweep_bound(cfg: &SimConfig) -> f64 {
     let grow = cfg.clearance() * cfg.max_turn_deg.to_radians().min(PI) / 2.0;
-    cfg.clearance() + cfg.step_length() + grow * std::f64::consts::SQRT_2
+    cfg.clearance() + cfg.step_length() + grow * std::f64::consts::SQRT_2 + SWEEP_TOLERANCE
 }
 
 /// Whether the agent touches anything `hits` reports between `from` and `to`
@@ -63,9 +63,10 @@ pub fn sweep_bound(cfg: &SimConfig) -> f64 {
 /// is at the middle heading of an interval of width `Δ` (`r` the half diagonal), so the box at
 /// that middle, grown by this, holds every pose of the interval: where it touches nothing the
 /// interval is clear; where the box itself touches, the step collides; else the interval is
-/// halved, down to a growth of `SWEEP_TOLERANCE`. So a collision is found whenever the agent
-/// overlaps by more than the tolerance, and never reported where no pose touches. Most steps
-/// are far from everything and cost two box queries.
+/// halved, down to a growth of `SWEEP_TOLERANCE`. So a collision is found whenever an obstacle
+/// reaches deeper than the tolerance into the body at some heading of the turn (deeper: a point
+/// of it lies that far inside the body's edges), and never reported where no pose touches. Most
+/// steps are far from everything and cost two box queries.
 pub fn sweep_touches(
     from: &Pose,
     to: &Pose,
@@ -86,8 +87,9 @@ pub fn sweep_touches(
     if turn == 0.0 {
         return false;
     }
-    // Depth-first over (start, width) of heading intervals; a growth halves with each level,
-    // from at most r·6°/2 (0.6 units for the paper's agent), so the stack stays shallow.
+    // Depth-first over (start, width) of heading intervals; the growth halves with each level,
+    // from r·|turn|/2 (0.59 units for the paper's agent; at most 1.1e5 for the largest body
+    // and turn the config allows, 27 levels), and the stack holds one entry per level more.
     let radius = half.norm();
     let mut stack = [(0.0f64, 0.0f64); 64];
     stack[0] = (from.heading, turn);
@@ -103,8 +105,12 @@ pub fn sweep_touches(
         if hits(&Obb::new(from.pos, half, mid)) {
             return true;
         }
-        if grow <= SWEEP_TOLERANCE || len + 2 > stack.len() {
+        if grow <= SWEEP_TOLERANCE {
             continue;
+        }
+        if len + 2 > stack.len() {
+            // Unreachable for a validated config; undecided counts as touching.
+            return true;
         }
         stack[len] = (mid, width / 2.0);
         stack[len + 1] = (start, width / 2.0);

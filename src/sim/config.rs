@@ -152,6 +152,25 @@ impl SimConfig {
                 return Err(format!("sim.{name} must be finite and positive, got {v}"));
             }
         }
+        // A turn past half a circle wraps the other way; a body past the largest map is no
+        // agent. Both also bound the turn sweep's bisection (`agent::sweep_touches`).
+        if self.max_turn_deg > 180.0 {
+            return Err(format!(
+                "sim.max_turn_deg must be at most 180, got {}",
+                self.max_turn_deg
+            ));
+        }
+        for (name, v) in [
+            ("agent_length", self.agent_length),
+            ("agent_width", self.agent_width),
+        ] {
+            if v > crate::map::MAX_SIDE {
+                return Err(format!(
+                    "sim.{name} must be at most {} units (a map's largest side), got {v}",
+                    crate::map::MAX_SIDE
+                ));
+            }
+        }
         // NaN or a negative distance would make every draw fail (or none), silently.
         let d = self.min_start_target_distance;
         if !(d.is_finite() && d >= 0.0) {
