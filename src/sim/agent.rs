@@ -88,10 +88,11 @@ pub fn sweep_touches(
         return false;
     }
     // Depth-first over (start, width) of heading intervals; the growth halves with each level,
-    // from r·|turn|/2 (0.59 units for the paper's agent; at most 1.1e5 for the largest body
-    // and turn the config allows, 27 levels), and the stack holds one entry per level more.
+    // from r·|turn|/2 (0.59 units for the paper's agent, 10 levels; at most 1.1e5 for the
+    // largest body and turn the config allows, 27), and the stack holds one entry per level
+    // more.
     let radius = half.norm();
-    let mut stack = [(0.0f64, 0.0f64); 64];
+    let mut stack = [(0.0f64, 0.0f64); 32];
     stack[0] = (from.heading, turn);
     let mut len = 1;
     while len > 0 {
@@ -195,6 +196,36 @@ mod tests {
             false
         }));
         assert_eq!(n, 1);
+    }
+
+    #[test]
+    fn the_largest_body_and_turn_a_config_allows_fit_the_stack() {
+        // The deepest refinement: grown boxes touch only where their interval holds one
+        // heading, so the bisection follows that heading down to the tolerance (27 levels);
+        // an exhausted stack would count as touching.
+        let cfg = SimConfig {
+            agent_length: crate::map::MAX_SIDE,
+            agent_width: crate::map::MAX_SIDE,
+            max_turn_deg: 180.0,
+            ..SimConfig::default()
+        };
+        cfg.validate().unwrap();
+        let p = Pose {
+            pos: Vec2::zeros(),
+            heading: 0.0,
+        };
+        let q = p.stepped(0.999, &cfg);
+        let plain = Vec2::new(cfg.agent_length / 2.0, cfg.agent_width / 2.0);
+        let (radius, target) = (plain.norm(), 1.0);
+        let mut asked = 0usize;
+        let touched = sweep_touches(&p, &q, &cfg, |b| {
+            asked += 1;
+            let grow = b.half.y - plain.y;
+            let mid = b.axis.y.atan2(b.axis.x);
+            grow > 0.0 && b.half.x == b.half.y && (mid - target).abs() <= grow / radius
+        });
+        assert!(!touched);
+        assert!((2 * 27..2 * 60).contains(&asked), "{asked}");
     }
 
     #[test]
