@@ -361,9 +361,7 @@ fn step_against_dense_sampling(
         return None;
     }
     let end = start.stepped(a, &cfg);
-    let turn = end.heading - start.heading;
-    let turn =
-        (turn + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let turn = navtui::sim::agent::wrap_angle(end.heading - start.heading);
     let half = Vec2::new(cfg.agent_length / 2.0, cfg.agent_width / 2.0);
     let grown = |p: &Pose, by: f64| Obb::new(p.pos, half + Vec2::new(by, by), p.heading);
     let (mut dense, mut loose) = (false, false);
