@@ -195,6 +195,8 @@ impl Config {
                     .or_insert_with(|| self.train.ddpg.priority_alpha.into());
                 ddpg.entry("priority_beta")
                     .or_insert_with(|| self.train.ddpg.priority_beta.into());
+                ddpg.entry("aux_clearance")
+                    .or_insert_with(|| self.train.ddpg.aux_clearance.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");

@@ -569,17 +569,19 @@ mod tests {
         }
     }
 
-    /// The critic variants the gradient checks go over: hidden activation, normalisation.
-    const CRITICS: [(Act, CriticNorm); 3] = [
-        (Act::Relu, CriticNorm::None),
-        (Act::LeakyRelu, CriticNorm::None),
-        (Act::Relu, CriticNorm::Layer),
+    /// The critic variants the gradient checks go over: hidden activation, normalisation,
+    /// outputs (2: Q and the auxiliary head).
+    const CRITICS: [(Act, CriticNorm, usize); 4] = [
+        (Act::Relu, CriticNorm::None, 1),
+        (Act::LeakyRelu, CriticNorm::None, 1),
+        (Act::Relu, CriticNorm::Layer, 1),
+        (Act::Relu, CriticNorm::None, 2),
     ];
 
-    /// A small critic with the given hidden activation and normalisation, its parameters,
-    /// and a batch of observations, actions and loss weights.
+    /// A small critic with the given hidden activation, normalisation and outputs, its
+    /// parameters, and a batch of observations, actions and loss weights (one per output).
     fn critic_case(
-        (activation, norm): (Act, CriticNorm),
+        (activation, norm, outputs): (Act, CriticNorm, usize),
     ) -> (CriticNet, Vec<f32>, usize, Vec<f32>, Vec<f32>, Vec<f32>) {
         let mut r = rng();
         let net = CriticNet::new(
@@ -589,13 +591,14 @@ mod tests {
                 critic_norm: norm,
                 ..small()
             },
+            outputs,
         );
         let mut p = vec![0.0; net.n_params];
         net.init(&mut p, &mut r, 0.0);
         let batch = 6;
         let obs = observations(batch, &mut r);
         let act = random(batch, &mut r);
-        let w = random(batch, &mut r);
+        let w = random(batch * outputs, &mut r);
         (net, p, batch, obs, act, w)
     }
 
@@ -741,7 +744,7 @@ mod tests {
                 .shape,
             vec![300, 300]
         );
-        let c = CriticNet::new(23, &cfg);
+        let c = CriticNet::new(23, &cfg, 1);
         assert_eq!(c.n_params, 732_721);
         let ct = c.tensors();
         assert_eq!(ct[0].shape, vec![300, 25]);

@@ -1702,3 +1702,50 @@ fn prioritised_replay_ranks_by_td_error_and_resumes_byte_identically() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_auxiliary_clearance_head_trains_beside_q_and_resumes_byte_identically() {
+    let dir = tmp("aux-clearance");
+    let cfg = |w: f64| {
+        let mut c = small(6);
+        c.train.ddpg.aux_clearance = w;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str| train_into(&dir, c, 5, stem, None);
+    let (off, _) = train(cfg(0.0), "off");
+    let (on, _) = train(cfg(1.0), "on");
+    assert_eq!(off.agent.critic.outputs, 1);
+    assert_eq!(on.agent.critic.outputs, 2);
+    // The head's gradient reaches the critic's shared layers, and through them the actor.
+    assert!(on.agent.actor_p != off.agent.actor_p);
+    // A resume is the same run, for DDPG and TD3 (whose twin has the head too), and with
+    // past scans after the observation (the head reads the current scan only).
+    let td3 = || {
+        let mut c = cfg(1.0);
+        c.train.algo = navtui::rl::ddpg::Algo::Td3;
+        c
+    };
+    let past = || {
+        let mut c = cfg(1.0);
+        c.train.net.past_scans = 2;
+        c
+    };
+    let (on_td3, _) = train(td3(), "on-td3");
+    let (on_past, _) = train(past(), "on-past");
+    resumes_into(&dir, cfg(1.0), 5, (&on, "on"), "part");
+    resumes_into(&dir, td3(), 5, (&on_td3, "on-td3"), "part-td3");
+    resumes_into(&dir, past(), 5, (&on_past, "on-past"), "part-past");
+    // The policy file holds the actor alone: it loads and acts whatever trained it.
+    let p = dir.join("on.safetensors");
+    navtui::policy::Policy::load(p.to_str().unwrap(), &Config::default().sim).unwrap();
+    // The policy records it; the paper's 0 is not written at all.
+    written_only_when_on(&dir, ("on", "aux_clearance = 1.0"), ("off", "aux_clearance"));
+    set_refused(
+        &dir,
+        "train.ddpg.aux_clearance",
+        &["-1", "101", "nan"],
+        "train.ddpg.aux_clearance must be in [0, 100]",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,6 +1,7 @@
 //! The critic (§2.3, Fig. 3): [ranges, dx, dy, heading, action, constant 1] through seven
 //! ReLU layers (or leaky ones: `NetConfig::critic_activation`; layer-normalised ones:
-//! `NetConfig::critic_norm`) to a linear Q value.
+//! `NetConfig::critic_norm`) to a linear Q value, and with `outputs` 2 a second linear
+//! output beside it: the auxiliary head `train.ddpg.aux_clearance` trains (`rl::ddpg`).
 
 use super::adam::Coef;
 use super::bf16::{LayerStep, NetParams, NetW16, Role};
@@ -11,6 +12,8 @@ use super::{CriticNorm, NetConfig, Tensor, tensors_of};
 #[derive(Debug, Clone, PartialEq)]
 pub struct CriticNet {
     pub obs_len: usize,
+    /// Values per sample: Q first, then any auxiliary outputs (1 or 2).
+    pub outputs: usize,
     pub trunk: Mlp,
     pub n_params: usize,
 }
@@ -23,9 +26,11 @@ pub struct CriticCache {
 }
 
 impl CriticNet {
-    pub fn new(obs_len: usize, net: &NetConfig) -> CriticNet {
+    /// A critic of `outputs` values per sample (1: Q alone, the paper's).
+    pub fn new(obs_len: usize, net: &NetConfig, outputs: usize) -> CriticNet {
+        assert!((1..=2).contains(&outputs), "a critic has 1 or 2 outputs");
         let mut sizes = net.critic.clone();
-        sizes.push(1);
+        sizes.push(outputs);
         let mut off = 0;
         let trunk = Mlp::new(
             "critic.trunk",
@@ -41,6 +46,7 @@ impl CriticNet {
         };
         CriticNet {
             obs_len,
+            outputs,
             trunk,
             n_params: off,
         }
@@ -80,7 +86,8 @@ impl CriticNet {
         self.trunk.init(p, rng, output_bound);
     }
 
-    /// Q values (batch × 1) of `batch` observations and actions.
+    /// The outputs (batch × `outputs`, a sample's Q first) of `batch` observations and
+    /// actions.
     pub fn forward<'c>(
         &self,
         p: &[f32],
@@ -115,7 +122,8 @@ impl CriticNet {
         self.trunk.output(&c.trunk, batch)
     }
 
-    /// Weight gradients into `g` for the gradient `dq` of the last forward's Q values.
+    /// Weight gradients into `g` for the gradient `dq` of the last forward's outputs
+    /// (batch × `outputs`).
     pub fn backward_weights(
         &self,
         p: &[f32],
@@ -178,8 +186,9 @@ impl CriticNet {
             .backward_step_parallel(&mut w16.layers, dq, batch, &mut c.trunk, g, net, coef);
     }
 
-    /// dQ/da·dq into `da` (batch × 1) for the last forward, touching no weight gradient:
-    /// the actor step of eq. 3 must leave the critic as it is.
+    /// The gradient of Σ dq·outputs w.r.t. each sample's action into `da` (batch × 1) for the
+    /// last forward, touching no weight gradient: the actor step of eq. 3 must leave the
+    /// critic as it is (it passes dq 0 for an auxiliary output).
     pub fn backward_action(
         &self,
         p: &[f32],

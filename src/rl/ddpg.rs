@@ -56,6 +56,16 @@ pub struct DdpgConfig {
     /// its last (Schaul et al.'s 0.4, left out of written files).
     #[serde(skip_serializing_if = "is_default_priority_beta")]
     pub priority_beta: f64,
+    /// Not in the paper (its 0, no auxiliary head, is left out of written files): the weight
+    /// w of an auxiliary target for the critic. With w > 0 the critic has a second output,
+    /// A(s, a), trained beside Q on the clearance of the state the transition leads to (the
+    /// batch's `aux`, filled by the trainer: the nearest gap on the laser's log scale,
+    /// `RangeScale::min_log_gap`), the critic's loss becoming mean (Q − y)² + w · mean
+    /// (A − c)². Q, the target and the actor's gradient read Q alone: the head only asks
+    /// the critic's last layers to hold how an action changes the distance to the nearest
+    /// obstacle, which is what the late collisions misjudge (README).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub aux_clearance: f64,
 }
 
 /// `train.ddpg.priority_beta` unless set: Schaul et al.'s β₀.
@@ -64,6 +74,9 @@ pub const DEFAULT_PRIORITY_BETA: f64 = 0.4;
 fn is_default_priority_beta(v: &f64) -> bool {
     *v == DEFAULT_PRIORITY_BETA
 }
+
+/// `train.ddpg.aux_clearance` at most: past it the head would drown Q's own loss.
+pub const MAX_AUX_CLEARANCE: f64 = 100.0;
 
 /// `train.ddpg.pre_tanh_free` at most: a saturated output reads as |u| = 8.3.
 pub const MAX_PRE_TANH_FREE: f64 = 8.0;
@@ -90,6 +103,7 @@ impl Default for DdpgConfig {
             pre_tanh_free: 0.0,
             priority_alpha: 0.0,
             priority_beta: DEFAULT_PRIORITY_BETA,
+            aux_clearance: 0.0,
         }
     }
 }
@@ -97,6 +111,11 @@ impl Default for DdpgConfig {
 impl DdpgConfig {
     /// Prioritised replay's β for `episode` (from 0) of a run of `total`: β₀ at the first,
     /// rising linearly to 1 at the last (and 1 past it).
+    /// The critic's outputs per sample: Q, and the auxiliary head when it is trained.
+    pub fn critic_outputs(&self) -> usize {
+        if self.aux_clearance > 0.0 { 2 } else { 1 }
+    }
+
     pub fn priority_beta_at(&self, episode: u64, total: u64) -> f64 {
         let f = if total <= 1 {
             1.0
@@ -160,6 +179,14 @@ impl DdpgConfig {
                 "train.ddpg.priority_beta ({}) weighs prioritised replay, which is off: set \
                  train.ddpg.priority_alpha too",
                 self.priority_beta
+            ));
+        }
+        if !(self.aux_clearance.is_finite()
+            && (0.0..=MAX_AUX_CLEARANCE).contains(&self.aux_clearance))
+        {
+            return Err(format!(
+                "train.ddpg.aux_clearance must be in [0, {MAX_AUX_CLEARANCE}], got {}",
+                self.aux_clearance
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -262,6 +289,8 @@ pub struct UpdateStats {
     pub critic_loss: f64,
     pub mean_q: f64,
     pub max_q: f64,
+    /// mean (A − c)² of the auxiliary head (0 without it), unweighted.
+    pub aux_loss: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -274,14 +303,16 @@ struct Buffers {
     critic_ac: CriticCache,
     critic_tc: CriticCache,
     y: Vec<f32>,
+    /// The critic's outputs for (s, a) and their gradients: batch × outputs, Q first.
     q: Vec<f32>,
     dq: Vec<f32>,
     da: Vec<f32>,
-    /// −1/N for every sample: the actor's loss gradient w.r.t. Q.
+    /// −1/N for every sample's Q (0 for an auxiliary output): the actor's loss gradient
+    /// w.r.t. the critic's outputs.
     ascend: Vec<f32>,
     a_next: Vec<f32>,
     a_pi: Vec<f32>,
-    /// TD3: the twin's caches for Q2(s, a) and Q2'(s', ·), and Q2(s, a).
+    /// TD3: the twin's caches for Q2(s, a) and Q2'(s', ·), and Q2(s, a) (batch × outputs).
     twin_c: CriticCache,
     twin_tc: CriticCache,
     q2: Vec<f32>,
@@ -360,12 +391,13 @@ impl Ddpg {
                 .trunk
                 .with_pre_tanh_cost(cfg.pre_tanh_cost as f32, cfg.pre_tanh_free as f32);
         }
-        let critic = CriticNet::new(net.input_len(beams), net);
+        let critic = CriticNet::new(net.input_len(beams), net, cfg.critic_outputs());
         let mut actor_p = vec![0.0; actor.n_params];
         let mut critic_p = vec![0.0; critic.n_params];
         actor.init(&mut actor_p, rng, net.output_init as f32);
         critic.init(&mut critic_p, rng, net.output_init as f32);
         let n = cfg.batch;
+        let k = critic.outputs;
         let buf = Buffers {
             actor_c: actor.cache(n),
             actor_tc: actor.cache(n),
@@ -375,10 +407,12 @@ impl Ddpg {
             critic_ac: critic.cache(n),
             critic_tc: critic.cache(n),
             y: vec![0.0; n],
-            q: vec![0.0; n],
-            dq: vec![0.0; n],
+            q: vec![0.0; n * k],
+            dq: vec![0.0; n * k],
             da: vec![0.0; n],
-            ascend: vec![-1.0 / n as f32; n],
+            ascend: (0..n * k)
+                .map(|j| if j % k == 0 { -1.0 / n as f32 } else { 0.0 })
+                .collect(),
             a_next: vec![0.0; n],
             a_pi: vec![0.0; n],
             twin_c: critic.cache(0),
@@ -423,8 +457,8 @@ impl Ddpg {
         let b = &mut self.buf;
         b.twin_c = c.cache(n);
         b.twin_tc = c.cache(n);
-        b.q2 = vec![0.0; n];
-        b.dq2 = vec![0.0; n];
+        b.q2 = vec![0.0; n * c.outputs];
+        b.dq2 = vec![0.0; n * c.outputs];
         // A precision chosen before keeps applying to the twin.
         if self.w16.is_some() {
             self.w16 = None;
@@ -517,7 +551,13 @@ impl Ddpg {
     /// The last update's TD errors `δ_i = Q(s_i, a_i) − y_i` (TD3: the first critic's), before
     /// its step: what prioritised replay ranks the samples by.
     pub fn td_errors(&self) -> impl Iterator<Item = f32> + '_ {
-        self.buf.q.iter().zip(&self.buf.y).map(|(q, y)| q - y)
+        let k = self.critic.outputs;
+        self.buf
+            .q
+            .iter()
+            .step_by(k)
+            .zip(&self.buf.y)
+            .map(|(q, y)| q - y)
     }
 
     /// One update on `b` (DDPG, or TD3 when the twin is present).
@@ -534,6 +574,8 @@ impl Ddpg {
         // γ's own for n = 1.
         let gamma = (0..self.cfg.n_step).fold(1.0f64, |g, _| g * self.cfg.gamma) as f32;
         let tau = self.cfg.tau as f32;
+        let aux_w = self.cfg.aux_clearance as f32;
+        let k = self.critic.outputs;
         let actor_step = self.actor_steps_next();
         let Ddpg {
             actor,
@@ -611,7 +653,7 @@ impl Ddpg {
                 match twin {
                     None => {
                         for i in 0..n {
-                            y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i];
+                            y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_next[i * k];
                         }
                     }
                     Some(tw) => {
@@ -624,7 +666,7 @@ impl Ddpg {
                             twin_tc,
                         );
                         for i in 0..n {
-                            let q_min = q_next[i].min(q2_next[i]);
+                            let q_min = q_next[i * k].min(q2_next[i * k]);
                             y[i] = b.rew[i] + gamma * (1.0 - b.term[i]) * q_min;
                         }
                         q2.copy_from_slice(critic.forward_with(
@@ -665,17 +707,29 @@ impl Ddpg {
             ..UpdateStats::default()
         };
         for i in 0..n {
-            let e = q[i] - y[i];
+            let e = q[i * k] - y[i];
             stats.critic_loss += f64::from(e * e) / n as f64;
-            stats.mean_q += f64::from(q[i]) / n as f64;
-            stats.max_q = stats.max_q.max(f64::from(q[i]));
+            stats.mean_q += f64::from(q[i * k]) / n as f64;
+            stats.max_q = stats.max_q.max(f64::from(q[i * k]));
             // Prioritised replay weighs each sample's loss; uniform weights are exactly 1, and
             // a product with 1 changes no bit.
-            dq[i] = 2.0 * e / n as f32 * b.weight[i];
+            dq[i * k] = 2.0 * e / n as f32 * b.weight[i];
         }
         if twin.is_some() {
             for i in 0..n {
-                dq2[i] = 2.0 * (q2[i] - y[i]) / n as f32 * b.weight[i];
+                dq2[i * k] = 2.0 * (q2[i * k] - y[i]) / n as f32 * b.weight[i];
+            }
+        }
+        // The auxiliary head's loss w · mean (A − c)², unweighted by priority: it is a plain
+        // regression on the transition's outcome, with no bootstrapped bias to correct.
+        if k == 2 {
+            for i in 0..n {
+                let e = q[2 * i + 1] - b.aux[i];
+                stats.aux_loss += f64::from(e * e) / n as f64;
+                dq[2 * i + 1] = 2.0 * aux_w * e / n as f32;
+                if twin.is_some() {
+                    dq2[2 * i + 1] = 2.0 * aux_w * (q2[2 * i + 1] - b.aux[i]) / n as f32;
+                }
             }
         }
 
@@ -923,6 +977,106 @@ mod tests {
         let mut f = agent(4);
         f.update(&other, false);
         assert_ne!(f.critic_p, d.critic_p);
+    }
+
+    /// A small learner with the auxiliary head at weight `w` (and a critic rate at which a
+    /// test's few hundred updates fit it).
+    fn agent_aux(batch: usize, w: f64) -> Ddpg {
+        let cfg = DdpgConfig {
+            batch,
+            aux_clearance: w,
+            critic_lr: 1e-3,
+            ..DdpgConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        Ddpg::new(ActorKind::Hierarchical, 5, &small(), &cfg, &mut rng)
+    }
+
+    #[test]
+    fn the_auxiliary_head_steps_the_critic_on_both_losses_and_nothing_else_reads_it() {
+        let w = 0.5;
+        let mut d = agent_aux(4, w);
+        assert_eq!(d.critic.outputs, 2);
+        let mut b = batch(4, 8, 0.0);
+        b.aux.copy_from_slice(&[0.1, 0.7, 0.3, 0.9]);
+        let mut reference = d.clone();
+        // The target and Q are the first of each sample's two outputs.
+        let n = 4;
+        let mut ac = reference.actor.cache(n);
+        let mut cc = reference.critic.cache(n);
+        let a = reference
+            .actor
+            .forward(&reference.actor_t, &b.next, n, &mut ac)
+            .to_vec();
+        let next = reference
+            .critic
+            .forward(&reference.critic_t, &b.next, &a, n, &mut cc)
+            .to_vec();
+        let y: Vec<f32> = (0..n).map(|i| b.rew[i] + 0.9 * next[2 * i]).collect();
+        let out = reference
+            .critic
+            .forward(&reference.critic_p, &b.obs, &b.act, n, &mut cc)
+            .to_vec();
+        let stats = d.update(&b, false);
+        for (i, e) in d.td_errors().enumerate() {
+            assert!((e - (out[2 * i] - y[i])).abs() < 1e-6, "sample {i}: {e}");
+        }
+        let aux_loss: f64 = (0..n)
+            .map(|i| f64::from(out[2 * i + 1] - b.aux[i]).powi(2) / n as f64)
+            .sum();
+        assert!(
+            (stats.aux_loss - aux_loss).abs() < 1e-7,
+            "{}",
+            stats.aux_loss
+        );
+        let dq: Vec<f32> = (0..2 * n)
+            .map(|j| match j % 2 {
+                0 => 2.0 * (out[j] - y[j / 2]) / n as f32,
+                _ => 2.0 * w as f32 * (out[j] - b.aux[j / 2]) / n as f32,
+            })
+            .collect();
+        let mut g = vec![0.0; reference.critic.n_params];
+        reference
+            .critic
+            .backward_weights(&reference.critic_p, &mut g, &dq, n, &mut cc);
+        reference.critic_adam.step(&mut reference.critic_p, &g);
+        assert_eq!(d.critic_p, reference.critic_p);
+        // Other targets for the head: the critic moves, the actor does not.
+        let mut other = b.clone();
+        other.aux.copy_from_slice(&[0.5; 4]);
+        let mut e = agent_aux(4, w);
+        e.update(&other, false);
+        assert_eq!(d.actor_p, e.actor_p);
+        assert_ne!(d.critic_p, e.critic_p);
+    }
+
+    #[test]
+    fn the_auxiliary_head_learns_its_target_and_two_threads_change_nothing() {
+        let mut b = batch(32, 8, 0.0);
+        // A target the observation determines, as the clearance is.
+        for (i, c) in b.aux.iter_mut().enumerate() {
+            *c = 0.2 + 0.6 * b.obs[i * 8];
+        }
+        let (mut d, mut p) = (agent_aux(32, 1.0), agent_aux(32, 1.0));
+        let first = d.update(&b, false);
+        assert_eq!(first, p.update(&b, true));
+        let mut last = first;
+        // Fitting the mean alone leaves 0.028 (the target's variance); measured: 0.014 at
+        // 2 500 updates.
+        for _ in 0..3000 {
+            last = d.update(&b, false);
+            assert_eq!(last, p.update(&b, true));
+        }
+        assert!(
+            last.aux_loss < 0.1 * first.aux_loss,
+            "{} -> {}",
+            first.aux_loss,
+            last.aux_loss
+        );
+        assert_eq!(d.critic_p, p.critic_p);
+        assert_eq!(d.actor_p, p.actor_p);
+        // At weight 0 there is no head: the paper's critic, one output.
+        assert_eq!(agent_aux(4, 0.0).critic.outputs, 1);
     }
 
     #[test]

@@ -37,6 +37,9 @@ pub struct Batch {
     pub idx: Vec<usize>,
     /// Each sample's importance weight on the critic's loss: 1 when sampled uniformly.
     pub weight: Vec<f32>,
+    /// The critic's auxiliary target for each sample (`train.ddpg.aux_clearance`; the
+    /// trainer fills it from `next`, and leaves it 0 without the head).
+    pub aux: Vec<f32>,
 }
 
 impl Batch {
@@ -51,6 +54,7 @@ impl Batch {
             term: vec![0.0; n],
             idx: vec![0; n],
             weight: vec![1.0; n],
+            aux: vec![0.0; n],
         }
     }
 }

@@ -17,6 +17,7 @@ use crate::mapgen::{Kind, MapSource};
 use crate::memory::ScanMemory;
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
+use crate::sim::range_inputs::RangeScale;
 use crate::sim::{Drawer, Env, Event, SimConfig};
 use rand_chacha::ChaCha8Rng;
 
@@ -146,6 +147,8 @@ pub struct Trainer {
     memory: ScanMemory,
     noise: Noise,
     batch: Batch,
+    /// The scale the auxiliary head's clearance is read on (`train.ddpg.aux_clearance` > 0).
+    clearance: Option<RangeScale>,
     /// Episodes finished, environment steps and updates taken.
     pub episode: u64,
     pub total_steps: u64,
@@ -242,6 +245,7 @@ impl Trainer {
                 .with_priorities(t.ddpg.priority_alpha),
             window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
+            clearance: (t.ddpg.aux_clearance > 0.0).then(|| RangeScale::of(&cfg.sim)),
             memory: ScanMemory::new(cfg.sim.beams, t.net.past_scans, t.net.past_stride),
             noise: Noise::default(),
             agent,
@@ -441,10 +445,18 @@ impl Trainer {
                     *e = z.clamp(-td3.noise_clip, td3.noise_clip) as f32;
                 }
             }
+            if let Some(scale) = &self.clearance {
+                // The scan the transition leads to opens its observation (`ScanMemory`).
+                let (len, beams) = (self.batch.next.len() / self.batch.n, self.cfg.sim.beams);
+                for (i, c) in self.batch.aux.iter_mut().enumerate() {
+                    *c = scale.min_log_gap(&self.batch.next[i * len..i * len + beams]);
+                }
+            }
             let UpdateStats {
                 critic_loss,
                 mean_q,
                 max_q,
+                ..
             } = match &self.pool {
                 Some(pool) => {
                     let (agent, batch) = (&mut self.agent, &self.batch);

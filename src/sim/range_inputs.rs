@@ -122,6 +122,26 @@ impl RangeScale {
         layout.range_on(input, self.edges[i], self.max_range, self.log_spans[i])
     }
 
+    /// The nearest gap the scan `inputs` (one per beam, on this scale) shows, on the log
+    /// scale: min over beams of `ln(1 + c / 10) / ln(1 + (max_range − edge) / 10)`, `c` the
+    /// gap between the body and what the beam hit. 0 at contact, 1 when no beam sees
+    /// anything; what `train.ddpg.aux_clearance`'s head predicts.
+    pub fn min_log_gap(&self, inputs: &[f32]) -> f32 {
+        let log = RangeInputs::LogClearance;
+        (0..self.edges.len()).fold(1.0, |m, i| {
+            let gap = match self.layout {
+                RangeInputs::LogClearance => inputs[i],
+                RangeInputs::Linear => log.input_on(
+                    self.range(i, inputs[i]),
+                    self.edges[i],
+                    self.max_range,
+                    self.log_spans[i],
+                ),
+            };
+            m.min(gap)
+        })
+    }
+
     /// Writes the inputs for `ranges` into `out`, one per beam.
     pub fn write(&self, ranges: &[f64], out: &mut [f32]) {
         for (i, (o, &r)) in out.iter_mut().zip(ranges).enumerate() {
@@ -135,6 +155,37 @@ mod tests {
     use super::*;
 
     const LOG: RangeInputs = RangeInputs::LogClearance;
+
+    #[test]
+    fn min_log_gap_is_the_nearest_gap_whatever_the_scale() {
+        let cfg = SimConfig::default();
+        for layout in [RangeInputs::Linear, LOG] {
+            let scale = RangeScale::of(&SimConfig {
+                range_inputs: layout,
+                ..cfg.clone()
+            });
+            let n = cfg.beams;
+            let mut ranges = vec![cfg.max_range; n];
+            let mut inputs = vec![0.0; n];
+            scale.write(&ranges, &mut inputs);
+            assert_eq!(scale.min_log_gap(&inputs), 1.0, "{layout:?}: nothing seen");
+            // Beam 0 (at −90°, edge 5) 10 units off the body; the front beam 9 (edge ~10)
+            // 20 off: the side's gap is the nearer.
+            ranges[0] = 15.0;
+            ranges[9] = 30.0;
+            scale.write(&ranges, &mut inputs);
+            let want = 2f64.ln() / 15.5f64.ln();
+            let got = f64::from(scale.min_log_gap(&inputs));
+            assert!(
+                (got - want).abs() < 1e-5,
+                "{layout:?}: {got} against {want}"
+            );
+            // A beam inside the body (a collision) is contact.
+            ranges[9] = 2.0;
+            scale.write(&ranges, &mut inputs);
+            assert_eq!(scale.min_log_gap(&inputs), 0.0, "{layout:?}: contact");
+        }
+    }
 
     #[test]
     fn log_clearance_hand_computed_cases() {
