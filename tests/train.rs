@@ -1740,7 +1740,11 @@ fn an_auxiliary_clearance_head_trains_beside_q_and_resumes_byte_identically() {
     let p = dir.join("on.safetensors");
     navtui::policy::Policy::load(p.to_str().unwrap(), &Config::default().sim).unwrap();
     // The policy records it; the paper's 0 is not written at all.
-    written_only_when_on(&dir, ("on", "aux_clearance = 1.0"), ("off", "aux_clearance"));
+    written_only_when_on(
+        &dir,
+        ("on", "aux_clearance = 1.0"),
+        ("off", "aux_clearance"),
+    );
     set_refused(
         &dir,
         "train.ddpg.aux_clearance",
