@@ -111,4 +111,5 @@ def main():
                 print(f"  {name}: {units} units, {dead} dead ({100 * dead / units:.1f} %), {100 * x:.1f} % active on average")
 
 
-main()
+if __name__ == "__main__":
+    main()
