@@ -1717,8 +1717,6 @@ fn an_auxiliary_clearance_head_trains_beside_q_and_resumes_byte_identically() {
     let (on, _) = train(cfg(1.0), "on");
     assert_eq!(off.agent.critic.outputs, 1);
     assert_eq!(on.agent.critic.outputs, 2);
-    // The head's gradient reaches the critic's shared layers, and through them the actor.
-    assert!(on.agent.actor_p != off.agent.actor_p);
     // A resume is the same run, for DDPG and TD3 (whose twin has the head too), and with
     // past scans after the observation (the head reads the current scan only).
     let td3 = || {
@@ -1748,8 +1746,8 @@ fn an_auxiliary_clearance_head_trains_beside_q_and_resumes_byte_identically() {
     set_refused(
         &dir,
         "train.ddpg.aux_clearance",
-        &["-1", "101", "nan"],
-        "train.ddpg.aux_clearance must be in [0, 100]",
+        &["-1", "101", "nan", "1e-9"],
+        "train.ddpg.aux_clearance must be 0 or in [0.000001, 100]",
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

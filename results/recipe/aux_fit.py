@@ -46,6 +46,8 @@ def main():
     fov = float(value(cfg, "fov_deg", 180.0))
     length, width = float(value(cfg, "agent_length", 20.0)), float(value(cfg, "agent_width", 10.0))
     log_layout = value(cfg, "range_inputs", "linear") == "log_clearance"
+    if value(cfg, "critic_norm", "none") != "none":
+        sys.exit(f"{path}: a layer-normalised critic, which this script does not run")
     es = edges(beams, fov, length, width)
     spans = [math.log1p((max_range - e) / 10.0) for e in es]
     out_layer = max(int(k.split(".")[2]) for k in head if k.startswith("critic.trunk."))
@@ -54,7 +56,7 @@ def main():
     filled = min(head["replay.obs"]["shape"][0], int(json.loads(nv["state"])["replay_len"]))
     rows = [i * filled // samples for i in range(samples)]
     obs, act, nxt = tensor("replay.obs", rows), tensor("replay.act", rows), tensor("replay.next", rows)
-    slope = 0.01 if "leaky_relu" in cfg else 0.0
+    slope = 0.01 if value(cfg, "critic_activation", "relu") == "leaky_relu" else 0.0
     xs = [o + a + [1.0] for o, a in zip(obs, act)]
     ks = sorted({int(k.split(".")[2]) for k in head if k.startswith("critic.trunk.")})
     for k in ks:

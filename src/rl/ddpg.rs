@@ -60,7 +60,8 @@ pub struct DdpgConfig {
     /// w of an auxiliary target for the critic. With w > 0 the critic has a second output,
     /// A(s, a), trained beside Q on the clearance of the state the transition leads to (the
     /// batch's `aux`, filled by the trainer: the nearest gap on the laser's log scale,
-    /// `RangeScale::min_log_gap`), the critic's loss becoming mean (Q − y)² + w · mean
+    /// `RangeScale::min_log_gap`; with n-step returns the state n steps on, which later
+    /// actions decide too), the critic's loss becoming mean (Q − y)² + w · mean
     /// (A − c)². Q, the target and the actor's gradient read Q alone: the head only asks
     /// the critic's last layers to hold how an action changes the distance to the nearest
     /// obstacle, which is what the late collisions misjudge (README).
@@ -77,6 +78,8 @@ fn is_default_priority_beta(v: &f64) -> bool {
 
 /// `train.ddpg.aux_clearance` at most: past it the head would drown Q's own loss.
 pub const MAX_AUX_CLEARANCE: f64 = 100.0;
+/// The least `train.ddpg.aux_clearance` but 0.
+pub const MIN_AUX_CLEARANCE: f64 = 1e-6;
 
 /// `train.ddpg.pre_tanh_free` at most: a saturated output reads as |u| = 8.3.
 pub const MAX_PRE_TANH_FREE: f64 = 8.0;
@@ -111,11 +114,6 @@ impl Default for DdpgConfig {
 impl DdpgConfig {
     /// Prioritised replay's β for `episode` (from 0) of a run of `total`: β₀ at the first,
     /// rising linearly to 1 at the last (and 1 past it).
-    /// The critic's outputs per sample: Q, and the auxiliary head when it is trained.
-    pub fn critic_outputs(&self) -> usize {
-        if self.aux_clearance > 0.0 { 2 } else { 1 }
-    }
-
     pub fn priority_beta_at(&self, episode: u64, total: u64) -> f64 {
         let f = if total <= 1 {
             1.0
@@ -123,6 +121,11 @@ impl DdpgConfig {
             (episode as f64 / (total - 1) as f64).min(1.0)
         };
         self.priority_beta + (1.0 - self.priority_beta) * f
+    }
+
+    /// The critic's outputs per sample: Q, and the auxiliary head when it is trained.
+    pub fn critic_outputs(&self) -> usize {
+        if self.aux_clearance > 0.0 { 2 } else { 1 }
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -181,12 +184,14 @@ impl DdpgConfig {
                 self.priority_beta
             ));
         }
-        if !(self.aux_clearance.is_finite()
-            && (0.0..=MAX_AUX_CLEARANCE).contains(&self.aux_clearance))
+        // A weight below f32's range would add the head and never train it.
+        let aux = self.aux_clearance;
+        if !(aux.is_finite()
+            && (aux == 0.0 || (MIN_AUX_CLEARANCE..=MAX_AUX_CLEARANCE).contains(&aux)))
         {
             return Err(format!(
-                "train.ddpg.aux_clearance must be in [0, {MAX_AUX_CLEARANCE}], got {}",
-                self.aux_clearance
+                "train.ddpg.aux_clearance must be 0 or in [{MIN_AUX_CLEARANCE}, \
+                 {MAX_AUX_CLEARANCE}], got {aux}"
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -1039,14 +1044,57 @@ mod tests {
         reference
             .critic
             .backward_weights(&reference.critic_p, &mut g, &dq, n, &mut cc);
+        // The actor ascends Q alone: dQ/da through the critic as it was, the head's output
+        // given no gradient.
+        let pi = reference
+            .actor
+            .forward(&reference.actor_p, &b.obs, n, &mut ac)
+            .to_vec();
+        reference
+            .critic
+            .forward(&reference.critic_p, &b.obs, &pi, n, &mut cc);
+        let ascend: Vec<f32> = (0..2 * n)
+            .map(|j| if j % 2 == 0 { -1.0 / n as f32 } else { 0.0 })
+            .collect();
+        let mut da = vec![0.0; n];
+        let critic_before = reference.critic_p.clone();
+        reference
+            .critic
+            .backward_action(&critic_before, &ascend, n, &mut cc, &mut da);
+        let mut ga = vec![0.0; reference.actor.n_params];
+        reference
+            .actor
+            .backward(&reference.actor_p, &mut ga, &da, n, &mut ac);
         reference.critic_adam.step(&mut reference.critic_p, &g);
+        reference.actor_adam.step(&mut reference.actor_p, &ga);
         assert_eq!(d.critic_p, reference.critic_p);
-        // Other targets for the head: the critic moves, the actor does not.
+        assert_eq!(d.actor_p, reference.actor_p);
+    }
+
+    #[test]
+    fn td3_trains_the_twin_head_too() {
+        let cfg = DdpgConfig {
+            batch: 4,
+            aux_clearance: 1.0,
+            ..DdpgConfig::default()
+        };
+        let td3 = || {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            Ddpg::new(ActorKind::Hierarchical, 5, &small(), &cfg, &mut rng).with_td3(
+                &Td3Config::default(),
+                3e-3,
+                &mut rng,
+            )
+        };
+        let mut b = batch(4, 8, 0.0);
+        b.aux.copy_from_slice(&[0.1, 0.7, 0.3, 0.9]);
         let mut other = b.clone();
         other.aux.copy_from_slice(&[0.5; 4]);
-        let mut e = agent_aux(4, w);
+        let (mut d, mut e) = (td3(), td3());
+        d.update(&b, false);
         e.update(&other, false);
-        assert_eq!(d.actor_p, e.actor_p);
+        let twin = |d: &Ddpg| d.twin.as_ref().unwrap().p.clone();
+        assert_ne!(twin(&d), twin(&e), "the twin's head ignored its targets");
         assert_ne!(d.critic_p, e.critic_p);
     }
 

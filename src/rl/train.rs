@@ -456,7 +456,7 @@ impl Trainer {
                 critic_loss,
                 mean_q,
                 max_q,
-                ..
+                aux_loss,
             } = match &self.pool {
                 Some(pool) => {
                     let (agent, batch) = (&mut self.agent, &self.batch);
@@ -464,7 +464,7 @@ impl Trainer {
                 }
                 None => self.agent.update(&self.batch, false),
             };
-            if !(critic_loss.is_finite() && mean_q.is_finite()) {
+            if !(critic_loss.is_finite() && mean_q.is_finite() && aux_loss.is_finite()) {
                 // Diverged: stop before a poisoned network reaches a checkpoint or a policy
                 // file (the last checkpoint on disk stays as it was).
                 anyhow::bail!(
@@ -643,5 +643,59 @@ impl Trainer {
         self.total_steps = total_steps;
         self.updates = updates;
         self.cur = None;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_auxiliary_target_is_the_clearance_of_the_scan_each_sample_leads_to() {
+        let mut cfg = Config::default();
+        cfg.train.episodes = 20;
+        cfg.train.net.obstacle = vec![16, 8];
+        cfg.train.net.goal = vec![16, 8];
+        cfg.train.net.trunk = vec![16, 16];
+        cfg.train.net.critic = vec![32, 16];
+        cfg.train.ddpg.warmup = 40;
+        cfg.train.ddpg.aux_clearance = 1.0;
+        // Past scans after the observation: the target must read the current scan alone.
+        cfg.train.net.past_scans = 2;
+        let mut t = Trainer::new(cfg, 3).unwrap();
+        // Each replay slot's expected target, from the simulator's own ranges (f64) after the
+        // step that filled it, independently of the observation's layout.
+        let mut want = vec![f32::NAN; t.replay.capacity];
+        let mut checked = 0;
+        while checked < 200 {
+            t.step().unwrap();
+            // The episode under way, or the one this step ended.
+            let stage = match &t.cur {
+                Some(cur) => cur.stage,
+                None => t.stage_of(t.episode - 1),
+            };
+            let env = &t.stages[stage].env;
+            let gap = env
+                .ranges()
+                .iter()
+                .zip(env.lidar().body_edges())
+                .map(|(&r, &e)| {
+                    let c = (r - e).clamp(0.0, 150.0 - e);
+                    ((c / 10.0).ln_1p() / ((150.0 - e) / 10.0).ln_1p()) as f32
+                })
+                .fold(1.0, f32::min);
+            let slot = (t.replay.pos + t.replay.capacity - 1) % t.replay.capacity;
+            want[slot] = gap;
+            if t.updates > 0 {
+                for (r, &slot) in t.batch.idx.iter().enumerate() {
+                    let (got, w) = (t.batch.aux[r], want[slot]);
+                    assert!((got - w).abs() < 1e-5, "slot {slot}: {got} against {w}");
+                    checked += 1;
+                }
+            }
+        }
+        // Some samples were near a wall and some in the open: the check saw both ends.
+        let seen: Vec<f32> = want.iter().copied().filter(|w| !w.is_nan()).collect();
+        assert!(seen.iter().any(|&w| w < 0.3) && seen.iter().any(|&w| w > 0.6));
     }
 }
