@@ -236,6 +236,18 @@ fn bench(c: &mut Criterion) {
     g.bench_function("train_step_1thread", |bench| {
         bench.iter(|| black_box(t.step().unwrap()))
     });
+    // The same with the critic's auxiliary head (`train.ddpg.aux_clearance`): a 2-wide
+    // output layer and a clearance per sample read from the batch.
+    let mut cfg = navtui::config::Config::default();
+    cfg.train.schedule = navtui::rl::train::Schedule::Simple;
+    cfg.train.ddpg.aux_clearance = 1.0;
+    let mut t_aux = navtui::rl::train::Trainer::new(cfg, 0).unwrap();
+    while t_aux.updates < 200 {
+        t_aux.step().unwrap();
+    }
+    g.bench_function("train_step_1thread_aux", |bench| {
+        bench.iter(|| black_box(t_aux.step().unwrap()))
+    });
     if amx_ok {
         let mut cfg = navtui::config::Config::default();
         cfg.train.schedule = navtui::rl::train::Schedule::Simple;
