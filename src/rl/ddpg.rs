@@ -985,7 +985,7 @@ mod tests {
     }
 
     /// A small learner with the auxiliary head at weight `w` (and a critic rate at which a
-    /// test's few hundred updates fit it).
+    /// test's few thousand updates fit it).
     fn agent_aux(batch: usize, w: f64) -> Ddpg {
         let cfg = DdpgConfig {
             batch,
