@@ -208,6 +208,10 @@ impl Config {
                 .or_insert_with(|| self.sim.observation.name().into());
             t.entry("range_inputs")
                 .or_insert_with(|| self.sim.range_inputs.name().into());
+            t.entry("hard_starts")
+                .or_insert_with(|| self.sim.hard_starts.into());
+            t.entry("hard_start_gap")
+                .or_insert_with(|| self.sim.hard_start_gap.into());
             if let Some(toml::Value::Table(r)) = t.get_mut("reward") {
                 r.entry("r_proximity")
                     .or_insert_with(|| self.sim.reward.r_proximity.into());
@@ -559,6 +563,21 @@ mod tests {
                 "sim.reward.r_proximity=nan",
                 "sim.reward.r_proximity must be finite",
             ),
+            ("sim.hard_starts=1.5", "sim.hard_starts is a share"),
+            ("sim.hard_starts=-0.1", "sim.hard_starts is a share"),
+            ("sim.hard_starts=nan", "sim.hard_starts is a share"),
+            (
+                "sim.hard_start_gap=0",
+                "sim.hard_start_gap must be positive",
+            ),
+            (
+                "sim.hard_start_gap=inf",
+                "sim.hard_start_gap must be positive",
+            ),
+            (
+                "sim.hard_start_gap=1e6",
+                "sim.hard_start_gap must be positive",
+            ),
         ] {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");
@@ -581,5 +600,18 @@ mod tests {
             "sim.reward.proximity_range=140",
         ];
         assert!(Config::load_with_overrides(None, &sets(&ok)).is_ok());
+    }
+
+    #[test]
+    fn hard_starts_take_a_set_and_are_written_only_when_on() {
+        let paper = toml::to_string(&Config::default()).unwrap();
+        assert!(!paper.contains("hard_start"), "{paper}");
+        let on = ["sim.hard_starts=0.5", "sim.hard_start_gap=30"];
+        let cfg = Config::load_with_overrides(None, &sets(&on)).unwrap();
+        assert_eq!((cfg.sim.hard_starts, cfg.sim.hard_start_gap), (0.5, 30.0));
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("hard_starts = 0.5"), "{text}");
+        let back: Config = toml::from_str(&text).unwrap();
+        assert_eq!(back.sim, cfg.sim);
     }
 }

@@ -30,6 +30,9 @@ pub enum Stream {
     EvalMap = 8,
     /// The seed of a training stage's j-th generated map.
     TrainMap = 9,
+    /// Whether training episode k starts hard (`sim.hard_starts`): its own stream, so that
+    /// the episodes that start as usual draw what they would without the option.
+    TrainHardStart = 10,
 }
 
 fn splitmix64(mut x: u64) -> u64 {

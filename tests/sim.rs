@@ -311,6 +311,158 @@ fn training_target_changes_every_30_episodes() {
 }
 
 #[test]
+fn a_hard_start_is_beside_an_obstacle_in_the_straight_drive_to_the_target() {
+    // A wall from (390, 200) to (400, 600); the clearance every start has is 11.18, and the
+    // gap 20 beyond it reaches 31.18 from the wall.
+    let m = map(&rect(390.0, 200.0, 10.0, 400.0, 0.0));
+    let cfg = SimConfig::default();
+    let mut d = Drawer::new(&m, &cfg).unwrap();
+    let p = Vec2::new;
+    for (start, target, hard, why) in [
+        (
+            p(370.0, 400.0),
+            p(500.0, 400.0),
+            true,
+            "beside the wall, the target behind it",
+        ),
+        (
+            p(370.0, 400.0),
+            p(370.0, 150.0),
+            false,
+            "beside the wall, the target in the open",
+        ),
+        (
+            p(300.0, 400.0),
+            p(500.0, 400.0),
+            false,
+            "90 from the wall: not beside it",
+        ),
+        (
+            p(362.0, 400.0),
+            p(500.0, 400.0),
+            true,
+            "28 from the wall's face: inside the gap",
+        ),
+        (
+            p(355.0, 400.0),
+            p(500.0, 400.0),
+            false,
+            "35 from the wall's face: beyond the gap",
+        ),
+        // The centre line clears the wall's end by 3; the body's side (5 off it) does not.
+        (
+            p(370.0, 603.0),
+            p(500.0, 603.0),
+            true,
+            "the body's side would clip the wall's end",
+        ),
+        (
+            p(370.0, 610.0),
+            p(500.0, 610.0),
+            false,
+            "the whole body clears the wall's end",
+        ),
+        // Beside the map's border, nothing between: the border never hides a target.
+        (p(20.0, 400.0), p(20.0, 100.0), false, "along the border"),
+        (
+            p(370.0, 400.0),
+            p(370.0, 400.0),
+            false,
+            "the target on the start",
+        ),
+    ] {
+        assert_eq!(d.is_hard_start(start, target), hard, "{why}");
+    }
+    // A wider gap takes the 35 too.
+    let wide = SimConfig {
+        hard_start_gap: 30.0,
+        ..SimConfig::default()
+    };
+    let mut d = Drawer::new(&m, &wide).unwrap();
+    assert!(d.is_hard_start(p(355.0, 400.0), p(500.0, 400.0)));
+}
+
+#[test]
+fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
+    let share = |hard_starts| SimConfig {
+        hard_starts,
+        ..SimConfig::default()
+    };
+    let generated = (0..3).map(|s| {
+        let m = navtui::mapgen::generate(navtui::mapgen::Kind::Mixed, s, &SimConfig::default());
+        m.unwrap()
+    });
+    let bundled = ["env1", "env2", "env3", "env4", "random20"].map(|n| Map::resolve(n).unwrap());
+    for m in bundled.into_iter().chain(generated) {
+        let name = m.name.clone();
+        let draws = |cfg: &SimConfig| {
+            let mut d = Drawer::new(&m, cfg).unwrap();
+            (0..80)
+                .map(|k| {
+                    let s = d.train_episode(4, k).unwrap();
+                    let hard = d.is_hard_start(s.start.pos, s.target);
+                    (s, hard)
+                })
+                .collect::<Vec<_>>()
+        };
+        let (plain, half, all) = (draws(&share(0.0)), draws(&share(0.5)), draws(&share(1.0)));
+        let count = |v: &[(EpisodeSpec, bool)]| v.iter().filter(|(_, h)| *h).count();
+        // Every episode of the option hard (the bundled maps all have such starts near every
+        // target), about half at 0.5, and by chance a few of the plain ones.
+        assert_eq!(count(&all), all.len(), "{name}");
+        let (n_half, n_plain) = (count(&half), count(&plain));
+        assert!(
+            (25..=60).contains(&n_half),
+            "{name}: {n_half} of 80 hard at 0.5"
+        );
+        assert!(n_plain < 40, "{name}: {n_plain} of 80 plain starts hard");
+        for k in 0..80 {
+            let ((p, _), (h, _), (a, _)) = (&plain[k], &half[k], &all[k]);
+            // The targets and random obstacles are the plain draw's; a start is the plain
+            // one's wherever the coin (its own stream) said plain.
+            assert_eq!((h.target, &h.random), (p.target, &p.random), "{name} {k}");
+            assert_eq!((a.target, &a.random), (p.target, &p.random), "{name} {k}");
+            assert!(h.start == p.start || h.start == a.start, "{name} {k}");
+            let mut world = navtui::sim::world::World::new(&m);
+            world.set_random(&a.random);
+            assert!(world.clearance_at(a.start.pos) > SimConfig::default().clearance());
+            assert!((a.target - a.start.pos).norm() >= 100.0);
+        }
+        assert!(
+            plain
+                .iter()
+                .zip(&half)
+                .any(|((p, _), (h, _))| p.start != h.start)
+        );
+        // Pure: drawn in reverse order by another drawer, the same episodes.
+        let mut other = Drawer::new(&m, &share(0.5)).unwrap();
+        for k in (0..80).rev() {
+            assert_eq!(other.train_episode(4, k).unwrap(), half[k as usize].0);
+        }
+    }
+    // On a map with nothing to start beside, a hard episode starts as a plain one would.
+    let open = map("");
+    let mut plain = Drawer::new(&open, &share(0.0)).unwrap();
+    let mut hard = Drawer::new(&open, &share(1.0)).unwrap();
+    for k in 0..5 {
+        assert_eq!(
+            hard.train_episode(4, k).unwrap(),
+            plain.train_episode(4, k).unwrap()
+        );
+    }
+    // Evaluation draws are never hard.
+    let m = Map::resolve("env3").unwrap();
+    let mut plain = Drawer::new(&m, &share(0.0)).unwrap();
+    let mut hard = Drawer::new(&m, &share(1.0)).unwrap();
+    for k in 0..10 {
+        assert_eq!(
+            hard.eval_episode(0, k).unwrap(),
+            plain.eval_episode(0, k).unwrap()
+        );
+    }
+}
+
+#[test]
 fn a_walled_off_map_is_a_clear_error_not_a_hang() {
     // Two pockets too small for a 100-unit start-target distance.
     let m = Map::parse(

@@ -1751,3 +1751,30 @@ fn an_auxiliary_clearance_head_trains_beside_q_and_resumes_byte_identically() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn hard_starts_train_resume_byte_identically_and_are_written_only_when_on() {
+    let dir = tmp("hard-starts");
+    let cfg = |share: f64| {
+        let mut c = small(6);
+        c.sim.hard_starts = share;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str| train_into(&dir, c, 5, stem, None);
+    let (plain, _) = train(cfg(0.0), "plain");
+    let (hard, _) = train(cfg(1.0), "hard");
+    // Other starts, so another run (the targets are the same: the share moves starts only).
+    assert!(plain.agent.actor_p != hard.agent.actor_p);
+    let csv = |stem: &str| std::fs::read_to_string(dir.join(format!("{stem}.csv"))).unwrap();
+    assert_ne!(csv("plain"), csv("hard"));
+    resumes_into(&dir, cfg(1.0), 5, (&hard, "hard"), "part");
+    written_only_when_on(&dir, ("hard", "hard_starts = 1.0"), ("plain", "hard_start"));
+    set_refused(
+        &dir,
+        "sim.hard_starts",
+        &["-0.5", "2", "nan"],
+        "sim.hard_starts is a share of the training episodes",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

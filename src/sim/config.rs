@@ -35,6 +35,16 @@ pub struct SimConfig {
     pub grid_cell: f64,
     /// Position samples tried before a draw gives up with an error.
     pub max_draw_tries: u32,
+    /// Not in the paper (its 0 draws every training start uniformly, and is not written to
+    /// files): the share of training episodes that start hard, beside an obstacle that stands
+    /// in the straight drive to the target (`episode::is_hard_start`). Evaluation draws are
+    /// never hard.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub hard_starts: f64,
+    /// A hard start's gap: its centre at most this beyond the clearance every start has
+    /// (the agent's half diagonal) from an obstacle or the border.
+    #[serde(skip_serializing_if = "is_default_hard_start_gap")]
+    pub hard_start_gap: f64,
     /// The target inputs' layout: "paper" (v1) or "egocentric" (v2). Not written when
     /// paper, so that paper runs write the files they always did.
     #[serde(skip_serializing_if = "Observation::is_paper")]
@@ -80,6 +90,14 @@ fn is_default_proximity_range(v: &f64) -> bool {
     *v == PROXIMITY_RANGE
 }
 
+/// `hard_start_gap` by default: two body widths, the distance the late collisions were
+/// misjudged from (7–15 units from the centre the step before: README, "Where it stands").
+pub const HARD_START_GAP: f64 = 20.0;
+
+fn is_default_hard_start_gap(v: &f64) -> bool {
+    *v == HARD_START_GAP
+}
+
 impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
@@ -97,6 +115,8 @@ impl Default for SimConfig {
             target_redraw_every: 30,
             grid_cell: 5.0,
             max_draw_tries: 20_000,
+            hard_starts: 0.0,
+            hard_start_gap: HARD_START_GAP,
             observation: Observation::Paper,
             range_inputs: RangeInputs::Linear,
             reward: RewardConfig::default(),
@@ -176,6 +196,19 @@ impl SimConfig {
         if !(d.is_finite() && d >= 0.0) {
             return Err(format!(
                 "sim.min_start_target_distance must be finite and >= 0, got {d}"
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.hard_starts) {
+            return Err(format!(
+                "sim.hard_starts is a share of the training episodes: between 0 and 1, got {}",
+                self.hard_starts
+            ));
+        }
+        let gap = self.hard_start_gap;
+        if !(gap.is_finite() && gap > 0.0 && gap <= crate::map::MAX_SIDE) {
+            return Err(format!(
+                "sim.hard_start_gap must be positive and at most {} units, got {gap}",
+                crate::map::MAX_SIDE
             ));
         }
         let r = &self.reward;

@@ -2,7 +2,8 @@
 //! every draw is a pure function of its coordinates:
 //! - evaluation episode k of (map, seed): the paper's "fixed set of random episodes", the same
 //!   for every run, policy, controller and thread count;
-//! - training episode k: a new start every episode, a new target every `target_redraw_every`.
+//! - training episode k: a new start every episode, a new target every `target_redraw_every`;
+//!   a share `hard_starts` of them start hard ([`Drawer::is_hard_start`]).
 
 use super::agent::Pose;
 use super::config::SimConfig;
@@ -59,6 +60,8 @@ pub struct Drawer {
     world: World,
     grid: Grid,
     cfg: SimConfig,
+    /// The hard-start test's broad phase.
+    candidates: Vec<u32>,
 }
 
 impl Drawer {
@@ -83,6 +86,7 @@ impl Drawer {
             world,
             grid,
             cfg: cfg.clone(),
+            candidates: Vec::new(),
         };
         d.check_free_space()?;
         Ok(d)
@@ -207,35 +211,83 @@ impl Drawer {
         self.draw_pair(&mut rng)
     }
 
+    /// Whether `start` is a hard start for `target` among the obstacles of the last draw: its
+    /// centre at most `sim.hard_start_gap` beyond the clearance every start has from an
+    /// obstacle or the border, and an obstacle in the straight drive to the target (one of
+    /// three rays, along the centre line and the body's two sides, meets one short of it).
+    /// That is the situation the late collisions come from: beside a wall, the target round
+    /// its end.
+    pub fn is_hard_start(&mut self, start: Vec2, target: Vec2) -> bool {
+        let to = target - start;
+        let distance = to.norm();
+        if distance == 0.0
+            || self.world.clearance_at(start) > self.cfg.clearance() + self.cfg.hard_start_gap
+        {
+            return false;
+        }
+        let dir = to / distance;
+        let side = Vec2::new(-dir.y, dir.x) * (self.cfg.agent_width / 2.0);
+        [-1.0, 0.0, 1.0].into_iter().any(|s| {
+            let origin = start + side * s;
+            self.world
+                .scan_candidates(origin, dir, distance, &mut self.candidates);
+            self.world.cast_ray(origin, dir, distance, &self.candidates) < distance
+        })
+    }
+
+    /// A start for `target` within `budget` tries (hard ones only if `hard`), its heading
+    /// uniform.
+    fn start_for(
+        &mut self,
+        target: Vec2,
+        rng: &mut ChaCha8Rng,
+        budget: u32,
+        hard: bool,
+    ) -> Option<Pose> {
+        let mut tries = 0;
+        while tries < budget {
+            let start = self.free_point(rng, &mut tries)?;
+            // The path search last: it is the dearest test.
+            if (!hard || self.is_hard_start(start, target)) && self.valid_pair(start, target) {
+                let heading = rng.random_range(-PI..PI);
+                return Some(Pose {
+                    pos: start,
+                    heading,
+                });
+            }
+        }
+        None
+    }
+
     /// Training episode `k`: the start (and random obstacles) from episode k's stream, the
     /// target from target epoch `k / target_redraw_every`. Where that target admits no start
     /// (it sits in a pocket, or a random obstacle covers it) the episode draws both itself.
+    /// A hard episode (`sim.hard_starts`, decided by a stream of its own) looks for a hard
+    /// start first, from that stream, and where the target has none within the budget
+    /// starts as a plain one would.
     pub fn train_episode(&mut self, seed: u64, k: u64) -> Result<EpisodeSpec, DrawError> {
         let epoch = k / self.cfg.target_redraw_every;
         let mut target_rng = seed::rng(seed, Stream::TrainTarget, self.map_key, epoch);
         let mut rng = seed::rng(seed, Stream::TrainStart, self.map_key, k);
+        let mut hard_rng = seed::rng(seed, Stream::TrainHardStart, self.map_key, k);
+        let hard = self.cfg.hard_starts > 0.0 && hard_rng.random::<f64>() < self.cfg.hard_starts;
         let random = self.random_obstacles(&mut rng);
         self.set_random(&random);
         let mut tries = 0;
         // `free_point` checks against this episode's random obstacles too.
         if let Some(target) = self.free_point(&mut target_rng, &mut tries) {
             let budget = self.cfg.max_draw_tries / 4;
-            let mut tries = 0;
-            while tries < budget {
-                let Some(start) = self.free_point(&mut rng, &mut tries) else {
-                    break;
-                };
-                if self.valid_pair(start, target) {
-                    let heading = rng.random_range(-PI..PI);
-                    return Ok(EpisodeSpec {
-                        start: Pose {
-                            pos: start,
-                            heading,
-                        },
-                        target,
-                        random,
-                    });
-                }
+            let start = match hard {
+                true => self.start_for(target, &mut hard_rng, budget, true),
+                false => None,
+            }
+            .or_else(|| self.start_for(target, &mut rng, budget, false));
+            if let Some(start) = start {
+                return Ok(EpisodeSpec {
+                    start,
+                    target,
+                    random,
+                });
             }
         }
         self.draw_pair(&mut rng)
