@@ -312,63 +312,97 @@ fn training_target_changes_every_30_episodes() {
 
 #[test]
 fn a_hard_start_is_beside_an_obstacle_in_the_straight_drive_to_the_target() {
-    // A wall from (390, 200) to (400, 600); the clearance every start has is 11.18, and the
-    // gap 20 beyond it reaches 31.18 from the wall.
-    let m = map(&rect(390.0, 200.0, 10.0, 400.0, 0.0));
+    // A wall from (390, 200) to (400, 600), a block far off; the clearance every start has
+    // is 11.18, and the gap 20 beyond it reaches 31.18 from the wall.
+    let m = map(&format!(
+        "{}{}",
+        rect(390.0, 200.0, 10.0, 400.0, 0.0),
+        rect(500.0, 690.0, 20.0, 20.0, 0.0)
+    ));
     let cfg = SimConfig::default();
     let mut d = Drawer::new(&m, &cfg).unwrap();
     let p = Vec2::new;
+    // Heading up the map, along the wall.
+    let up = |x, y| Pose {
+        pos: p(x, y),
+        heading: std::f64::consts::FRAC_PI_2,
+    };
     for (start, target, hard, why) in [
         (
-            p(370.0, 400.0),
+            up(370.0, 400.0),
             p(500.0, 400.0),
             true,
             "beside the wall, the target behind it",
         ),
         (
-            p(370.0, 400.0),
+            up(370.0, 400.0),
             p(370.0, 150.0),
             false,
             "beside the wall, the target in the open",
         ),
         (
-            p(300.0, 400.0),
+            up(300.0, 400.0),
             p(500.0, 400.0),
             false,
             "90 from the wall: not beside it",
         ),
         (
-            p(362.0, 400.0),
+            up(362.0, 400.0),
             p(500.0, 400.0),
             true,
             "28 from the wall's face: inside the gap",
         ),
         (
-            p(355.0, 400.0),
+            up(355.0, 400.0),
             p(500.0, 400.0),
             false,
             "35 from the wall's face: beyond the gap",
         ),
         // The centre line clears the wall's end by 3; the body's side (5 off it) does not.
         (
-            p(370.0, 603.0),
+            up(370.0, 603.0),
             p(500.0, 603.0),
             true,
             "the body's side would clip the wall's end",
         ),
         (
-            p(370.0, 610.0),
+            up(370.0, 610.0),
             p(500.0, 610.0),
             false,
             "the whole body clears the wall's end",
         ),
         // Beside the map's border, nothing between: the border never hides a target.
-        (p(20.0, 400.0), p(20.0, 100.0), false, "along the border"),
+        (up(20.0, 400.0), p(20.0, 100.0), false, "along the border"),
         (
-            p(370.0, 400.0),
+            up(20.0, 700.0),
+            p(700.0, 700.0),
+            false,
+            "beside the border, the block far off in the way",
+        ),
+        (
+            up(370.0, 400.0),
             p(370.0, 400.0),
             false,
             "the target on the start",
+        ),
+        // Facing the wall 20 off, the body's front 10 from it: no turn gets away in time.
+        (
+            Pose {
+                pos: p(370.0, 400.0),
+                heading: 0.0,
+            },
+            p(500.0, 400.0),
+            false,
+            "facing the wall, too close to turn away",
+        ),
+        (
+            Pose {
+                pos: p(370.0, 400.0),
+                heading: std::f64::consts::PI,
+            },
+            p(500.0, 400.0),
+            true,
+            "its back to the wall",
         ),
     ] {
         assert_eq!(d.is_hard_start(start, target), hard, "{why}");
@@ -379,13 +413,15 @@ fn a_hard_start_is_beside_an_obstacle_in_the_straight_drive_to_the_target() {
         ..SimConfig::default()
     };
     let mut d = Drawer::new(&m, &wide).unwrap();
-    assert!(d.is_hard_start(p(355.0, 400.0), p(500.0, 400.0)));
+    assert!(d.is_hard_start(up(355.0, 400.0), p(500.0, 400.0)));
 }
 
 #[test]
 fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
+    // A target every 4 episodes: 20 targets a map to find hard starts for.
     let share = |hard_starts| SimConfig {
         hard_starts,
+        target_redraw_every: 4,
         ..SimConfig::default()
     };
     let generated = (0..3).map(|s| {
@@ -400,7 +436,7 @@ fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
             (0..80)
                 .map(|k| {
                     let s = d.train_episode(4, k).unwrap();
-                    let hard = d.is_hard_start(s.start.pos, s.target);
+                    let hard = d.is_hard_start(s.start, s.target);
                     (s, hard)
                 })
                 .collect::<Vec<_>>()
@@ -408,21 +444,29 @@ fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
         let (plain, half, all) = (draws(&share(0.0)), draws(&share(0.5)), draws(&share(1.0)));
         let count = |v: &[(EpisodeSpec, bool)]| v.iter().filter(|(_, h)| *h).count();
         // Every episode of the option hard (the bundled maps all have such starts near every
-        // target), about half at 0.5, and by chance a few of the plain ones.
+        // target), about half at 0.5, and by chance a few of the plain ones (0-9 of 80).
         assert_eq!(count(&all), all.len(), "{name}");
         let (n_half, n_plain) = (count(&half), count(&plain));
         assert!(
             (25..=60).contains(&n_half),
             "{name}: {n_half} of 80 hard at 0.5"
         );
-        assert!(n_plain < 40, "{name}: {n_plain} of 80 plain starts hard");
+        assert!(n_plain <= 16, "{name}: {n_plain} of 80 plain starts hard");
         for k in 0..80 {
             let ((p, _), (h, _), (a, _)) = (&plain[k], &half[k], &all[k]);
             // The targets and random obstacles are the plain draw's; a start is the plain
             // one's wherever the coin (its own stream) said plain.
             assert_eq!((h.target, &h.random), (p.target, &p.random), "{name} {k}");
             assert_eq!((a.target, &a.random), (p.target, &p.random), "{name} {k}");
-            assert!(h.start == p.start || h.start == a.start, "{name} {k}");
+            // The coin, recomputed: plain episodes start exactly as without the option.
+            let key = navtui::seed::hash_str(&m.name);
+            use rand::RngExt as _;
+            let coin = navtui::seed::rng(4, navtui::seed::Stream::TrainHardStart, key, k as u64);
+            if coin.clone().random::<f64>() >= 0.5 {
+                assert_eq!(h.start, p.start, "{name} {k}");
+            } else {
+                assert_eq!(h.start, a.start, "{name} {k}");
+            }
             let mut world = navtui::sim::world::World::new(&m);
             world.set_random(&a.random);
             assert!(world.clearance_at(a.start.pos) > SimConfig::default().clearance());

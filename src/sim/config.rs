@@ -211,6 +211,13 @@ impl SimConfig {
                 crate::map::MAX_SIDE
             ));
         }
+        // A gap without a share would change nothing but the file (and so the config studies
+        // compare).
+        if self.hard_starts == 0.0 && gap != HARD_START_GAP {
+            return Err(format!(
+                "sim.hard_start_gap = {gap} does nothing without sim.hard_starts (a share above 0)"
+            ));
+        }
         let r = &self.reward;
         for (name, v) in [
             ("r_reach", r.r_reach),

@@ -5,7 +5,7 @@
 //! - training episode k: a new start every episode, a new target every `target_redraw_every`;
 //!   a share `hard_starts` of them start hard ([`Drawer::is_hard_start`]).
 
-use super::agent::Pose;
+use super::agent::{Pose, sweep_bound, sweep_touches};
 use super::config::SimConfig;
 use super::geometry::Vec2;
 use super::grid::Grid;
@@ -46,6 +46,13 @@ pub enum DrawError {
     },
 }
 
+/// Steps of a constant action a hard start must survive: 3 s at the paper's step, half a
+/// circle at its largest turn.
+pub const SURVIVE_STEPS: u32 = 30;
+
+/// Headings a hard start's position tries before the draw moves on.
+pub const HEADING_TRIES: u32 = 8;
+
 /// Cells the episode drawer's occupancy grid may have (a byte or two each).
 pub const GRID_CELL_BUDGET: u64 = 16_000_000;
 
@@ -60,7 +67,7 @@ pub struct Drawer {
     world: World,
     grid: Grid,
     cfg: SimConfig,
-    /// The hard-start test's broad phase.
+    /// The survival test's broad phase.
     candidates: Vec<u32>,
 }
 
@@ -211,32 +218,70 @@ impl Drawer {
         self.draw_pair(&mut rng)
     }
 
-    /// Whether `start` is a hard start for `target` among the obstacles of the last draw: its
-    /// centre at most `sim.hard_start_gap` beyond the clearance every start has from an
-    /// obstacle or the border, and an obstacle in the straight drive to the target (one of
-    /// three rays, along the centre line and the body's two sides, meets one short of it).
-    /// That is the situation the late collisions come from: beside a wall, the target round
-    /// its end.
-    pub fn is_hard_start(&mut self, start: Vec2, target: Vec2) -> bool {
+    /// Whether `start` is a hard start for `target` among the obstacles of the last draw:
+    /// beside an obstacle that stands in the straight drive to the target, and heading so
+    /// that the vehicle can live through its first steps. That is the situation the late
+    /// collisions come from: beside a wall, the target round its end.
+    pub fn is_hard_start(&mut self, start: Pose, target: Vec2) -> bool {
+        self.blocked_beside(start.pos, target) && self.survivable(start)
+    }
+
+    /// The obstacle nearest the start (the border is none: it hides nothing) within
+    /// `sim.hard_start_gap` beyond the clearance every start has, and that same obstacle met
+    /// short of the target by one of three rays to it (along the centre line and the body's
+    /// two sides). False for a start that does not clear the body.
+    fn blocked_beside(&self, start: Vec2, target: Vec2) -> bool {
         let to = target - start;
         let distance = to.norm();
-        if distance == 0.0
-            || self.world.clearance_at(start) > self.cfg.clearance() + self.cfg.hard_start_gap
-        {
+        let r = self.cfg.clearance();
+        if distance == 0.0 || !(self.world.clearance_at(start) > r) {
+            return false;
+        }
+        let shapes = self.world.shapes();
+        let Some((near, gap)) = shapes
+            .iter()
+            .map(|s| s.distance_to_point(start))
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return false;
+        };
+        if gap > r + self.cfg.hard_start_gap {
             return false;
         }
         let dir = to / distance;
         let side = Vec2::new(-dir.y, dir.x) * (self.cfg.agent_width / 2.0);
         [-1.0, 0.0, 1.0].into_iter().any(|s| {
-            let origin = start + side * s;
-            self.world
-                .scan_candidates(origin, dir, distance, &mut self.candidates);
-            self.world.cast_ray(origin, dir, distance, &self.candidates) < distance
+            shapes[near]
+                .cast_ray(start + side * s, dir, distance)
+                .is_some()
         })
     }
 
-    /// A start for `target` within `budget` tries (hard ones only if `hard`), its heading
-    /// uniform.
+    /// Whether one of the constant actions (straight, full left, full right) runs
+    /// [`SURVIVE_STEPS`] steps from `pose` without a collision: a vehicle facing a wall a few
+    /// units off cannot turn away in time (its turning radius is ~48 units), and a start it
+    /// cannot survive teaches nothing about steering.
+    fn survivable(&mut self, pose: Pose) -> bool {
+        let (world, cfg, near) = (&self.world, &self.cfg, &mut self.candidates);
+        let bound = sweep_bound(cfg);
+        [0.0, -1.0, 1.0].into_iter().any(|a| {
+            let mut p = pose;
+            for _ in 0..SURVIVE_STEPS {
+                let next = p.stepped(a, cfg);
+                world.near(p.pos, bound, near);
+                if sweep_touches(&p, &next, cfg, |b| world.touches(b, near)) {
+                    return false;
+                }
+                p = next;
+            }
+            true
+        })
+    }
+
+    /// A start for `target` within `budget` tries, its heading uniform; a hard one
+    /// ([`Drawer::is_hard_start`]) if `hard`, its heading then redrawn up to
+    /// [`HEADING_TRIES`] times until the vehicle can survive it.
     fn start_for(
         &mut self,
         target: Vec2,
@@ -246,14 +291,28 @@ impl Drawer {
     ) -> Option<Pose> {
         let mut tries = 0;
         while tries < budget {
-            let start = self.free_point(rng, &mut tries)?;
+            let pos = self.free_point(rng, &mut tries)?;
+            if !hard {
+                if self.valid_pair(pos, target) {
+                    let heading = rng.random_range(-PI..PI);
+                    return Some(Pose { pos, heading });
+                }
+                continue;
+            }
+            if !self.blocked_beside(pos, target) {
+                continue;
+            }
+            let pose = (0..HEADING_TRIES)
+                .map(|_| Pose {
+                    pos,
+                    heading: rng.random_range(-PI..PI),
+                })
+                .find(|&p| self.survivable(p));
             // The path search last: it is the dearest test.
-            if (!hard || self.is_hard_start(start, target)) && self.valid_pair(start, target) {
-                let heading = rng.random_range(-PI..PI);
-                return Some(Pose {
-                    pos: start,
-                    heading,
-                });
+            if let Some(pose) = pose
+                && self.valid_pair(pos, target)
+            {
+                return Some(pose);
             }
         }
         None
