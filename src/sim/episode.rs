@@ -234,7 +234,8 @@ impl Drawer {
         let to = target - start;
         let distance = to.norm();
         let r = self.cfg.clearance();
-        if distance == 0.0 || !(self.world.clearance_at(start) > r) {
+        let clear = self.world.clearance_at(start);
+        if distance == 0.0 || clear.is_nan() || clear <= r {
             return false;
         }
         let shapes = self.world.shapes();
