@@ -484,25 +484,17 @@ fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
             assert_eq!(other.train_episode(4, k).unwrap(), half[k as usize].0);
         }
     }
-    // On a map with nothing to start beside, a hard episode starts as a plain one would.
-    let open = map("");
-    let mut plain = Drawer::new(&open, &share(0.0)).unwrap();
-    let mut hard = Drawer::new(&open, &share(1.0)).unwrap();
-    for k in 0..5 {
-        assert_eq!(
-            hard.train_episode(4, k).unwrap(),
-            plain.train_episode(4, k).unwrap()
-        );
-    }
-    // Evaluation draws are never hard.
-    let m = Map::resolve("env3").unwrap();
-    let mut plain = Drawer::new(&m, &share(0.0)).unwrap();
-    let mut hard = Drawer::new(&m, &share(1.0)).unwrap();
-    for k in 0..10 {
-        assert_eq!(
-            hard.eval_episode(0, k).unwrap(),
-            plain.eval_episode(0, k).unwrap()
-        );
+    // On a map with nothing to start beside, a hard training episode starts as a plain one
+    // would; evaluation draws are never hard.
+    type Draw = fn(&mut Drawer, u64) -> Result<EpisodeSpec, navtui::sim::DrawError>;
+    let train: Draw = |d, k| d.train_episode(4, k);
+    let eval: Draw = |d, k| d.eval_episode(0, k);
+    for (m, draw) in [(map(""), train), (Map::resolve("env3").unwrap(), eval)] {
+        let mut plain = Drawer::new(&m, &share(0.0)).unwrap();
+        let mut hard = Drawer::new(&m, &share(1.0)).unwrap();
+        for k in 0..10 {
+            assert_eq!(draw(&mut hard, k).unwrap(), draw(&mut plain, k).unwrap());
+        }
     }
 }
 
