@@ -447,6 +447,11 @@ fn hard_starts_replace_their_share_of_the_training_starts_and_nothing_else() {
         // target), about half at 0.5, and by chance a few of the plain ones (0-9 of 80).
         assert_eq!(count(&all), all.len(), "{name}");
         let (n_half, n_plain) = (count(&half), count(&plain));
+        // The README quotes these (`--nocapture` shows them).
+        eprintln!(
+            "{name}: hard starts of 80: {n_plain} plain, {n_half} at 0.5, {} at 1",
+            count(&all)
+        );
         assert!(
             (25..=60).contains(&n_half),
             "{name}: {n_half} of 80 hard at 0.5"

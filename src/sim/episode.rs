@@ -281,7 +281,7 @@ impl Drawer {
     }
 
     /// A start for `target` within `budget` tries, its heading uniform; a hard one
-    /// ([`Drawer::is_hard_start`]) if `hard`, its heading then redrawn up to
+    /// ([`Drawer::is_hard_start`]) if `hard`, its heading drawn up to
     /// [`HEADING_TRIES`] times until the vehicle can survive it.
     fn start_for(
         &mut self,
