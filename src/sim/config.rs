@@ -37,12 +37,12 @@ pub struct SimConfig {
     pub max_draw_tries: u32,
     /// Not in the paper (its 0 draws every training start uniformly, and is not written to
     /// files): the share of training episodes that start hard, beside an obstacle that stands
-    /// in the straight drive to the target (`episode::is_hard_start`). Evaluation draws are
+    /// in the straight drive to the target (`Drawer::is_hard_start`). Evaluation draws are
     /// never hard.
     #[serde(skip_serializing_if = "is_zero")]
     pub hard_starts: f64,
     /// A hard start's gap: its centre at most this beyond the clearance every start has
-    /// (the agent's half diagonal) from an obstacle or the border.
+    /// (the agent's half diagonal) from the obstacle nearest it (the border does not count).
     #[serde(skip_serializing_if = "is_default_hard_start_gap")]
     pub hard_start_gap: f64,
     /// The target inputs' layout: "paper" (v1) or "egocentric" (v2). Not written when

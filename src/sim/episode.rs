@@ -337,11 +337,12 @@ impl Drawer {
         // `free_point` checks against this episode's random obstacles too.
         if let Some(target) = self.free_point(&mut target_rng, &mut tries) {
             let budget = self.cfg.max_draw_tries / 4;
-            let start = match hard {
-                true => self.start_for(target, &mut hard_rng, budget, true),
-                false => None,
-            }
-            .or_else(|| self.start_for(target, &mut rng, budget, false));
+            let hard_start = if hard {
+                self.start_for(target, &mut hard_rng, budget, true)
+            } else {
+                None
+            };
+            let start = hard_start.or_else(|| self.start_for(target, &mut rng, budget, false));
             if let Some(start) = start {
                 return Ok(EpisodeSpec {
                     start,
