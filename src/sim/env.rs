@@ -1,7 +1,7 @@
 //! The environment: `reset` to an episode, `step` with an action, read the observation
 //! (`beams + 3` floats in the layout `sim.observation` names, see [`super::observation`]).
 
-use super::agent::{Pose, sweep_bound, sweep_touches};
+use super::agent::Pose;
 use super::config::SimConfig;
 use super::episode::EpisodeSpec;
 use super::geometry::Vec2;
@@ -142,10 +142,9 @@ impl Env {
     pub fn step(&mut self, a: f64) -> Step {
         debug_assert!(!self.done, "step after the episode ended");
         let next = self.pose.stepped(a, &self.cfg);
-        let world = &self.world;
-        world.near(self.pose.pos, sweep_bound(&self.cfg), &mut self.near);
-        let near = &self.near;
-        let collided = sweep_touches(&self.pose, &next, &self.cfg, |b| world.touches(b, near));
+        let collided = self
+            .world
+            .step_touches(&self.pose, &next, &self.cfg, &mut self.near);
         self.path_length += (next.pos - self.pose.pos).norm();
         self.pose = next;
         self.t += 1;

@@ -5,7 +5,7 @@
 //! - training episode k: a new start every episode, a new target every `target_redraw_every`;
 //!   a share `hard_starts` of them start hard ([`Drawer::is_hard_start`]).
 
-use super::agent::{Pose, sweep_bound, sweep_touches};
+use super::agent::Pose;
 use super::config::SimConfig;
 use super::geometry::Vec2;
 use super::grid::Grid;
@@ -265,13 +265,11 @@ impl Drawer {
     /// cannot survive teaches nothing about steering.
     fn survivable(&mut self, pose: Pose) -> bool {
         let (world, cfg, near) = (&self.world, &self.cfg, &mut self.candidates);
-        let bound = sweep_bound(cfg);
         [0.0, -1.0, 1.0].into_iter().any(|a| {
             let mut p = pose;
             for _ in 0..SURVIVE_STEPS {
                 let next = p.stepped(a, cfg);
-                world.near(p.pos, bound, near);
-                if sweep_touches(&p, &next, cfg, |b| world.touches(b, near)) {
+                if world.step_touches(&p, &next, cfg, near) {
                     return false;
                 }
                 p = next;

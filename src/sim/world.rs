@@ -2,6 +2,8 @@
 //! of them at once, with a bounding-circle broad phase so that a query only looks at
 //! obstacles that can matter.
 
+use super::agent::{Pose, sweep_bound, sweep_touches};
+use super::config::SimConfig;
 use super::geometry::{Obb, Shape, Vec2, cast_ray_to_border, obb_leaves_map};
 use crate::map::{Map, Obstacle};
 
@@ -71,6 +73,20 @@ impl World {
             || among
                 .iter()
                 .any(|&i| self.shapes[i as usize].intersects_obb(obb))
+    }
+
+    /// Whether the agent touches the border or a shape on the step from `from` to `to`
+    /// (`to = from.stepped(..)`): `agent::sweep_touches` over the shapes near `from`, `near`
+    /// the broad phase's scratch.
+    pub fn step_touches(
+        &self,
+        from: &Pose,
+        to: &Pose,
+        cfg: &SimConfig,
+        near: &mut Vec<u32>,
+    ) -> bool {
+        self.near(from.pos, sweep_bound(cfg), near);
+        sweep_touches(from, to, cfg, |b| self.touches(b, near))
     }
 
     /// Indices of the shapes a forward scan from `origin` along `heading` within `range` can
