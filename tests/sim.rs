@@ -385,6 +385,12 @@ fn a_hard_start_is_beside_an_obstacle_in_the_straight_drive_to_the_target() {
             false,
             "the target on the start",
         ),
+        (
+            up(382.0, 400.0),
+            p(500.0, 400.0),
+            false,
+            "8 from the wall: no start clears less than 11.18",
+        ),
         // Facing the wall 20 off, the body's front 10 from it: no turn gets away in time.
         (
             Pose {

@@ -223,21 +223,24 @@ impl Drawer {
     /// that the vehicle can live through its first steps. That is the situation the late
     /// collisions come from: beside a wall, the target round its end.
     pub fn is_hard_start(&mut self, start: Pose, target: Vec2) -> bool {
-        self.blocked_beside(start.pos, target) && self.survivable(start)
+        // A start that does not clear the body is none; the draws' own starts all do
+        // (`free_point`), so `start_for` skips this test.
+        self.world.clearance_at(start.pos) > self.cfg.clearance()
+            && self.blocked_beside(start.pos, target)
+            && self.survivable(start)
     }
 
     /// The obstacle nearest the start (the border is none: it hides nothing) within
     /// `sim.hard_start_gap` beyond the clearance every start has, and that same obstacle met
     /// short of the target by one of three rays to it (along the centre line and the body's
-    /// two sides). False for a start that does not clear the body.
+    /// two sides). For a start that clears the body.
     fn blocked_beside(&self, start: Vec2, target: Vec2) -> bool {
         let to = target - start;
         let distance = to.norm();
-        let r = self.cfg.clearance();
-        let clear = self.world.clearance_at(start);
-        if distance == 0.0 || clear.is_nan() || clear <= r {
+        if distance == 0.0 {
             return false;
         }
+        let r = self.cfg.clearance();
         let shapes = self.world.shapes();
         let Some((near, gap)) = shapes
             .iter()
