@@ -170,6 +170,7 @@ impl Config {
                 .or_insert_with(|| (self.train.gen_every as i64).into());
             t.entry("actor_average")
                 .or_insert_with(|| self.train.actor_average.into());
+            t.entry("demos").or_insert_with(|| self.train.demos.into());
             if let Some(toml::Value::Table(net)) = t.get_mut("net") {
                 net.entry("critic_activation").or_insert_with(|| {
                     toml::Value::try_from(self.train.net.critic_activation).expect("a name")
@@ -566,6 +567,9 @@ mod tests {
             ("sim.hard_starts=1.5", "sim.hard_starts is a share"),
             ("sim.hard_starts=-0.1", "sim.hard_starts is a share"),
             ("sim.hard_starts=nan", "sim.hard_starts is a share"),
+            ("train.demos=1.5", "train.demos is a share"),
+            ("train.demos=-0.1", "train.demos is a share"),
+            ("train.demos=nan", "train.demos is a share"),
             (
                 "sim.hard_start_gap=0",
                 "sim.hard_start_gap must be positive",
@@ -613,5 +617,17 @@ mod tests {
         assert!(text.contains("hard_starts = 0.5"), "{text}");
         let back: Config = toml::from_str(&text).unwrap();
         assert_eq!(back.sim, cfg.sim);
+    }
+
+    #[test]
+    fn demos_take_a_set_and_are_written_only_when_on() {
+        let paper = toml::to_string(&Config::default()).unwrap();
+        assert!(!paper.contains("demos"), "{paper}");
+        let cfg = Config::load_with_overrides(None, &sets(&["train.demos=0.25"])).unwrap();
+        assert_eq!(cfg.train.demos, 0.25);
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("demos = 0.25"), "{text}");
+        let back: Config = toml::from_str(&text).unwrap();
+        assert_eq!(back.train, cfg.train);
     }
 }

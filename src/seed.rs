@@ -33,6 +33,9 @@ pub enum Stream {
     /// Whether training episode k starts hard (`sim.hard_starts`): its own stream, so that
     /// the episodes that start as usual draw what they would without the option.
     TrainHardStart = 10,
+    /// Whether the planner drives training episode k (`train.demos`): its own stream, so the
+    /// actor's episodes draw what they would without the option.
+    TrainDemo = 11,
 }
 
 fn splitmix64(mut x: u64) -> u64 {

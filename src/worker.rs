@@ -156,6 +156,8 @@ pub struct TrainView {
     /// Set once the run has had all its episodes.
     pub done: Option<String>,
     pub sigma: f64,
+    /// The planner drives the episode under way (`train.demos`): no noise, no actor.
+    pub demo: bool,
     pub critic_loss: Option<f64>,
     pub mean_q: Option<f64>,
     pub max_q: Option<f64>,
@@ -760,11 +762,15 @@ impl Worker {
             (Mode::Train, Some(t)) => {
                 let (ret, sigma) = t.episode_progress();
                 (
-                    format!(
-                        "{} {} actor",
-                        t.cfg.train.algo.name().to_uppercase(),
-                        t.cfg.train.actor
-                    ),
+                    if t.demonstrating() {
+                        "planner (demonstration)".to_string()
+                    } else {
+                        format!(
+                            "{} {} actor",
+                            t.cfg.train.algo.name().to_uppercase(),
+                            t.cfg.train.actor
+                        )
+                    },
                     Some(TrainView {
                         run: format!(
                             "{} {}, {} stage{}",
@@ -781,6 +787,7 @@ impl Worker {
                         last_selection: self.last_selection.clone(),
                         done: self.done.clone(),
                         sigma,
+                        demo: t.demonstrating(),
                         critic_loss: self.last_stats.map(|s| s.0),
                         mean_q: self.last_stats.map(|s| s.1),
                         max_q: self.last_stats.map(|s| s.2),

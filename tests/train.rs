@@ -1778,3 +1778,65 @@ fn hard_starts_train_resume_byte_identically_and_are_written_only_when_on() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn demos_drive_their_share_of_the_episodes_by_the_plan_and_resume_byte_identically() {
+    use navtui::planner::{Planner, Verdict};
+    use navtui::sim::{Drawer, Env, Event};
+    let dir = tmp("demos");
+    let cfg = |share: f64| {
+        let mut c = small(6);
+        c.train.demos = share;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    // The planner drives every episode it solves: a reach at noise 0 whose stored actions
+    // are its plan, step for step, from the start the plain run draws too (episode 0 is on
+    // Env-1 with no random obstacles).
+    let mut t = Trainer::new(cfg(1.0), 5).unwrap();
+    let first = t.run_episode().unwrap();
+    let map = navtui::map::Map::resolve("env1").unwrap();
+    let sim = &t.cfg.sim;
+    let mut env = Env::new(&map, sim);
+    env.reset(&Drawer::new(&map, sim).unwrap().train_episode(5, 0).unwrap());
+    let mut planner = Planner::new(sim);
+    planner.begin(&env);
+    assert_eq!(planner.verdict(), Some(Verdict::Solved));
+    assert!(first.demo && first.event == Event::Reach && first.sigma == 0.0);
+    let plan: Vec<f32> = planner.plan().iter().map(|&a| a as f32).collect();
+    assert_eq!(t.replay.act[..first.steps as usize], plan[..]);
+    let mut demos = 1;
+    for _ in 1..6 {
+        let s = t.run_episode().unwrap();
+        demos += u32::from(s.demo);
+        assert!(
+            !s.demo || (s.event == Event::Reach && s.sigma == 0.0),
+            "{s:?}"
+        );
+    }
+    assert!(demos >= 4, "{demos} of 6 episodes demonstrated");
+    // At 0 no episode is; at a share, about that share (from a stream of its own).
+    let train = |c: Config, stem: &str| train_into(&dir, c, 5, stem, None);
+    let (plain, _) = train(cfg(0.0), "plain");
+    let (half, _) = train(cfg(0.5), "half");
+    assert!(plain.agent.actor_p != half.agent.actor_p);
+    let noise0 = |stem: &str| {
+        std::fs::read_to_string(dir.join(format!("{stem}.csv")))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .filter(|r| r.split(',').nth(9) == Some("0"))
+            .count()
+    };
+    assert_eq!(noise0("plain"), 0);
+    assert!((1..6).contains(&noise0("half")), "{}", noise0("half"));
+    resumes_into(&dir, cfg(0.5), 5, (&half, "half"), "part");
+    written_only_when_on(&dir, ("half", "demos = 0.5"), ("plain", "demos"));
+    set_refused(
+        &dir,
+        "train.demos",
+        &["-0.5", "2", "nan"],
+        "train.demos is a share of the training episodes",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

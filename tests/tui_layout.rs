@@ -75,6 +75,7 @@ fn snapshot() -> Snapshot {
             last_selection: Some((1000, 0.71, "Env-2".into())),
             done: None,
             sigma: 0.213,
+            demo: false,
             critic_loss: Some(0.00412),
             mean_q: Some(0.325),
             max_q: Some(1.204),
@@ -647,4 +648,22 @@ fn the_stage_line_names_generators_and_maps_off_the_schedule() {
         "{text}"
     );
     assert!(!text.contains("4/3"), "{text}");
+}
+
+#[test]
+fn a_demonstration_says_the_planner_drives_in_place_of_the_noise() {
+    let mut s = snapshot();
+    s.controller = "planner (demonstration)".into();
+    let t = s.train.as_mut().unwrap();
+    t.demo = true;
+    let mut a = app();
+    a.update(Msg::Snapshot(Box::new(s)));
+    for (w, h) in [(120u16, 40u16), (80, 24)] {
+        let text = format!("{}", draw(&a, w, h).backend());
+        assert!(
+            text.contains("planner demo   updates 187654"),
+            "{w}x{h}:\n{text}"
+        );
+        assert!(!text.contains("0.213"), "{w}x{h}:\n{text}");
+    }
 }

@@ -84,6 +84,12 @@ pub struct TrainConfig {
     /// same either way.
     #[serde(skip_serializing_if = "crate::sim::config::is_zero")]
     pub actor_average: f64,
+    /// Not in the paper (its 0: off, and not written to files): the share of the training
+    /// episodes the privileged planner drives instead of the noisy actor, its plan's steps
+    /// stored and learned from like any other (demonstrations, as in DDPGfD). An episode it
+    /// finds no plan for is the actor's as usual.
+    #[serde(skip_serializing_if = "crate::sim::config::is_zero")]
+    pub demos: f64,
 }
 
 impl Default for TrainConfig {
@@ -107,6 +113,7 @@ impl Default for TrainConfig {
             ddpg: DdpgConfig::default(),
             noise: NoiseConfig::default(),
             actor_average: 0.0,
+            demos: 0.0,
         }
     }
 }
@@ -177,6 +184,12 @@ impl TrainConfig {
         if !(avg == 0.0 || (1e-6..=1.0).contains(&avg)) {
             return Err(format!(
                 "train.actor_average must be 0 (off) or in [1e-6, 1], got {avg}"
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.demos) {
+            return Err(format!(
+                "train.demos is a share of the training episodes: between 0 and 1, got {}",
+                self.demos
             ));
         }
         if self.select_seed > i64::MAX as u64 {

@@ -11,14 +11,17 @@ use super::noise::Noise;
 use super::nstep::NStep;
 use super::replay::{Batch, Replay};
 use crate::config::Config;
+use crate::controller::Controller;
 use crate::eval::{self, MapReport};
 use crate::map::Map;
 use crate::mapgen::{Kind, MapSource};
 use crate::memory::ScanMemory;
+use crate::planner::{Planner, Verdict};
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
 use crate::sim::range_inputs::RangeScale;
 use crate::sim::{Drawer, Env, Event, SimConfig};
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 /// One finished training episode, as the CSV log and the UI see it.
@@ -38,6 +41,8 @@ pub struct EpisodeSummary {
     /// Share of the episode's steps whose noiseless action μ(s) was within 0.01 of ±1: a
     /// DDPG actor stuck at tanh's flat ends spins in circles (the paper's failed runs).
     pub saturated: f64,
+    /// The planner drove the episode (`train.demos`); its log row reads noise 0.
+    pub demo: bool,
 }
 
 pub const CSV_HEADER: &str =
@@ -120,6 +125,8 @@ struct Current {
     q: f64,
     q_max: f64,
     saturated: u32,
+    /// The planner drives this episode (`train.demos`).
+    demo: bool,
 }
 
 /// The best noiseless actor found by the selection evaluation.
@@ -146,6 +153,8 @@ pub struct Trainer {
     /// The episode's observations with the earlier scans the networks read.
     memory: ScanMemory,
     noise: Noise,
+    /// The demonstrator of `train.demos` (> 0).
+    planner: Option<Planner>,
     batch: Batch,
     /// The scale the auxiliary head's clearance is read on (`train.ddpg.aux_clearance` > 0).
     clearance: Option<RangeScale>,
@@ -248,6 +257,7 @@ impl Trainer {
             clearance: (t.ddpg.aux_clearance > 0.0).then(|| RangeScale::of(&cfg.sim)),
             memory: ScanMemory::new(cfg.sim.beams, t.net.past_scans, t.net.past_stride),
             noise: Noise::default(),
+            planner: (t.demos > 0.0).then(|| Planner::new(&cfg.sim)),
             agent,
             stages,
             seed,
@@ -328,6 +338,11 @@ impl Trainer {
         self.cur.is_some()
     }
 
+    /// The planner drives the episode under way (`train.demos`).
+    pub fn demonstrating(&self) -> bool {
+        self.cur.as_ref().is_some_and(|c| c.demo)
+    }
+
     /// Abandons the episode under way (the session's "next episode"): the next step starts a
     /// fresh one. What it stored in the replay memory stays; with `n_step` > 1 the steps
     /// still pending in the window (at most n − 1) are dropped when the next one begins, as at
@@ -373,6 +388,18 @@ impl Trainer {
             .train_episode(self.seed, e.saturating_sub(s.first))?;
         self.memory.start(s.env.reset(&spec));
         self.noise.reset();
+        // A demonstration: the coin from a stream of its own, then the plan; an episode the
+        // planner solves no plan for is the actor's.
+        let demo = match &mut self.planner {
+            Some(p)
+                if seed::rng(self.seed, Stream::TrainDemo, 0, e).random::<f64>()
+                    < self.cfg.train.demos =>
+            {
+                p.begin(&s.env);
+                p.verdict() == Some(Verdict::Solved)
+            }
+            _ => false,
+        };
         // The one place the window is emptied: every way an episode ends without its last
         // step (abandoned, a map switch, a restore) sets `cur` to None and so comes here
         // before the next push.
@@ -381,7 +408,11 @@ impl Trainer {
             stage,
             noise_rng: seed::rng(self.seed, Stream::Noise, 0, e),
             replay_rng: seed::rng(self.seed, Stream::Replay, 0, e),
-            sigma: self.cfg.train.noise.sigma(e, total),
+            sigma: if demo {
+                0.0
+            } else {
+                self.cfg.train.noise.sigma(e, total)
+            },
             beta: self.cfg.train.ddpg.priority_beta_at(e, total),
             ret: 0.0,
             updates: 0,
@@ -389,6 +420,7 @@ impl Trainer {
             q: 0.0,
             q_max: f64::NEG_INFINITY,
             saturated: 0,
+            demo,
         });
         Ok(())
     }
@@ -403,13 +435,19 @@ impl Trainer {
         let cur = self.cur.as_mut().expect("episode under way");
         let env = &mut self.stages[cur.stage].env;
 
-        // Act: μ(s) plus exploration noise, clipped to the action range.
-        let mu = f64::from(self.agent.act(self.memory.input()));
-        cur.saturated += u32::from(mu.abs() > 0.99);
-        let noise = self
-            .noise
-            .sample(&self.cfg.train.noise, cur.sigma, &mut cur.noise_rng);
-        let a = (mu + noise).clamp(-1.0, 1.0);
+        // Act: μ(s) plus exploration noise, clipped to the action range; in a demonstration
+        // the plan's next action.
+        let a = match &mut self.planner {
+            Some(p) if cur.demo => p.act(self.memory.input()),
+            _ => {
+                let mu = f64::from(self.agent.act(self.memory.input()));
+                cur.saturated += u32::from(mu.abs() > 0.99);
+                let noise = self
+                    .noise
+                    .sample(&self.cfg.train.noise, cur.sigma, &mut cur.noise_rng);
+                (mu + noise).clamp(-1.0, 1.0)
+            }
+        };
 
         // Step and store. Only reach and collision terminate; the step limit truncates, and
         // the update bootstraps through it.
@@ -508,6 +546,7 @@ impl Trainer {
             sigma: cur.sigma,
             saturated: f64::from(cur.saturated)
                 / f64::from(self.stages[cur.stage].env.steps().max(1)),
+            demo: cur.demo,
         };
         self.episode += 1;
         Ok(Some(summary))

@@ -604,10 +604,11 @@ fn render_panel(f: &mut Frame, app: &App, s: &Snapshot, area: Rect) {
         if let Some(done) = &t.done {
             lines.push(Line::styled(done.clone(), bold));
         }
-        lines.push(Line::from(format!(
-            "noise σ  {:.3}   updates {}",
-            t.sigma, t.updates
-        )));
+        lines.push(Line::from(if t.demo {
+            format!("planner demo   updates {}", t.updates)
+        } else {
+            format!("noise σ  {:.3}   updates {}", t.sigma, t.updates)
+        }));
         lines.push(Line::from(format!("critic loss {}", opt(t.critic_loss, 5))));
         lines.push(Line::from(format!(
             "Q mean {}  max {}",
