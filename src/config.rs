@@ -108,9 +108,11 @@ impl Config {
         let obs = self.input_len() as f64;
         let d = &self.train.ddpg;
         // Per transition: observation, next observation, action, reward, terminal flag; with
-        // prioritised replay its f32 priority and at most 4 f64 sums (a power-of-two tree).
+        // prioritised replay its f32 priority and at most 4 f64 sums (a power-of-two tree);
+        // with demonstrations their f32 mark.
         let priority = if d.priority_alpha > 0.0 { 36.0 } else { 0.0 };
-        let replay = d.replay_capacity as f64 * ((2.0 * obs + 3.0) * 4.0 + priority);
+        let mark = if self.train.demos > 0.0 { 4.0 } else { 0.0 };
+        let replay = d.replay_capacity as f64 * ((2.0 * obs + 3.0) * 4.0 + priority + mark);
         if replay > REPLAY_BUDGET {
             return Err(format!(
                 "train.ddpg.replay_capacity = {} needs {:.1} GiB of replay memory, over the {:.0} GiB budget",
@@ -198,6 +200,8 @@ impl Config {
                     .or_insert_with(|| self.train.ddpg.priority_beta.into());
                 ddpg.entry("aux_clearance")
                     .or_insert_with(|| self.train.ddpg.aux_clearance.into());
+                ddpg.entry("demo_bc")
+                    .or_insert_with(|| self.train.ddpg.demo_bc.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");
@@ -570,6 +574,15 @@ mod tests {
             ("train.demos=1.5", "train.demos is a share"),
             ("train.demos=-0.1", "train.demos is a share"),
             ("train.demos=nan", "train.demos is a share"),
+            ("train.ddpg.demo_bc=1", "set train.demos too"),
+            (
+                "train.ddpg.demo_bc=-1",
+                "train.ddpg.demo_bc must be in [0, 100]",
+            ),
+            (
+                "train.ddpg.demo_bc=inf",
+                "train.ddpg.demo_bc must be in [0, 100]",
+            ),
             (
                 "sim.hard_start_gap=0",
                 "sim.hard_start_gap must be positive",
@@ -623,10 +636,15 @@ mod tests {
     fn demos_take_a_set_and_are_written_only_when_on() {
         let paper = toml::to_string(&Config::default()).unwrap();
         assert!(!paper.contains("demos"), "{paper}");
-        let cfg = Config::load_with_overrides(None, &sets(&["train.demos=0.25"])).unwrap();
-        assert_eq!(cfg.train.demos, 0.25);
+        assert!(!paper.contains("demo_bc"), "{paper}");
+        let on = ["train.demos=0.25", "train.ddpg.demo_bc=2"];
+        let cfg = Config::load_with_overrides(None, &sets(&on)).unwrap();
+        assert_eq!((cfg.train.demos, cfg.train.ddpg.demo_bc), (0.25, 2.0));
         let text = toml::to_string(&cfg).unwrap();
-        assert!(text.contains("demos = 0.25"), "{text}");
+        assert!(
+            text.contains("demos = 0.25") && text.contains("demo_bc = 2.0"),
+            "{text}"
+        );
         let back: Config = toml::from_str(&text).unwrap();
         assert_eq!(back.train, cfg.train);
     }

@@ -1830,8 +1830,30 @@ fn demos_drive_their_share_of_the_episodes_by_the_plan_and_resume_byte_identical
     };
     assert_eq!(noise0("plain"), 0);
     assert!((1..6).contains(&noise0("half")), "{}", noise0("half"));
+    // The memory marks the demonstrations' transitions, and only theirs.
+    let demo_steps: u32 = std::fs::read_to_string(dir.join("half.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter(|r| r.split(',').nth(9) == Some("0"))
+        .map(|r| r.split(',').nth(3).unwrap().parse::<u32>().unwrap())
+        .sum();
+    let marked = half.replay.demo.iter().filter(|&&d| d == 1.0).count();
+    assert_eq!(marked, demo_steps as usize);
+    assert_eq!(half.replay.demo.len(), half.replay.capacity);
+    assert!(plain.replay.demo.is_empty());
     resumes_into(&dir, cfg(0.5), 5, (&half, "half"), "part");
     written_only_when_on(&dir, ("half", "demos = 0.5"), ("plain", "demos"));
+    // Cloning the demonstrations (the marks drive it) is another run, and resumes too.
+    let with_bc = || {
+        let mut c = cfg(0.5);
+        c.train.ddpg.demo_bc = 1.0;
+        c
+    };
+    let (bc, _) = train(with_bc(), "bc");
+    assert!(bc.agent.actor_p != half.agent.actor_p);
+    resumes_into(&dir, with_bc(), 5, (&bc, "bc"), "bc-part");
+    written_only_when_on(&dir, ("bc", "demo_bc = 1.0"), ("half", "demo_bc"));
     set_refused(
         &dir,
         "train.demos",

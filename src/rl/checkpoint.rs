@@ -92,6 +92,9 @@ fn tensors(t: &Trainer) -> Vec<Out<'_>> {
     if let Some(p) = &r.priorities {
         out.push(flat("replay.priority", &p.leaf));
     }
+    if !r.demo.is_empty() {
+        out.push(flat("replay.demo", &r.demo));
+    }
     out
 }
 
@@ -265,6 +268,27 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             (None, _) => bail!(
                 "{shown}: it holds replay priorities, but its embedded config has \
                  train.ddpg.priority_alpha = 0: a run cannot resume under another config"
+            ),
+        }
+        match (r.demo.is_empty(), file.holds("replay.demo")) {
+            (false, true) => {
+                file.read_into("replay.demo", &[cap], &mut r.demo)
+                    .map_err(err)?;
+                if let Some(i) = r.demo.iter().position(|&d| d != 0.0 && d != 1.0) {
+                    bail!(
+                        "{shown}: replay slot {i} is marked {} (a demonstration is 1, else 0)",
+                        r.demo[i]
+                    );
+                }
+            }
+            (true, false) => {}
+            (false, false) => bail!(
+                "{shown}: its embedded config has train.demos > 0, but it holds no marks of \
+                 which transitions are demonstrations"
+            ),
+            (true, true) => bail!(
+                "{shown}: it marks demonstrations in the replay memory, but its embedded \
+                 config has train.demos = 0: a run cannot resume under another config"
             ),
         }
     }

@@ -67,7 +67,18 @@ pub struct DdpgConfig {
     /// obstacle, which is what the late collisions misjudge (README).
     #[serde(skip_serializing_if = "is_zero")]
     pub aux_clearance: f64,
+    /// Not in the paper (its 0 is left out of written files): the weight λ of a behaviour
+    /// cloning term on the demonstrations' samples (`train.demos`), filtered by the critic
+    /// (Nair et al., 2018): the actor's loss becomes −mean Q(s, μ(s)) + λ · (1/N) Σ over the
+    /// batch's demonstration samples whose Q(s, a) > Q(s, μ(s)) of (μ(s) − a)². The critic
+    /// only learns the value of the plan's actions where they are taken; the term carries
+    /// the actor to them where the critic agrees they are better than its own.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub demo_bc: f64,
 }
+
+/// `train.ddpg.demo_bc` at most: past it the term would drown the critic's gradient.
+pub const MAX_DEMO_BC: f64 = 100.0;
 
 /// `train.ddpg.priority_beta` unless set: Schaul et al.'s β₀.
 pub const DEFAULT_PRIORITY_BETA: f64 = 0.4;
@@ -107,6 +118,7 @@ impl Default for DdpgConfig {
             priority_alpha: 0.0,
             priority_beta: DEFAULT_PRIORITY_BETA,
             aux_clearance: 0.0,
+            demo_bc: 0.0,
         }
     }
 }
@@ -192,6 +204,12 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg.aux_clearance must be 0 or in [{MIN_AUX_CLEARANCE}, \
                  {MAX_AUX_CLEARANCE}], got {aux}"
+            ));
+        }
+        if !(self.demo_bc.is_finite() && (0.0..=MAX_DEMO_BC).contains(&self.demo_bc)) {
+            return Err(format!(
+                "train.ddpg.demo_bc must be in [0, {MAX_DEMO_BC}], got {}",
+                self.demo_bc
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {
@@ -317,6 +335,8 @@ struct Buffers {
     ascend: Vec<f32>,
     a_next: Vec<f32>,
     a_pi: Vec<f32>,
+    /// Q(s, μ(s)) per sample, for the behaviour cloning term's filter (`demo_bc` > 0).
+    q_pi: Vec<f32>,
     /// TD3: the twin's caches for Q2(s, a) and Q2'(s', ·), and Q2(s, a) (batch × outputs).
     twin_c: CriticCache,
     twin_tc: CriticCache,
@@ -420,6 +440,7 @@ impl Ddpg {
                 .collect(),
             a_next: vec![0.0; n],
             a_pi: vec![0.0; n],
+            q_pi: vec![0.0; n],
             twin_c: critic.cache(0),
             twin_tc: critic.cache(0),
             q2: Vec::new(),
@@ -580,6 +601,7 @@ impl Ddpg {
         let gamma = (0..self.cfg.n_step).fold(1.0f64, |g, _| g * self.cfg.gamma) as f32;
         let tau = self.cfg.tau as f32;
         let aux_w = self.cfg.aux_clearance as f32;
+        let bc = self.cfg.demo_bc as f32;
         let k = self.critic.outputs;
         let actor_step = self.actor_steps_next();
         let Ddpg {
@@ -628,6 +650,7 @@ impl Ddpg {
             ascend,
             a_next,
             a_pi,
+            q_pi,
             twin_c,
             twin_tc,
             q2,
@@ -689,7 +712,12 @@ impl Ddpg {
             let actor_half = || {
                 if actor_step {
                     a_pi.copy_from_slice(actor.forward_with(actor_p, wa, &b.obs, n, actor_c));
-                    critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
+                    let q = critic.forward_with(critic_p, wc, &b.obs, a_pi, n, critic_ac);
+                    if bc > 0.0 {
+                        for (qp, q) in q_pi.iter_mut().zip(q.chunks_exact(k)) {
+                            *qp = q[0];
+                        }
+                    }
                     // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
                     critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
                 }
@@ -704,6 +732,10 @@ impl Ddpg {
             } else {
                 join(parallel, target_half, actor_half);
             }
+        }
+
+        if actor_step && bc > 0.0 {
+            clone_demos(da, a_pi, q_pi, q, k, b, bc);
         }
 
         // Eq. 2: L = mean (y − Q)², so dL/dQ = 2 (Q − y) / N. TD3 reports the first critic's.
@@ -821,6 +853,27 @@ impl Ddpg {
             },
         );
         stats
+    }
+}
+
+/// Adds the behaviour cloning term's gradient to the actor's `da` = dL/dμ(s): for each
+/// demonstration sample whose Q(s, a) (`q`, the critic's outputs, Q first of `k`) exceeds
+/// Q(s, μ(s)) (`q_pi`), d/dμ of (λ/N)(μ − a)² = 2λ(μ − a)/N. A sample not a
+/// demonstration's, or one the critic rates below the actor's own action, adds nothing.
+fn clone_demos(
+    da: &mut [f32],
+    a_pi: &[f32],
+    q_pi: &[f32],
+    q: &[f32],
+    k: usize,
+    b: &Batch,
+    bc: f32,
+) {
+    let n = b.n as f32;
+    for i in 0..b.n {
+        if b.demo[i] > 0.0 && q[i * k] > q_pi[i] {
+            da[i] += 2.0 * bc * (a_pi[i] - b.act[i]) / n;
+        }
     }
 }
 
@@ -1137,6 +1190,129 @@ mod tests {
             let want = 0.01 * d.actor_p[i] + 0.99 * old_t[i];
             assert!((d.actor_t[i] - want).abs() < 1e-6);
         }
+    }
+
+    /// A batch whose samples 0 and 1 are demonstrations of the action the critic rates
+    /// highest and lowest, sample 2 one of the action it rates highest but not marked, and
+    /// sample 3 a demonstration of that best action.
+    fn demo_batch(d: &Ddpg) -> Batch {
+        let mut b = batch(4, 8, 0.0);
+        let mut cc = d.critic.cache(1);
+        for i in 0..4 {
+            let obs = &b.obs[i * 8..(i + 1) * 8];
+            let mut q_of = |a: f32| d.critic.forward(&d.critic_p, obs, &[a], 1, &mut cc)[0];
+            let grid: Vec<f32> = (0..=40).map(|j| j as f32 / 20.0 - 1.0).collect();
+            let best = grid
+                .iter()
+                .copied()
+                .fold(-1.0, |m, a| if q_of(a) > q_of(m) { a } else { m });
+            let worst = grid
+                .iter()
+                .copied()
+                .fold(-1.0, |m, a| if q_of(a) < q_of(m) { a } else { m });
+            b.act[i] = if i == 1 { worst } else { best };
+            b.demo[i] = if i == 2 { 0.0 } else { 1.0 };
+        }
+        b
+    }
+
+    #[test]
+    fn the_cloning_term_is_the_gradient_of_the_filtered_squared_error_on_demonstrations() {
+        let lambda = 0.7f32;
+        // An output layer drawn large enough that the term's gradient reaches every layer.
+        let plain = agent_with(
+            4,
+            &NetConfig {
+                output_init: 0.3,
+                ..small()
+            },
+        );
+        let b = demo_batch(&plain);
+        // Which samples pass the filter, at the parameters the update starts from.
+        let mut ac = plain.actor.cache(4);
+        let mu = plain
+            .actor
+            .forward(&plain.actor_p, &b.obs, 4, &mut ac)
+            .to_vec();
+        let mut cc = plain.critic.cache(4);
+        let q_pi = plain
+            .critic
+            .forward(&plain.critic_p, &b.obs, &mu, 4, &mut cc)
+            .to_vec();
+        let q_a = plain
+            .critic
+            .forward(&plain.critic_p, &b.obs, &b.act, 4, &mut cc)
+            .to_vec();
+        let pass: Vec<bool> = (0..4)
+            .map(|i| b.demo[i] > 0.0 && q_a[i] > q_pi[i])
+            .collect();
+        assert_eq!(
+            pass,
+            [true, false, false, true],
+            "q(s, a) {q_a:?}, q(s, mu) {q_pi:?}"
+        );
+        let (mut without, mut with) = (plain.clone(), plain.clone());
+        with.cfg.demo_bc = f64::from(lambda);
+        without.update(&b, false);
+        with.update(&b, false);
+        // The critic's step is the same; the actor's gradient differs by the term's.
+        assert_eq!(without.critic_p, with.critic_p);
+        let term = |p: &[f32]| -> f64 {
+            let mut ac = plain.actor.cache(4);
+            let mu = plain.actor.forward(p, &b.obs, 4, &mut ac);
+            (0..4)
+                .filter(|&i| pass[i])
+                .map(|i| f64::from(lambda) * f64::from(mu[i] - b.act[i]).powi(2) / 4.0)
+                .sum()
+        };
+        let eps = 1e-3f32;
+        let mut checked = 0;
+        let largest = with
+            .actor_g
+            .iter()
+            .zip(&without.actor_g)
+            .map(|(w, o)| (w - o).abs())
+            .fold(0.0, f32::max);
+        assert!(largest > 1e-4, "the term moved no gradient: {largest}");
+        for j in 0..plain.actor_p.len() {
+            let got = f64::from(with.actor_g[j] - without.actor_g[j]);
+            // Below this the f32 forward's rounding (~1e-5 in a difference quotient) rules.
+            if got.abs() < 1e-3 {
+                continue;
+            }
+            let mut p = plain.actor_p.clone();
+            let at = term(&p);
+            p[j] += eps;
+            let up = term(&p);
+            p[j] -= 2.0 * eps;
+            let down = term(&p);
+            let fd = (up - down) / (2.0 * f64::from(eps));
+            // A ReLU kink within eps of the point: the one-sided quotients disagree.
+            let (right, left) = ((up - at) / f64::from(eps), (at - down) / f64::from(eps));
+            if (right - left).abs() > 0.1 * fd.abs() {
+                continue;
+            }
+            assert!(
+                (got - fd).abs() <= 2e-2 * fd.abs() + 2e-5,
+                "param {j}: {got} against {fd}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 10, "{checked} parameters checked");
+        // Without marks the term is nothing, bit for bit, on one thread or two.
+        let mut unmarked = b.clone();
+        unmarked.demo.fill(0.0);
+        let (mut off, mut on, mut two) = (plain.clone(), plain.clone(), plain.clone());
+        on.cfg.demo_bc = 1.0;
+        two.cfg.demo_bc = 1.0;
+        off.update(&unmarked, false);
+        on.update(&unmarked, false);
+        assert_eq!(off.actor_p, on.actor_p);
+        let mut one = plain.clone();
+        one.cfg.demo_bc = 1.0;
+        one.update(&b, false);
+        two.update(&b, true);
+        assert_eq!(one.actor_p, two.actor_p);
     }
 
     #[test]

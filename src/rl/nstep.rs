@@ -26,6 +26,8 @@ pub struct NStep {
     /// Index of the oldest pending step, and how many are pending.
     head: usize,
     len: usize,
+    /// The pending steps are a demonstration's.
+    demo: bool,
 }
 
 impl NStep {
@@ -40,6 +42,7 @@ impl NStep {
             rew: vec![0.0; n],
             head: 0,
             len: 0,
+            demo: false,
         }
     }
 
@@ -55,7 +58,9 @@ impl NStep {
 
     /// One environment step: `obs`, the action, the reward, then `next` and how the step
     /// ended (`terminated`: reach or collision; `done`: the episode is over, by either or by
-    /// the step limit). Pushes every transition the step completes into `replay`.
+    /// the step limit). Pushes every transition the step completes into `replay`, marked a
+    /// demonstration's when `demo` (an episode is one or the other throughout, and the
+    /// window never outlives its episode).
     #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
@@ -66,12 +71,14 @@ impl NStep {
         next: &[f32],
         terminated: bool,
         done: bool,
+        demo: bool,
     ) {
         if self.n == 1 {
             // The paper's one-step transition, exactly as it always was stored.
-            replay.push(obs, act, rew as f32, next, terminated);
+            replay.push_marked(obs, act, rew as f32, next, terminated, demo);
             return;
         }
+        self.demo = demo;
         let slot = (self.head + self.len) % self.n;
         self.obs[slot * self.obs_len..(slot + 1) * self.obs_len].copy_from_slice(obs);
         self.act[slot] = act;
@@ -97,12 +104,13 @@ impl NStep {
             ret = self.rew[(self.head + k) % self.n] + self.gamma * ret;
         }
         let h = self.head;
-        replay.push(
+        replay.push_marked(
             &self.obs[h * self.obs_len..(h + 1) * self.obs_len],
             self.act[h],
             ret as f32,
             next,
             terminated,
+            self.demo,
         );
         self.head = (self.head + 1) % self.n;
         self.len -= 1;
@@ -129,6 +137,7 @@ mod tests {
                 &[kf + 1.0],
                 end && terminated,
                 end,
+                false,
             );
         }
         assert_eq!(w.pending(), 0, "an episode's end leaves nothing pending");
@@ -199,11 +208,35 @@ mod tests {
     fn a_cleared_window_forgets_its_steps() {
         let mut r = Replay::new(8, 1);
         let mut w = NStep::new(3, 0.5, 1);
-        w.push(&mut r, &[0.0], 0.0, 1.0, &[1.0], false, false);
-        w.push(&mut r, &[1.0], 1.0, 1.0, &[2.0], false, false);
+        w.push(&mut r, &[0.0], 0.0, 1.0, &[1.0], false, false, false);
+        w.push(&mut r, &[1.0], 1.0, 1.0, &[2.0], false, false, false);
         w.clear();
-        w.push(&mut r, &[9.0], 9.0, 1.0, &[10.0], true, true);
+        w.push(&mut r, &[9.0], 9.0, 1.0, &[10.0], true, true, false);
         assert_eq!(r.len, 1);
         assert_eq!((r.obs[0], r.rew[0]), (9.0, 1.0));
+    }
+
+    #[test]
+    fn a_demonstrations_transitions_are_marked_and_the_next_episodes_are_not() {
+        for n in [1, 3] {
+            let mut r = Replay::new(32, 1).with_demos(true);
+            let mut w = NStep::new(n, 0.5, 1);
+            for (episode, demo) in [(0, true), (1, false)] {
+                for k in 0..5 {
+                    let x = (10 * episode + k) as f32;
+                    w.push(&mut r, &[x], x, 1.0, &[x + 1.0], k == 4, k == 4, demo);
+                }
+            }
+            assert_eq!(r.len, 10, "n = {n}");
+            for i in 0..r.len {
+                // Each slot's observation tells its episode.
+                let want = if r.obs[i] < 10.0 { 1.0 } else { 0.0 };
+                assert_eq!(r.demo[i], want, "n = {n}, slot {i}");
+            }
+        }
+        // A memory that does not mark holds no marks.
+        let mut r = Replay::new(4, 1);
+        NStep::new(1, 0.5, 1).push(&mut r, &[0.0], 0.0, 1.0, &[1.0], true, true, true);
+        assert!(r.demo.is_empty());
     }
 }

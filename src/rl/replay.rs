@@ -20,6 +20,9 @@ pub struct Replay {
     pub pos: usize,
     /// Prioritised replay's priorities (none: uniform sampling).
     pub priorities: Option<Priorities>,
+    /// 1.0 where the transition is a demonstration's (`train.demos`); empty when the run
+    /// has none.
+    pub demo: Vec<f32>,
 }
 
 /// A sampled batch (row-major), sized once.
@@ -40,6 +43,8 @@ pub struct Batch {
     /// The critic's auxiliary target for each sample (`train.ddpg.aux_clearance`; the
     /// trainer fills it from `next`, and leaves it 0 without the head).
     pub aux: Vec<f32>,
+    /// 1.0 where the sample is a demonstration's (0 in a run without them).
+    pub demo: Vec<f32>,
 }
 
 impl Batch {
@@ -55,6 +60,7 @@ impl Batch {
             idx: vec![0; n],
             weight: vec![1.0; n],
             aux: vec![0.0; n],
+            demo: vec![0.0; n],
         }
     }
 }
@@ -72,7 +78,18 @@ impl Replay {
             len: 0,
             pos: 0,
             priorities: None,
+            demo: Vec::new(),
         }
+    }
+
+    /// Marking which transitions are demonstrations' (`train.demos` > 0).
+    pub fn with_demos(mut self, on: bool) -> Replay {
+        self.demo = if on {
+            vec![0.0; self.capacity]
+        } else {
+            Vec::new()
+        };
+        self
     }
 
     /// With prioritised replay at exponent `alpha` (0: uniform, and no tree).
@@ -82,8 +99,24 @@ impl Replay {
     }
 
     pub fn push(&mut self, obs: &[f32], act: f32, rew: f32, next: &[f32], terminated: bool) {
+        self.push_marked(obs, act, rew, next, terminated, false);
+    }
+
+    /// `push`, marking the transition a demonstration's or not (in a memory that marks).
+    pub fn push_marked(
+        &mut self,
+        obs: &[f32],
+        act: f32,
+        rew: f32,
+        next: &[f32],
+        terminated: bool,
+        demo: bool,
+    ) {
         let n = self.obs_len;
         let i = self.pos;
+        if let Some(d) = self.demo.get_mut(i) {
+            *d = if demo { 1.0 } else { 0.0 };
+        }
         self.obs[i * n..(i + 1) * n].copy_from_slice(obs);
         self.next[i * n..(i + 1) * n].copy_from_slice(next);
         self.act[i] = act;
@@ -115,6 +148,9 @@ impl Replay {
             out.act[r] = self.act[i];
             out.rew[r] = self.rew[i];
             out.term[r] = self.term[i];
+            if let Some(&d) = self.demo.get(i) {
+                out.demo[r] = d;
+            }
         }
     }
 

@@ -251,7 +251,8 @@ impl Trainer {
         Ok(Trainer {
             actor_avg,
             replay: Replay::new(t.ddpg.replay_capacity, obs_len)
-                .with_priorities(t.ddpg.priority_alpha),
+                .with_priorities(t.ddpg.priority_alpha)
+                .with_demos(t.demos > 0.0),
             window: NStep::new(t.ddpg.n_step, t.ddpg.gamma, obs_len),
             batch: Batch::new(t.ddpg.batch, obs_len),
             clearance: (t.ddpg.aux_clearance > 0.0).then(|| RangeScale::of(&cfg.sim)),
@@ -461,6 +462,7 @@ impl Trainer {
             self.memory.input(),
             step.terminated,
             step.done(),
+            cur.demo,
         );
         cur.ret += step.reward;
         self.total_steps += 1;
