@@ -1854,6 +1854,24 @@ fn demos_drive_their_share_of_the_episodes_by_the_plan_and_resume_byte_identical
     assert!(bc.agent.actor_p != half.agent.actor_p);
     resumes_into(&dir, with_bc(), 5, (&bc, "bc"), "bc-part");
     written_only_when_on(&dir, ("bc", "demo_bc = 1.0"), ("half", "demo_bc"));
+    // A checkpoint's marks must be marks, and agree with its config.
+    let ckpt = dir.join("edited.ckpt.safetensors");
+    let refused = |t: &Trainer, why: &str| {
+        checkpoint::save(t, &ckpt, 0.0).unwrap();
+        let e = checkpoint::load(&ckpt).err().expect("refused").to_string();
+        assert!(e.contains(why), "{e}");
+    };
+    let mut t = half;
+    t.replay.demo[1] = 0.5;
+    refused(&t, "replay slot 1 is marked 0.5");
+    t.cfg.train.demos = 0.0;
+    refused(
+        &t,
+        "marks demonstrations in the replay memory, but its embedded config has train.demos = 0",
+    );
+    let mut t = plain;
+    t.cfg.train.demos = 0.5;
+    refused(&t, "holds no marks of which transitions are demonstrations");
     set_refused(
         &dir,
         "train.demos",
