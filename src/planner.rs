@@ -93,6 +93,31 @@ impl Planner {
     pub fn plan(&self) -> &[f64] {
         &self.plan
     }
+
+    /// `begin` without the proof when the search finds nothing (training's demonstrations
+    /// need a plan, not a verdict on its absence): whether `env`'s episode has a plan, which
+    /// `act` then plays. The verdict is `Solved` or none.
+    pub fn search_only(&mut self, env: &Env) -> bool {
+        let world = env.world();
+        let (start, target) = (env.pose(), env.target());
+        let h = Heuristic::new(world, target, &self.cfg);
+        let (plan, expanded) = search(world, start, target, &self.cfg, &h);
+        self.expanded = expanded;
+        self.proof_cells = 0;
+        self.next = 0;
+        self.verdict = None;
+        match plan {
+            Some(p) => {
+                self.plan = p;
+                self.verdict = Some(Verdict::Solved);
+                true
+            }
+            None => {
+                self.plan.clear();
+                false
+            }
+        }
+    }
 }
 
 impl Controller for Planner {
@@ -101,28 +126,15 @@ impl Controller for Planner {
     }
 
     fn begin(&mut self, env: &Env) {
-        let world = env.world();
-        let (start, target) = (env.pose(), env.target());
-        let h = Heuristic::new(world, target, &self.cfg);
-        let (plan, expanded) = search(world, start, target, &self.cfg, &h);
-        self.expanded = expanded;
-        self.proof_cells = 0;
-        self.next = 0;
-        match plan {
-            Some(p) => {
-                self.plan = p;
-                self.verdict = Some(Verdict::Solved);
-            }
-            None => {
-                self.plan.clear();
-                let (proven, cells) = prove_unsolvable(world, start, target, &self.cfg);
-                self.proof_cells = cells;
-                self.verdict = Some(if proven {
-                    Verdict::Unsolvable
-                } else {
-                    Verdict::Undecided
-                });
-            }
+        if !self.search_only(env) {
+            let (proven, cells) =
+                prove_unsolvable(env.world(), env.pose(), env.target(), &self.cfg);
+            self.proof_cells = cells;
+            self.verdict = Some(if proven {
+                Verdict::Unsolvable
+            } else {
+                Verdict::Undecided
+            });
         }
     }
 

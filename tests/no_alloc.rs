@@ -72,6 +72,9 @@ fn training_steps_do_not_allocate() {
             cfg.train.ddpg.priority_alpha = 0.6;
             cfg.train.actor_average = 0.01;
             cfg.sim.reward.r_proximity = -0.1;
+            // Every episode the planner solves a demonstration (planned at its start), cloned.
+            cfg.train.demos = 1.0;
+            cfg.train.ddpg.demo_bc = 1.0;
         }
         cfg.train.net.trunk = vec![64, 64];
         cfg.train.net.critic = vec![64, 64];
@@ -87,6 +90,7 @@ fn training_steps_do_not_allocate() {
         // Start the next episode (episode starts may allocate), then count a stretch of
         // steps inside it.
         t.step().unwrap();
+        assert_eq!(t.demonstrating(), parallel, "the measured episode's driver");
         // Count steps inside the episode; the step that ends it (its summary owns a String)
         // is left out.
         let (mut steps, mut during, mut products, mut tiles, mut in_place) = (0u64, 0, 0, 0, 0);
@@ -108,8 +112,11 @@ fn training_steps_do_not_allocate() {
         }
         assert!(steps >= 5, "episode too short to measure");
         let mode = format!(
-            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}, critic_norm {:?}, updates_per_step {}",
-            t.cfg.train.ddpg.n_step, t.cfg.train.net.critic_norm, t.cfg.train.ddpg.updates_per_step
+            "{algo:?}, parallel {parallel}, bf16 {bf16}, n_step {}, critic_norm {:?}, updates_per_step {}, demos {}",
+            t.cfg.train.ddpg.n_step,
+            t.cfg.train.net.critic_norm,
+            t.cfg.train.ddpg.updates_per_step,
+            t.cfg.train.demos
         );
         let injector = if parallel {
             // One block per 63 jobs, a job per update; and one allocation per pool thread of

@@ -1842,6 +1842,18 @@ fn demos_drive_their_share_of_the_episodes_by_the_plan_and_resume_byte_identical
     assert_eq!(marked, demo_steps as usize);
     assert_eq!(half.replay.demo.len(), half.replay.capacity);
     assert!(plain.replay.demo.is_empty());
+    // n-step transitions carry the mark of their first step: a demonstration ends in a reach,
+    // which flushes its window, so every one of its steps is stored and marked.
+    let mut c = cfg(0.5);
+    c.train.ddpg.n_step = 3;
+    let mut t = Trainer::new(c, 5).unwrap();
+    let mut steps = 0;
+    while !t.finished() {
+        let s = t.run_episode().unwrap();
+        steps += if s.demo { s.steps as usize } else { 0 };
+    }
+    assert!(steps > 0);
+    assert_eq!(t.replay.demo.iter().filter(|&&d| d == 1.0).count(), steps);
     resumes_into(&dir, cfg(0.5), 5, (&half, "half"), "part");
     written_only_when_on(&dir, ("half", "demos = 0.5"), ("plain", "demos"));
     // Cloning the demonstrations (the marks drive it) is another run, and resumes too.

@@ -280,6 +280,12 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
                         r.demo[i]
                     );
                 }
+                if let Some(i) = r.demo[r.len..].iter().position(|&d| d != 0.0) {
+                    bail!(
+                        "{shown}: replay slot {} is marked a demonstration's, but holds no transition",
+                        r.len + i
+                    );
+                }
             }
             (true, false) => {}
             (false, false) => bail!(

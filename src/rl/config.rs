@@ -192,13 +192,6 @@ impl TrainConfig {
                 self.demos
             ));
         }
-        if self.ddpg.demo_bc > 0.0 && self.demos == 0.0 {
-            return Err(format!(
-                "train.ddpg.demo_bc = {} clones demonstrations, and train.demos = 0 makes none: \
-                 set train.demos too",
-                self.ddpg.demo_bc
-            ));
-        }
         if self.select_seed > i64::MAX as u64 {
             return Err(format!(
                 "train.select_seed must be at most {}, got {}",
@@ -229,6 +222,13 @@ impl TrainConfig {
         }
         self.net.validate()?;
         self.ddpg.validate()?;
+        if self.ddpg.demo_bc > 0.0 && self.demos == 0.0 {
+            return Err(format!(
+                "train.ddpg.demo_bc = {} clones demonstrations, and train.demos = 0 makes none: \
+                 set train.demos too",
+                self.ddpg.demo_bc
+            ));
+        }
         self.td3.validate()?;
         self.noise.validate()?;
         if self.stage_plan().iter().map(|s| s.episodes).sum::<u64>() == 0 {

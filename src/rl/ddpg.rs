@@ -1218,15 +1218,37 @@ mod tests {
 
     #[test]
     fn the_cloning_term_is_the_gradient_of_the_filtered_squared_error_on_demonstrations() {
+        // Q alone, and Q beside the auxiliary head (two outputs a sample, Q first).
+        for aux in [0.0, 1.0] {
+            cloning_gradient(aux);
+        }
+        // TD3 steps the actor every second update: on the others the term moves nothing.
+        let mut td3 = td3_agent(4);
+        td3.cfg.demo_bc = 1.0;
+        let b = demo_batch(&td3);
+        for _ in 0..4 {
+            let (before, stepping) = (td3.actor_p.clone(), td3.actor_steps_next());
+            td3.update(&b, false);
+            assert_eq!(td3.actor_p == before, !stepping);
+        }
+    }
+
+    fn cloning_gradient(aux: f64) {
         let lambda = 0.7f32;
         // An output layer drawn large enough that the term's gradient reaches every layer.
-        let plain = agent_with(
-            4,
-            &NetConfig {
-                output_init: 0.3,
-                ..small()
-            },
-        );
+        let cfg = DdpgConfig {
+            batch: 4,
+            aux_clearance: aux,
+            ..DdpgConfig::default()
+        };
+        let net = NetConfig {
+            output_init: 0.3,
+            ..small()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let plain = Ddpg::new(ActorKind::Hierarchical, 5, &net, &cfg, &mut rng);
+        let k = plain.critic.outputs;
+        assert_eq!(k, if aux > 0.0 { 2 } else { 1 });
         let b = demo_batch(&plain);
         // Which samples pass the filter, at the parameters the update starts from.
         let mut ac = plain.actor.cache(4);
@@ -1244,7 +1266,7 @@ mod tests {
             .forward(&plain.critic_p, &b.obs, &b.act, 4, &mut cc)
             .to_vec();
         let pass: Vec<bool> = (0..4)
-            .map(|i| b.demo[i] > 0.0 && q_a[i] > q_pi[i])
+            .map(|i| b.demo[i] > 0.0 && q_a[i * k] > q_pi[i * k])
             .collect();
         assert_eq!(
             pass,

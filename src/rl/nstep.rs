@@ -26,8 +26,8 @@ pub struct NStep {
     /// Index of the oldest pending step, and how many are pending.
     head: usize,
     len: usize,
-    /// The pending steps are a demonstration's.
-    demo: bool,
+    /// Which pending steps are a demonstration's.
+    demo: Vec<bool>,
 }
 
 impl NStep {
@@ -42,7 +42,7 @@ impl NStep {
             rew: vec![0.0; n],
             head: 0,
             len: 0,
-            demo: false,
+            demo: vec![false; n],
         }
     }
 
@@ -59,8 +59,7 @@ impl NStep {
     /// One environment step: `obs`, the action, the reward, then `next` and how the step
     /// ended (`terminated`: reach or collision; `done`: the episode is over, by either or by
     /// the step limit). Pushes every transition the step completes into `replay`, marked a
-    /// demonstration's when `demo` (an episode is one or the other throughout, and the
-    /// window never outlives its episode).
+    /// demonstration's when its first step was (`demo`).
     #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
@@ -78,11 +77,11 @@ impl NStep {
             replay.push_marked(obs, act, rew as f32, next, terminated, demo);
             return;
         }
-        self.demo = demo;
         let slot = (self.head + self.len) % self.n;
         self.obs[slot * self.obs_len..(slot + 1) * self.obs_len].copy_from_slice(obs);
         self.act[slot] = act;
         self.rew[slot] = rew;
+        self.demo[slot] = demo;
         self.len += 1;
         if terminated {
             while self.len > 0 {
@@ -110,7 +109,7 @@ impl NStep {
             ret as f32,
             next,
             terminated,
-            self.demo,
+            self.demo[h],
         );
         self.head = (self.head + 1) % self.n;
         self.len -= 1;

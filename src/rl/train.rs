@@ -16,7 +16,7 @@ use crate::eval::{self, MapReport};
 use crate::map::Map;
 use crate::mapgen::{Kind, MapSource};
 use crate::memory::ScanMemory;
-use crate::planner::{Planner, Verdict};
+use crate::planner::Planner;
 use crate::policy::{EvalSummary, FORMAT_VERSION, Policy, PolicyController, PolicyMeta};
 use crate::seed::{self, Stream};
 use crate::sim::range_inputs::RangeScale;
@@ -396,8 +396,7 @@ impl Trainer {
                 if seed::rng(self.seed, Stream::TrainDemo, 0, e).random::<f64>()
                     < self.cfg.train.demos =>
             {
-                p.begin(&s.env);
-                p.verdict() == Some(Verdict::Solved)
+                p.search_only(&s.env)
             }
             _ => false,
         };
