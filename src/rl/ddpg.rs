@@ -1192,6 +1192,14 @@ mod tests {
         }
     }
 
+    /// The largest |a_i − b_i|.
+    fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f32::max)
+    }
+
     /// A batch whose samples 0 and 1 are demonstrations of the action the critic rates
     /// highest and lowest, sample 2 one of the action it rates highest but not marked, and
     /// sample 3 a demonstration of that best action.
@@ -1289,12 +1297,7 @@ mod tests {
         };
         let eps = 1e-3f32;
         let mut checked = 0;
-        let largest = with
-            .actor_g
-            .iter()
-            .zip(&without.actor_g)
-            .map(|(w, o)| (w - o).abs())
-            .fold(0.0, f32::max);
+        let largest = max_abs_diff(&with.actor_g, &without.actor_g);
         assert!(largest > 1e-4, "the term moved no gradient: {largest}");
         for j in 0..plain.actor_p.len() {
             let got = f64::from(with.actor_g[j] - without.actor_g[j]);
@@ -1401,12 +1404,7 @@ mod tests {
         // Adam moves each weight by at most ~lr per step whatever the gradient's rounding, so
         // after 5 steps the runs stay within a few lr of each other.
         let lr = one.cfg.critic_lr as f32;
-        let worst = one
-            .critic_p
-            .iter()
-            .zip(&f.critic_p)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f32, f32::max);
+        let worst = max_abs_diff(&one.critic_p, &f.critic_p);
         assert!(worst <= 10.0 * lr, "{worst}");
     }
 
