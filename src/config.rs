@@ -222,6 +222,9 @@ impl Config {
                     .or_insert_with(|| self.sim.reward.r_proximity.into());
                 r.entry("proximity_range")
                     .or_insert_with(|| self.sim.reward.proximity_range.into());
+                r.entry("distance").or_insert_with(|| {
+                    toml::Value::try_from(self.sim.reward.distance).expect("a name")
+                });
             }
         }
         for set in sets {
@@ -647,5 +650,21 @@ mod tests {
         );
         let back: Config = toml::from_str(&text).unwrap();
         assert_eq!(back.train, cfg.train);
+    }
+
+    #[test]
+    fn the_geodesic_distance_takes_a_set_and_is_written_only_when_on() {
+        let paper = toml::to_string(&Config::default()).unwrap();
+        assert!(!paper.contains("\ndistance = "), "{paper}");
+        let cfg = Config::load_with_overrides(None, &sets(&["sim.reward.distance=geodesic"]))
+            .unwrap();
+        assert_eq!(cfg.sim.reward.distance, crate::sim::ProgressDistance::Geodesic);
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("distance = \"geodesic\""), "{text}");
+        let back: Config = toml::from_str(&text).unwrap();
+        assert_eq!(back.sim, cfg.sim);
+        let e = Config::load_with_overrides(None, &sets(&["sim.reward.distance=manhattan"]))
+            .unwrap_err();
+        assert!(e.to_string().contains("euclidean"), "{e}");
     }
 }

@@ -19,6 +19,7 @@
 
 use crate::controller::Controller;
 use crate::sim::agent::{Pose, sweep_bound, sweep_touches, wrap_angle};
+use crate::sim::geodesic::{Ordered, PathField};
 use crate::sim::geometry::Vec2;
 use crate::sim::world::World;
 use crate::sim::{Env, SimConfig};
@@ -58,10 +59,6 @@ const MERGE_HEADINGS: usize = 120;
 /// Weight of the heuristic (> 1 trades optimality for speed: the planner wants a plan, not
 /// the shortest).
 const HEURISTIC_WEIGHT: f64 = 2.0;
-/// Cell size of the heuristic's grid search.
-const GRID_CELL: f64 = 5.0;
-/// Cells the heuristic's grid has at most.
-const GRID_BUDGET: f64 = 4_000_000.0;
 /// Cells of the proof: position and heading.
 const PROOF_CELL: f64 = 2.0;
 const PROOF_HEADINGS: usize = 240;
@@ -154,104 +151,19 @@ impl Controller for Planner {
     }
 }
 
-/// Obstacle-aware distance to the target: an 8-connected Dijkstra over grid cells whose
-/// centres are clear of obstacles by a little less than half the agent's width (so that no
-/// passage the agent fits through is closed).
-struct Heuristic {
-    cell: f64,
-    cols: usize,
-    rows: usize,
-    dist: Vec<f64>,
-}
+/// The grid search's obstacle-aware distance ([`PathField`]) in steps.
+struct Heuristic(PathField);
 
 impl Heuristic {
     fn new(world: &World, target: Vec2, cfg: &SimConfig) -> Heuristic {
-        // Coarser on a large map, so the grid stays within its budget.
-        let cell = GRID_CELL.max((world.size[0] * world.size[1] / GRID_BUDGET).sqrt());
-        let cols = (world.size[0] / cell).ceil().max(1.0) as usize;
-        let rows = (world.size[1] / cell).ceil().max(1.0) as usize;
-        let need = cfg.agent_width / 2.0 - cell * std::f64::consts::FRAC_1_SQRT_2;
-        let free: Vec<bool> = (0..rows * cols)
-            .map(|i| {
-                let p = Vec2::new(
-                    ((i % cols) as f64 + 0.5) * cell,
-                    ((i / cols) as f64 + 0.5) * cell,
-                );
-                world.clearance_at(p) > need
-            })
-            .collect();
-        let mut dist = vec![f64::INFINITY; rows * cols];
-        let cell_of = |p: Vec2| -> Option<usize> {
-            let (i, j) = ((p.x / cell).floor(), (p.y / cell).floor());
-            (i >= 0.0 && j >= 0.0 && (i as usize) < cols && (j as usize) < rows)
-                .then(|| j as usize * cols + i as usize)
-        };
-        let mut heap = BinaryHeap::new();
-        if let Some(t) = cell_of(target) {
-            dist[t] = 0.0;
-            heap.push((Reverse(Ordered(0.0)), t));
-        }
-        while let Some((Reverse(Ordered(d)), i)) = heap.pop() {
-            if d > dist[i] {
-                continue;
-            }
-            let (ci, cj) = ((i % cols) as i64, (i / cols) as i64);
-            for (di, dj) in [
-                (-1, 0),
-                (1, 0),
-                (0, -1),
-                (0, 1),
-                (-1, -1),
-                (-1, 1),
-                (1, -1),
-                (1, 1),
-            ] {
-                let (ni, nj) = (ci + di, cj + dj);
-                if ni < 0 || nj < 0 || ni >= cols as i64 || nj >= rows as i64 {
-                    continue;
-                }
-                let n = nj as usize * cols + ni as usize;
-                if !free[n] {
-                    continue;
-                }
-                let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
-                if nd < dist[n] {
-                    dist[n] = nd;
-                    heap.push((Reverse(Ordered(nd)), n));
-                }
-            }
-        }
-        Heuristic {
-            cell,
-            cols,
-            rows,
-            dist,
-        }
+        let mut f = PathField::new(world, cfg);
+        f.solve(target);
+        Heuristic(f)
     }
 
     /// Steps still needed from `p` (infinite where the grid finds no way).
     fn steps(&self, p: Vec2, cfg: &SimConfig) -> f64 {
-        let (i, j) = ((p.x / self.cell).floor(), (p.y / self.cell).floor());
-        if i < 0.0 || j < 0.0 || i as usize >= self.cols || j as usize >= self.rows {
-            return f64::INFINITY;
-        }
-        let d = self.dist[j as usize * self.cols + i as usize];
-        (d - cfg.reach_radius).max(0.0) / cfg.step_length()
-    }
-}
-
-/// f64 with a total order, for the heaps (the values are never NaN).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Ordered(f64);
-impl Eq for Ordered {}
-impl PartialOrd for Ordered {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Ordered {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&o.0)
+        (self.0.cell_distance(p) - cfg.reach_radius).max(0.0) / cfg.step_length()
     }
 }
 

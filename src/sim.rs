@@ -5,6 +5,7 @@ pub mod agent;
 pub mod config;
 pub mod env;
 pub mod episode;
+pub mod geodesic;
 pub mod geometry;
 pub mod grid;
 pub mod lidar;
@@ -14,7 +15,7 @@ pub mod reward;
 pub mod world;
 
 pub use agent::Pose;
-pub use config::{RewardConfig, SimConfig};
+pub use config::{ProgressDistance, RewardConfig, SimConfig};
 pub use env::{Env, Event, Step};
 pub use episode::{DrawError, Drawer, EpisodeSpec};
 pub use geometry::Vec2;

@@ -76,6 +76,29 @@ pub struct RewardConfig {
     pub r_proximity: f64,
     #[serde(skip_serializing_if = "is_default_proximity_range")]
     pub proximity_range: f64,
+    /// Not in the paper (its "euclidean" is not written to files): the distance whose change
+    /// the shaped term pays for. "geodesic" is the way round the obstacles
+    /// ([`super::geodesic::PathField`]), so a detour round a wall is progress; the reach is
+    /// still the straight line.
+    #[serde(skip_serializing_if = "ProgressDistance::is_euclidean")]
+    pub distance: ProgressDistance,
+}
+
+/// The distance of the reward's shaped term (`sim.reward.distance`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProgressDistance {
+    /// The paper's: the straight line to the target.
+    #[default]
+    Euclidean,
+    /// Along free grid cells round the obstacles, to the target.
+    Geodesic,
+}
+
+impl ProgressDistance {
+    pub fn is_euclidean(&self) -> bool {
+        *self == ProgressDistance::Euclidean
+    }
 }
 
 /// `proximity_range` by default: two body widths.
@@ -135,6 +158,7 @@ impl Default for RewardConfig {
             lambda_shrink: -0.11,
             r_proximity: 0.0,
             proximity_range: PROXIMITY_RANGE,
+            distance: ProgressDistance::Euclidean,
         }
     }
 }

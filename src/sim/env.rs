@@ -4,6 +4,7 @@
 use super::agent::Pose;
 use super::config::SimConfig;
 use super::episode::EpisodeSpec;
+use super::geodesic::PathField;
 use super::geometry::Vec2;
 use super::lidar::Lidar;
 use super::range_inputs::RangeScale;
@@ -70,11 +71,17 @@ pub struct Env {
     obs: Vec<f32>,
     /// The shapes near the current step, reused so a step does not allocate.
     near: Vec<u32>,
+    /// With `sim.reward.distance = "geodesic"`: the way round the obstacles to this
+    /// episode's target, and its length from the current pose (infinite where the grid finds
+    /// none).
+    field: Option<PathField>,
+    progress: f64,
 }
 
 impl Env {
     pub fn new(map: &Map, cfg: &SimConfig) -> Env {
         let world = World::new(map);
+        let field = (!cfg.reward.distance.is_euclidean()).then(|| PathField::new(&world, cfg));
         let lidar = Lidar::new(cfg);
         let n = cfg.beams;
         let pose = Pose {
@@ -97,12 +104,17 @@ impl Env {
             ranges: vec![0.0; n],
             obs: vec![0.0; n + 3],
             near: Vec::with_capacity(map.obstacles.len()),
+            field,
+            progress: 0.0,
         }
     }
 
     pub fn reset(&mut self, spec: &EpisodeSpec) -> &[f32] {
         if !spec.random.is_empty() || self.world.obstacles.len() != self.n_static {
             self.world.set_random(&spec.random);
+            if let Some(f) = &mut self.field {
+                f.mark_free(&self.world, &self.cfg);
+            }
         }
         self.near.clear();
         self.near.reserve(self.world.shapes().len());
@@ -111,6 +123,10 @@ impl Env {
         self.target = spec.target;
         self.t = 0;
         self.distance = (self.target - self.pose.pos).norm();
+        if let Some(f) = &mut self.field {
+            f.solve(self.target);
+            self.progress = f.distance(self.pose.pos);
+        }
         self.path_length = 0.0;
         self.done = false;
         self.observe();
@@ -151,6 +167,21 @@ impl Env {
         let prev = self.distance;
         self.distance = (self.target - self.pose.pos).norm();
         let reached = self.distance <= self.cfg.reach_radius;
+        // The shaped term's distances, before and after: the straight line's, or the way
+        // round's where the grid has one at both ends (a pose the grid cannot connect, rare
+        // beside a wall, pays this step as the paper does).
+        let (prev_progress, progress) = match &self.field {
+            None => (prev, self.distance),
+            Some(f) => {
+                let (before, after) = (self.progress, f.distance(self.pose.pos));
+                self.progress = after;
+                if before.is_finite() && after.is_finite() {
+                    (before, after)
+                } else {
+                    (prev, self.distance)
+                }
+            }
+        };
         // The laser reads the new pose before the reward, which may cost its closeness.
         self.observe();
         let clearance = if self.cfg.reward.r_proximity == 0.0 {
@@ -163,8 +194,8 @@ impl Env {
             &StepFacts {
                 reached,
                 collided,
-                prev_distance: prev,
-                distance: self.distance,
+                prev_distance: prev_progress,
+                distance: progress,
                 step: self.t,
                 step_length: self.cfg.step_length(),
                 clearance,

@@ -1,0 +1,237 @@
+//! The obstacle-aware distance to a target: an 8-connected Dijkstra over grid cells whose
+//! centres are clear of obstacles by a little less than half the agent's width (so that no
+//! passage the agent fits through is closed). The planner's heuristic reads it cell by cell;
+//! the geodesic progress reward (`sim.reward.distance = "geodesic"`) reads it smoothed
+//! ([`PathField::distance`]), so that driving round a wall's end towards a target behind it
+//! is progress, and driving at the wall is not.
+
+use super::config::SimConfig;
+use super::geometry::Vec2;
+use super::world::World;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// Cell size of the grid (coarser on a large map, to stay within `GRID_BUDGET` cells).
+const GRID_CELL: f64 = 5.0;
+const GRID_BUDGET: f64 = 4_000_000.0;
+
+/// f64 with a total order, for heaps (the values are never NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Ordered(pub f64);
+impl Eq for Ordered {}
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Ordered {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&o.0)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct PathField {
+    cell: f64,
+    cols: usize,
+    rows: usize,
+    free: Vec<bool>,
+    dist: Vec<f64>,
+    target: Vec2,
+    target_cell: Option<usize>,
+    /// Reused by every [`PathField::solve`], so that a new target costs no allocation once
+    /// the heap has grown to the map's need.
+    heap: BinaryHeap<(Reverse<Ordered>, usize)>,
+}
+
+impl PathField {
+    /// The grid of `world`'s obstacles as they are now, with no target yet (every distance
+    /// infinite until [`PathField::solve`]).
+    pub fn new(world: &World, cfg: &SimConfig) -> PathField {
+        let cell = GRID_CELL.max((world.size[0] * world.size[1] / GRID_BUDGET).sqrt());
+        let cols = (world.size[0] / cell).ceil().max(1.0) as usize;
+        let rows = (world.size[1] / cell).ceil().max(1.0) as usize;
+        let mut f = PathField {
+            cell,
+            cols,
+            rows,
+            free: vec![false; rows * cols],
+            dist: vec![f64::INFINITY; rows * cols],
+            target: Vec2::new(0.0, 0.0),
+            target_cell: None,
+            heap: BinaryHeap::with_capacity(2 * rows * cols),
+        };
+        f.mark_free(world, cfg);
+        f
+    }
+
+    /// Re-marks the free cells for `world`'s obstacles (after its random ones changed).
+    pub fn mark_free(&mut self, world: &World, cfg: &SimConfig) {
+        let need = cfg.agent_width / 2.0 - self.cell * std::f64::consts::FRAC_1_SQRT_2;
+        for (i, free) in self.free.iter_mut().enumerate() {
+            let p = Vec2::new(
+                ((i % self.cols) as f64 + 0.5) * self.cell,
+                ((i / self.cols) as f64 + 0.5) * self.cell,
+            );
+            *free = world.clearance_at(p) > need;
+        }
+    }
+
+    fn cell_of(&self, p: Vec2) -> Option<usize> {
+        let (i, j) = ((p.x / self.cell).floor(), (p.y / self.cell).floor());
+        (i >= 0.0 && j >= 0.0 && (i as usize) < self.cols && (j as usize) < self.rows)
+            .then(|| j as usize * self.cols + i as usize)
+    }
+
+    /// The distances of every cell to `target`, along free cells.
+    pub fn solve(&mut self, target: Vec2) {
+        let (cell, cols, rows) = (self.cell, self.cols, self.rows);
+        self.dist.fill(f64::INFINITY);
+        self.target = target;
+        self.target_cell = self.cell_of(target);
+        let heap = &mut self.heap;
+        heap.clear();
+        if let Some(t) = self.target_cell {
+            self.dist[t] = 0.0;
+            heap.push((Reverse(Ordered(0.0)), t));
+        }
+        while let Some((Reverse(Ordered(d)), i)) = heap.pop() {
+            if d > self.dist[i] {
+                continue;
+            }
+            let (ci, cj) = ((i % cols) as i64, (i / cols) as i64);
+            for (di, dj) in [
+                (-1, 0),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (-1, 1),
+                (1, -1),
+                (1, 1),
+            ] {
+                let (ni, nj) = (ci + di, cj + dj);
+                if ni < 0 || nj < 0 || ni >= cols as i64 || nj >= rows as i64 {
+                    continue;
+                }
+                let n = nj as usize * cols + ni as usize;
+                if !self.free[n] {
+                    continue;
+                }
+                let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
+                if nd < self.dist[n] {
+                    self.dist[n] = nd;
+                    heap.push((Reverse(Ordered(nd)), n));
+                }
+            }
+        }
+    }
+
+    /// The distance of `p`'s cell (infinite off the map or where no free way leads): what
+    /// the planner's heuristic reads.
+    pub fn cell_distance(&self, p: Vec2) -> f64 {
+        self.cell_of(p).map_or(f64::INFINITY, |k| self.dist[k])
+    }
+
+    /// The distance from `p` itself: over the 3 × 3 cells round `p`'s, the least of a cell's
+    /// distance plus the straight line from `p` to its centre (the straight line to the
+    /// target from the target's own cell). A cell's value alone would step by 5 units at
+    /// every cell border, as much as a whole step of progress. Infinite where no cell near
+    /// `p` has a way to the target.
+    pub fn distance(&self, p: Vec2) -> f64 {
+        let (fi, fj) = (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        );
+        let mut best = f64::INFINITY;
+        for j in fj - 1..=fj + 1 {
+            for i in fi - 1..=fi + 1 {
+                if i < 0 || j < 0 || i >= self.cols as i64 || j >= self.rows as i64 {
+                    continue;
+                }
+                let k = j as usize * self.cols + i as usize;
+                let v = if Some(k) == self.target_cell {
+                    (p - self.target).norm()
+                } else {
+                    let c = Vec2::new(
+                        (i as f64 + 0.5) * self.cell,
+                        (j as f64 + 0.5) * self.cell,
+                    );
+                    self.dist[k] + (p - c).norm()
+                };
+                best = best.min(v);
+            }
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::Map;
+
+    fn world(obstacles: &str) -> World {
+        let text = format!("name = \"t\"\nsize = [800.0, 800.0]\n{obstacles}");
+        World::new(&Map::parse(&text, "test").unwrap())
+    }
+
+    #[test]
+    fn in_open_space_it_is_the_straight_line_within_the_grids_bias() {
+        let w = world("");
+        let mut f = PathField::new(&w, &SimConfig::default());
+        let target = Vec2::new(400.0, 400.0);
+        f.solve(target);
+        for p in [
+            Vec2::new(400.0, 402.0),
+            Vec2::new(100.0, 400.0),
+            Vec2::new(650.0, 130.0),
+            Vec2::new(437.3, 611.9),
+        ] {
+            let (d, e) = (f.distance(p), (p - target).norm());
+            // 8-connected moves overestimate an off-axis line by at most 8.2 % (22.5°), and
+            // the last cell's straight line underestimates by at most a cell's diagonal.
+            assert!(d >= e - 1e-9 && d <= 1.083 * e + 7.1, "{p:?}: {d} against {e}");
+        }
+        assert_eq!(f.distance(Vec2::new(401.0, 403.0)), 10f64.sqrt());
+    }
+
+    #[test]
+    fn behind_a_wall_it_is_the_way_round() {
+        // A wall across x 100…700 at y 395…405; the target behind it.
+        let w = world(
+            "[[obstacle]]\nshape = \"rect\"\nx = 100.0\ny = 395.0\nw = 600.0\nh = 10.0\n",
+        );
+        let mut f = PathField::new(&w, &SimConfig::default());
+        let target = Vec2::new(400.0, 500.0);
+        f.solve(target);
+        // Nearer the left end (in the middle the grid's asymmetry decides the side).
+        let start = Vec2::new(300.0, 300.0);
+        let d = f.distance(start);
+        // Round the nearer end: at least start → corner → target.
+        let round = (Vec2::new(100.0, 400.0) - start).norm() + (target - Vec2::new(100.0, 400.0)).norm();
+        // The 8-connected grid adds up to 8 % on each leg, and the corner is rounded.
+        assert!(d >= round && d <= 1.12 * round, "{d} against {round}");
+        // A step at the wall makes little progress; a step along it towards an end makes
+        // more, where the straight line says the opposite.
+        let at_wall = d - f.distance(start + Vec2::new(0.0, 5.0));
+        let along = d - f.distance(start + Vec2::new(-5.0, 0.0));
+        assert!(along > 3.0 && at_wall < along, "{at_wall} {along}");
+        let straight = |p: Vec2| (target - p).norm();
+        assert!(straight(start + Vec2::new(-5.0, 0.0)) > straight(start));
+        // Inside the wall no cell is free, and off the map nothing is.
+        assert_eq!(f.cell_distance(Vec2::new(400.0, 400.0)), f64::INFINITY);
+        assert_eq!(f.cell_distance(Vec2::new(-1.0, 400.0)), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_walled_in_target_leaves_every_way_infinite() {
+        let w = world(
+            "[[obstacle]]\nshape = \"rect\"\nx = 0.0\ny = 395.0\nw = 800.0\nh = 10.0\n",
+        );
+        let mut f = PathField::new(&w, &SimConfig::default());
+        f.solve(Vec2::new(400.0, 500.0));
+        assert!(f.distance(Vec2::new(400.0, 300.0)).is_infinite());
+        assert!(f.distance(Vec2::new(400.0, 450.0)).is_finite());
+    }
+}
