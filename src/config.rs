@@ -656,9 +656,12 @@ mod tests {
     fn the_geodesic_distance_takes_a_set_and_is_written_only_when_on() {
         let paper = toml::to_string(&Config::default()).unwrap();
         assert!(!paper.contains("\ndistance = "), "{paper}");
-        let cfg = Config::load_with_overrides(None, &sets(&["sim.reward.distance=geodesic"]))
-            .unwrap();
-        assert_eq!(cfg.sim.reward.distance, crate::sim::ProgressDistance::Geodesic);
+        let cfg =
+            Config::load_with_overrides(None, &sets(&["sim.reward.distance=geodesic"])).unwrap();
+        assert_eq!(
+            cfg.sim.reward.distance,
+            crate::sim::ProgressDistance::Geodesic
+        );
         let text = toml::to_string(&cfg).unwrap();
         assert!(text.contains("distance = \"geodesic\""), "{text}");
         let back: Config = toml::from_str(&text).unwrap();

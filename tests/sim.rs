@@ -242,21 +242,43 @@ fn the_geodesic_progress_pays_for_the_way_round_a_wall_and_only_when_asked_for()
     let at_wall = spec(300.0, 300.0, std::f64::consts::FRAC_PI_2, (400.0, 500.0));
     let (a, obs_a, d_a) = first(&paper, &m, &left);
     let (b, obs_b, d_b) = first(&geodesic, &m, &left);
-    assert_eq!((obs_a, d_a), (obs_b, d_b), "the observation and the reach are unchanged");
+    assert_eq!(
+        (obs_a, d_a),
+        (obs_b, d_b),
+        "the observation and the reach are unchanged"
+    );
     // Towards the left end the straight line grows (λ1 < 0 of a positive change) while the
     // way round shrinks by nearly the whole step (λ2 of 4.5…5 units, over 5).
     assert!(a.reward < 0.0, "{}", a.reward);
-    assert!(b.reward > 0.11 * 0.9 && b.reward <= 0.11 + 1e-12, "{}", b.reward);
+    assert!(
+        b.reward > 0.11 * 0.9 && b.reward <= 0.11 + 1e-12,
+        "{}",
+        b.reward
+    );
     // Straight at the wall the straight line pays most of a step (the target is 26.6° off
     // the heading: 0.11 · cos); the way round much less.
     let (a, _, _) = first(&paper, &m, &at_wall);
     let (b, _, _) = first(&geodesic, &m, &at_wall);
-    assert!((a.reward - 0.11 * (2.0f64 / 5.0f64.sqrt())).abs() < 2e-3, "{}", a.reward);
-    assert!(b.reward > 0.0 && b.reward < 0.6 * a.reward, "{} {}", b.reward, a.reward);
+    assert!(
+        (a.reward - 0.11 * (2.0f64 / 5.0f64.sqrt())).abs() < 2e-3,
+        "{}",
+        a.reward
+    );
+    assert!(
+        b.reward > 0.0 && b.reward < 0.6 * a.reward,
+        "{} {}",
+        b.reward,
+        a.reward
+    );
     // In the open both distances are the straight line, to the grid's bias.
     let (a, _, _) = first(&paper, &map(""), &left);
     let (b, _, _) = first(&geodesic, &map(""), &left);
-    assert!((a.reward - b.reward).abs() < 0.02, "{} {}", a.reward, b.reward);
+    assert!(
+        (a.reward - b.reward).abs() < 0.02,
+        "{} {}",
+        a.reward,
+        b.reward
+    );
 
     // Random obstacles re-mark the grid: the same wall as an episode's random obstacle
     // changes the way exactly as the static one, and the next episode without it is open

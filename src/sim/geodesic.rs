@@ -39,6 +39,9 @@ pub struct PathField {
     dist: Vec<f64>,
     target: Vec2,
     target_cell: Option<usize>,
+    /// Whether `dist` holds the distances to `target` over the free cells as they are (a
+    /// training run keeps its target for `sim.target_redraw_every` episodes).
+    solved: bool,
     /// Reused by every [`PathField::solve`], so that a new target costs no allocation once
     /// the heap has grown to the map's need.
     heap: BinaryHeap<(Reverse<Ordered>, usize)>,
@@ -59,6 +62,7 @@ impl PathField {
             dist: vec![f64::INFINITY; rows * cols],
             target: Vec2::new(0.0, 0.0),
             target_cell: None,
+            solved: false,
             heap: BinaryHeap::with_capacity(2 * rows * cols),
         };
         f.mark_free(world, cfg);
@@ -67,6 +71,7 @@ impl PathField {
 
     /// Re-marks the free cells for `world`'s obstacles (after its random ones changed).
     pub fn mark_free(&mut self, world: &World, cfg: &SimConfig) {
+        self.solved = false;
         let need = cfg.agent_width / 2.0 - self.cell * std::f64::consts::FRAC_1_SQRT_2;
         for (i, free) in self.free.iter_mut().enumerate() {
             let p = Vec2::new(
@@ -85,6 +90,10 @@ impl PathField {
 
     /// The distances of every cell to `target`, along free cells.
     pub fn solve(&mut self, target: Vec2) {
+        if self.solved && target == self.target {
+            return;
+        }
+        self.solved = true;
         let (cell, cols, rows) = (self.cell, self.cols, self.rows);
         self.dist.fill(f64::INFINITY);
         self.target = target;
@@ -153,10 +162,7 @@ impl PathField {
                 let v = if Some(k) == self.target_cell {
                     (p - self.target).norm()
                 } else {
-                    let c = Vec2::new(
-                        (i as f64 + 0.5) * self.cell,
-                        (j as f64 + 0.5) * self.cell,
-                    );
+                    let c = Vec2::new((i as f64 + 0.5) * self.cell, (j as f64 + 0.5) * self.cell);
                     self.dist[k] + (p - c).norm()
                 };
                 best = best.min(v);
@@ -191,7 +197,10 @@ mod tests {
             let (d, e) = (f.distance(p), (p - target).norm());
             // 8-connected moves overestimate an off-axis line by at most 8.2 % (22.5°), and
             // the last cell's straight line underestimates by at most a cell's diagonal.
-            assert!(d >= e - 1e-9 && d <= 1.083 * e + 7.1, "{p:?}: {d} against {e}");
+            assert!(
+                d >= e - 1e-9 && d <= 1.083 * e + 7.1,
+                "{p:?}: {d} against {e}"
+            );
         }
         assert_eq!(f.distance(Vec2::new(401.0, 403.0)), 10f64.sqrt());
     }
@@ -199,9 +208,8 @@ mod tests {
     #[test]
     fn behind_a_wall_it_is_the_way_round() {
         // A wall across x 100…700 at y 395…405; the target behind it.
-        let w = world(
-            "[[obstacle]]\nshape = \"rect\"\nx = 100.0\ny = 395.0\nw = 600.0\nh = 10.0\n",
-        );
+        let w =
+            world("[[obstacle]]\nshape = \"rect\"\nx = 100.0\ny = 395.0\nw = 600.0\nh = 10.0\n");
         let mut f = PathField::new(&w, &SimConfig::default());
         let target = Vec2::new(400.0, 500.0);
         f.solve(target);
@@ -209,7 +217,8 @@ mod tests {
         let start = Vec2::new(300.0, 300.0);
         let d = f.distance(start);
         // Round the nearer end: at least start → corner → target.
-        let round = (Vec2::new(100.0, 400.0) - start).norm() + (target - Vec2::new(100.0, 400.0)).norm();
+        let round =
+            (Vec2::new(100.0, 400.0) - start).norm() + (target - Vec2::new(100.0, 400.0)).norm();
         // The 8-connected grid adds up to 8 % on each leg, and the corner is rounded.
         assert!(d >= round && d <= 1.12 * round, "{d} against {round}");
         // A step at the wall makes little progress; a step along it towards an end makes
@@ -226,9 +235,7 @@ mod tests {
 
     #[test]
     fn a_walled_in_target_leaves_every_way_infinite() {
-        let w = world(
-            "[[obstacle]]\nshape = \"rect\"\nx = 0.0\ny = 395.0\nw = 800.0\nh = 10.0\n",
-        );
+        let w = world("[[obstacle]]\nshape = \"rect\"\nx = 0.0\ny = 395.0\nw = 800.0\nh = 10.0\n");
         let mut f = PathField::new(&w, &SimConfig::default());
         f.solve(Vec2::new(400.0, 500.0));
         assert!(f.distance(Vec2::new(400.0, 300.0)).is_infinite());
