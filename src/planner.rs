@@ -19,7 +19,7 @@
 
 use crate::controller::Controller;
 use crate::sim::agent::{Pose, sweep_bound, sweep_touches, wrap_angle};
-use crate::sim::geodesic::{Ordered, PathField};
+use crate::sim::geodesic::{Fidelity, Ordered, PathField};
 use crate::sim::geometry::Vec2;
 use crate::sim::world::World;
 use crate::sim::{Env, SimConfig};
@@ -156,7 +156,7 @@ struct Heuristic(PathField);
 
 impl Heuristic {
     fn new(world: &World, target: Vec2, cfg: &SimConfig) -> Heuristic {
-        let mut f = PathField::new(world, cfg);
+        let mut f = PathField::new(world, cfg, Fidelity::Optimistic);
         f.solve(target);
         Heuristic(f)
     }

@@ -132,3 +132,31 @@ fn planner_successes_replayed_through_eval_trace_all_reach() {
     assert_eq!(m["success"].as_f64().unwrap(), solved as f64 / 12.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn the_planners_plans_are_the_ones_measured_before_its_grid_was_shared() {
+    // Env-3 (its 2-unit diagonal wall is where the heuristic's optimistic grid differs from
+    // the reward's faithful one), 12 episodes of seed 3: the plans' total steps as the
+    // binary before `sim/geodesic.rs` (ffef696) gave them.
+    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "eval",
+            "--no-ui",
+            "--map",
+            "env3",
+            "--controller",
+            "planner",
+        ])
+        .args(["--episodes", "12", "--seed", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = &doc["maps"][0];
+    assert_eq!(m["ceiling"]["solved"], 12, "{m}");
+    assert_eq!(m["mean_steps"].as_f64().unwrap() * 12.0, 1328.0, "{m}");
+}

@@ -301,6 +301,24 @@ fn the_geodesic_progress_pays_for_the_way_round_a_wall_and_only_when_asked_for()
     };
     assert_eq!(reward(vec![random_wall]), static_wall.reward);
     assert_eq!(reward(vec![]), b.reward);
+
+    // An environment kept over episodes with one target (training redraws it every
+    // `target_redraw_every` episodes), then another, pays what a new one would.
+    let mut kept = Env::new(&m, &geodesic);
+    for (x, heading, target) in [
+        (300.0, 3.0, (400.0, 500.0)),
+        (500.0, 0.5, (400.0, 500.0)),
+        (250.0, 1.5, (400.0, 500.0)),
+        (250.0, 1.5, (600.0, 700.0)),
+    ] {
+        let s = spec(x, 300.0, heading, target);
+        kept.reset(&s);
+        let r: Vec<f64> = (0..5).map(|_| kept.step(0.3).reward).collect();
+        let mut fresh = Env::new(&m, &geodesic);
+        fresh.reset(&s);
+        let f: Vec<f64> = (0..5).map(|_| fresh.step(0.3).reward).collect();
+        assert_eq!(r, f);
+    }
 }
 
 #[test]

@@ -4,7 +4,7 @@
 use super::agent::Pose;
 use super::config::SimConfig;
 use super::episode::EpisodeSpec;
-use super::geodesic::PathField;
+use super::geodesic::{Fidelity, PathField};
 use super::geometry::Vec2;
 use super::lidar::Lidar;
 use super::range_inputs::RangeScale;
@@ -81,7 +81,8 @@ pub struct Env {
 impl Env {
     pub fn new(map: &Map, cfg: &SimConfig) -> Env {
         let world = World::new(map);
-        let field = (!cfg.reward.distance.is_euclidean()).then(|| PathField::new(&world, cfg));
+        let field = (!cfg.reward.distance.is_euclidean())
+            .then(|| PathField::new(&world, cfg, Fidelity::Faithful));
         let lidar = Lidar::new(cfg);
         let n = cfg.beams;
         let pose = Pose {

@@ -4,6 +4,9 @@
 //! the geodesic progress reward (`sim.reward.distance = "geodesic"`) reads it smoothed
 //! ([`PathField::distance`]), so that driving round a wall's end towards a target behind it
 //! is progress, and driving at the wall is not.
+//!
+//! The two differ in how faithful the grid must be ([`Fidelity`]): a heuristic may be
+//! optimistic, a reward must not pay for a way through a wall.
 
 use super::config::SimConfig;
 use super::geometry::Vec2;
@@ -30,8 +33,23 @@ impl Ord for Ordered {
     }
 }
 
+/// How the grid treats what is finer than its cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fidelity {
+    /// The planner's heuristic as its ceilings were measured: a diagonal move may pass
+    /// between two blocked cells (through a wall thinner than ~4 units set at 45°, Env-3's
+    /// diagonal one), and where cells are coarse next to the agent (`agent_width / 2` under a
+    /// cell's half diagonal) every cell counts as free. It can only make the estimate low.
+    Optimistic,
+    /// The reward's: a diagonal move needs one of the two cells beside it free, a cell
+    /// needs its centre outside every obstacle, and a position reads only the cells one
+    /// such move from its own.
+    Faithful,
+}
+
 #[derive(Debug, Clone)]
 pub struct PathField {
+    fidelity: Fidelity,
     cell: f64,
     cols: usize,
     rows: usize,
@@ -50,11 +68,12 @@ pub struct PathField {
 impl PathField {
     /// The grid of `world`'s obstacles as they are now, with no target yet (every distance
     /// infinite until [`PathField::solve`]).
-    pub fn new(world: &World, cfg: &SimConfig) -> PathField {
+    pub fn new(world: &World, cfg: &SimConfig, fidelity: Fidelity) -> PathField {
         let cell = GRID_CELL.max((world.size[0] * world.size[1] / GRID_BUDGET).sqrt());
         let cols = (world.size[0] / cell).ceil().max(1.0) as usize;
         let rows = (world.size[1] / cell).ceil().max(1.0) as usize;
         let mut f = PathField {
+            fidelity,
             cell,
             cols,
             rows,
@@ -63,7 +82,7 @@ impl PathField {
             target: Vec2::new(0.0, 0.0),
             target_cell: None,
             solved: false,
-            heap: BinaryHeap::with_capacity(2 * rows * cols),
+            heap: BinaryHeap::new(),
         };
         f.mark_free(world, cfg);
         f
@@ -72,7 +91,10 @@ impl PathField {
     /// Re-marks the free cells for `world`'s obstacles (after its random ones changed).
     pub fn mark_free(&mut self, world: &World, cfg: &SimConfig) {
         self.solved = false;
-        let need = cfg.agent_width / 2.0 - self.cell * std::f64::consts::FRAC_1_SQRT_2;
+        let mut need = cfg.agent_width / 2.0 - self.cell * std::f64::consts::FRAC_1_SQRT_2;
+        if self.fidelity == Fidelity::Faithful {
+            need = need.max(0.0);
+        }
         for (i, free) in self.free.iter_mut().enumerate() {
             let p = Vec2::new(
                 ((i % self.cols) as f64 + 0.5) * self.cell,
@@ -98,7 +120,8 @@ impl PathField {
         self.dist.fill(f64::INFINITY);
         self.target = target;
         self.target_cell = self.cell_of(target);
-        let heap = &mut self.heap;
+        // Out of `self` for the loop (which reads the grid), back after it with its capacity.
+        let mut heap = std::mem::take(&mut self.heap);
         heap.clear();
         if let Some(t) = self.target_cell {
             self.dist[t] = 0.0;
@@ -124,7 +147,7 @@ impl PathField {
                     continue;
                 }
                 let n = nj as usize * cols + ni as usize;
-                if !self.free[n] {
+                if !self.free[n] || !self.diagonal_open(i, di, dj) {
                     continue;
                 }
                 let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
@@ -134,6 +157,20 @@ impl PathField {
                 }
             }
         }
+        self.heap = heap;
+    }
+
+    /// Whether the move from cell `i` by (`di`, `dj`) may be taken past the two cells beside
+    /// it (always, but for a faithful grid's diagonal between two blocked ones). The move's
+    /// end is on the grid.
+    fn diagonal_open(&self, i: usize, di: i64, dj: i64) -> bool {
+        if self.fidelity == Fidelity::Optimistic || di == 0 || dj == 0 {
+            return true;
+        }
+        let (ci, cj) = (i % self.cols, i / self.cols);
+        let beside_x = cj * self.cols + (ci as i64 + di) as usize;
+        let beside_y = (cj as i64 + dj) as usize * self.cols + ci;
+        self.free[beside_x] || self.free[beside_y]
     }
 
     /// The distance of `p`'s cell (infinite off the map or where no free way leads): what
@@ -148,17 +185,28 @@ impl PathField {
     /// every cell border, as much as a whole step of progress. Infinite where no cell near
     /// `p` has a way to the target.
     pub fn distance(&self, p: Vec2) -> f64 {
-        let (fi, fj) = (
-            (p.x / self.cell).floor() as i64,
-            (p.y / self.cell).floor() as i64,
-        );
+        // Clamped, so that a position far off the grid (or infinite) reads no cell rather
+        // than overflowing.
+        let (cols, rows) = (self.cols as i64, self.rows as i64);
+        let fi = (p.x / self.cell).floor().clamp(-2.0, cols as f64 + 1.0) as i64;
+        let fj = (p.y / self.cell).floor().clamp(-2.0, rows as f64 + 1.0) as i64;
+        let own = (fi >= 0 && fj >= 0 && fi < cols && fj < rows)
+            .then(|| fj as usize * self.cols + fi as usize);
         let mut best = f64::INFINITY;
         for j in fj - 1..=fj + 1 {
             for i in fi - 1..=fi + 1 {
-                if i < 0 || j < 0 || i >= self.cols as i64 || j >= self.rows as i64 {
+                if i < 0 || j < 0 || i >= cols || j >= rows {
                     continue;
                 }
                 let k = j as usize * self.cols + i as usize;
+                // A faithful grid reads a neighbour only along a move the search could take
+                // from `p`'s own cell: not across a wall a cell thin.
+                if self.fidelity == Fidelity::Faithful && Some(k) != own {
+                    match own {
+                        Some(o) if self.free[k] && self.diagonal_open(o, i - fi, j - fj) => {}
+                        _ => continue,
+                    }
+                }
                 let v = if Some(k) == self.target_cell {
                     (p - self.target).norm()
                 } else {
@@ -185,7 +233,7 @@ mod tests {
     #[test]
     fn in_open_space_it_is_the_straight_line_within_the_grids_bias() {
         let w = world("");
-        let mut f = PathField::new(&w, &SimConfig::default());
+        let mut f = PathField::new(&w, &SimConfig::default(), Fidelity::Faithful);
         let target = Vec2::new(400.0, 400.0);
         f.solve(target);
         for p in [
@@ -210,7 +258,7 @@ mod tests {
         // A wall across x 100…700 at y 395…405; the target behind it.
         let w =
             world("[[obstacle]]\nshape = \"rect\"\nx = 100.0\ny = 395.0\nw = 600.0\nh = 10.0\n");
-        let mut f = PathField::new(&w, &SimConfig::default());
+        let mut f = PathField::new(&w, &SimConfig::default(), Fidelity::Faithful);
         let target = Vec2::new(400.0, 500.0);
         f.solve(target);
         // Nearer the left end (in the middle the grid's asymmetry decides the side).
@@ -236,9 +284,47 @@ mod tests {
     #[test]
     fn a_walled_in_target_leaves_every_way_infinite() {
         let w = world("[[obstacle]]\nshape = \"rect\"\nx = 0.0\ny = 395.0\nw = 800.0\nh = 10.0\n");
-        let mut f = PathField::new(&w, &SimConfig::default());
+        let mut f = PathField::new(&w, &SimConfig::default(), Fidelity::Faithful);
         f.solve(Vec2::new(400.0, 500.0));
         assert!(f.distance(Vec2::new(400.0, 300.0)).is_infinite());
         assert!(f.distance(Vec2::new(400.0, 450.0)).is_finite());
+    }
+
+    #[test]
+    fn a_faithful_grid_goes_round_a_thin_diagonal_wall_where_the_optimistic_one_goes_through() {
+        // Env-3's 2-unit wall at 45°, 130 long, centred on (695, 561); two points 15 units
+        // either side of its middle.
+        let w = world(
+            "[[obstacle]]\nshape = \"rect\"\nx = 630.0\ny = 560.0\nw = 130.0\nh = 2.0\nangle = 45.0\n",
+        );
+        let (centre, normal) = (
+            Vec2::new(695.0, 561.0),
+            Vec2::new(-1.0, 1.0) * std::f64::consts::FRAC_1_SQRT_2,
+        );
+        let (p, q) = (centre + normal * 15.0, centre - normal * 15.0);
+        let round = 2.0 * (65.0f64 * 65.0 + 15.0 * 15.0).sqrt();
+        let across = |fidelity: Fidelity| {
+            let mut f = PathField::new(&w, &SimConfig::default(), fidelity);
+            f.solve(q);
+            f.distance(p)
+        };
+        let (faithful, optimistic) = (across(Fidelity::Faithful), across(Fidelity::Optimistic));
+        assert!(faithful >= 0.9 * round, "{faithful} against {round}");
+        assert!(optimistic < 0.5 * round, "{optimistic}");
+    }
+
+    #[test]
+    fn a_position_far_off_the_grid_reads_no_cell() {
+        let mut f = PathField::new(&world(""), &SimConfig::default(), Fidelity::Faithful);
+        f.solve(Vec2::new(400.0, 400.0));
+        for p in [
+            Vec2::new(f64::INFINITY, 400.0),
+            Vec2::new(-1e300, 1e300),
+            Vec2::new(f64::NAN, 0.0),
+            Vec2::new(-2.0, 400.0),
+        ] {
+            assert!(f.distance(p).is_infinite(), "{p:?}");
+        }
+        assert!(f.distance(Vec2::new(2.0, 400.0)).is_finite());
     }
 }

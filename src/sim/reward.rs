@@ -8,7 +8,8 @@ use super::config::RewardConfig;
 pub struct StepFacts {
     pub reached: bool,
     pub collided: bool,
-    /// Distance to the target before and after the step.
+    /// Distance to the target before and after the step (the straight line's, or the way
+    /// round's with `sim.reward.distance = "geodesic"`).
     pub prev_distance: f64,
     pub distance: f64,
     /// The 1-based number of this step in its episode.
