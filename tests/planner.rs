@@ -90,25 +90,18 @@ fn planner_successes_replayed_through_eval_trace_all_reach() {
     let dir = std::env::temp_dir().join(format!("navtui-planner-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let trace = dir.join("t.jsonl");
-    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
-        .args([
-            "eval",
-            "--no-ui",
+    let doc = planner_eval(
+        &[
             "--map",
             "env2",
-            "--controller",
-            "planner",
-        ])
-        .args(["--episodes", "12", "--seed", "0", "--json", "--trace"])
-        .arg(&trace)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+            "--episodes",
+            "12",
+            "--seed",
+            "0",
+            "--trace",
+        ],
+        &trace,
     );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let m = &doc["maps"][0];
     let c = &m["ceiling"];
     let (solved, unsolvable, undecided) = (
@@ -138,25 +131,26 @@ fn the_planners_plans_are_the_ones_measured_before_its_grid_was_shared() {
     // Env-3 (its 2-unit diagonal wall is where the heuristic's optimistic grid differs from
     // the reward's faithful one), 12 episodes of seed 3: the plans' total steps as the
     // binary before `sim/geodesic.rs` (ffef696) gave them.
-    let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
-        .args([
-            "eval",
-            "--no-ui",
-            "--map",
-            "env3",
-            "--controller",
-            "planner",
-        ])
-        .args(["--episodes", "12", "--seed", "3", "--json"])
-        .output()
-        .unwrap();
+    let doc = planner_eval(&["--map", "env3", "--episodes", "12", "--seed", "3"], "");
+    let m = &doc["maps"][0];
+    assert_eq!(m["ceiling"]["solved"], 12, "{m}");
+    assert_eq!(m["mean_steps"].as_f64().unwrap() * 12.0, 1328.0, "{m}");
+}
+
+/// `navtui eval --no-ui --controller planner --json ARGS [PATH]`'s report (PATH, when not
+/// empty, after the last argument, as `--trace` takes it).
+fn planner_eval(args: &[&str], path: impl AsRef<std::ffi::OsStr>) -> serde_json::Value {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_navtui"));
+    cmd.args(["eval", "--no-ui", "--controller", "planner", "--json"])
+        .args(args);
+    if !path.as_ref().is_empty() {
+        cmd.arg(path);
+    }
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let m = &doc["maps"][0];
-    assert_eq!(m["ceiling"]["solved"], 12, "{m}");
-    assert_eq!(m["mean_steps"].as_f64().unwrap() * 12.0, 1328.0, "{m}");
+    serde_json::from_slice(&out.stdout).unwrap()
 }
