@@ -11,12 +11,26 @@
 use super::config::SimConfig;
 use super::geometry::Vec2;
 use super::world::World;
+use crate::map::Obstacle;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 /// Cell size of the grid (coarser on a large map, to stay within `GRID_BUDGET` cells).
 const GRID_CELL: f64 = 5.0;
 const GRID_BUDGET: f64 = 4_000_000.0;
+
+/// The search's moves, in the order it tries them (the planner's plans depend on it only
+/// through ties, which the distances do not).
+const MOVES: [(i64, i64); 8] = [
+    (-1, 0),
+    (1, 0),
+    (0, -1),
+    (0, 1),
+    (-1, -1),
+    (-1, 1),
+    (1, -1),
+    (1, 1),
+];
 
 /// f64 with a total order, for heaps (the values are never NaN).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +68,9 @@ pub struct PathField {
     cols: usize,
     rows: usize,
     free: Vec<bool>,
+    /// A faithful grid's moves from each cell that cross an obstacle, a bit for each of
+    /// `MOVES` (empty for an optimistic grid).
+    walled: Vec<u8>,
     dist: Vec<f64>,
     target: Vec2,
     target_cell: Option<usize>,
@@ -78,6 +95,11 @@ impl PathField {
             cols,
             rows,
             free: vec![false; rows * cols],
+            walled: if fidelity == Fidelity::Faithful {
+                vec![0; rows * cols]
+            } else {
+                Vec::new()
+            },
             dist: vec![f64::INFINITY; rows * cols],
             target: Vec2::new(0.0, 0.0),
             target_cell: None,
@@ -95,13 +117,72 @@ impl PathField {
         if self.fidelity == Fidelity::Faithful {
             need = need.max(0.0);
         }
-        for (i, free) in self.free.iter_mut().enumerate() {
-            let p = Vec2::new(
-                ((i % self.cols) as f64 + 0.5) * self.cell,
-                ((i / self.cols) as f64 + 0.5) * self.cell,
-            );
-            *free = world.clearance_at(p) > need;
+        // Free where the clearance (`World::clearance_at`) is above `need`: the border's
+        // part for every cell, then each obstacle's over the cells round its bounds only, so
+        // that the cost is the cells plus the obstacles' areas, not their product.
+        for i in 0..self.free.len() {
+            let p = self.center(i % self.cols, i / self.cols);
+            let border =
+                p.x.min(p.y)
+                    .min(world.size[0] - p.x)
+                    .min(world.size[1] - p.y)
+                    .max(0.0);
+            self.free[i] = border > need;
         }
+        let faithful = self.fidelity == Fidelity::Faithful;
+        if faithful {
+            self.walled.fill(0);
+        }
+        // A faithful grid also marks the moves whose straight line crosses an obstacle too
+        // thin for its cells: one under a move's length less the blocked margin either side
+        // (4.1 units at the paper's sizes) can pass between two free centres unmarked. A
+        // thicker one always blocks a cell of any move across it, and its corners are left as
+        // the grid rounds them.
+        let thin = self.cell * 2f64.sqrt() - 2.0 * need.max(0.0);
+        for (k, shape) in world.shapes().iter().enumerate() {
+            let thickness = match world.obstacles[k] {
+                Obstacle::Rect { w, h, .. } => w.min(h),
+                Obstacle::Circle { r, .. } => 2.0 * r,
+            };
+            let mark_moves = faithful && thickness < thin;
+            let reach = need.max(0.0)
+                + if mark_moves {
+                    self.cell * 2f64.sqrt()
+                } else {
+                    0.0
+                };
+            let b = world.obstacles[k].bounds();
+            let lo = |v: f64| ((v - reach) / self.cell - 0.5).floor().max(0.0) as usize;
+            let (i0, j0) = (lo(b[0]), lo(b[1]));
+            let i1 = (((b[2] + reach) / self.cell).ceil().max(0.0) as usize).min(self.cols);
+            let j1 = (((b[3] + reach) / self.cell).ceil().max(0.0) as usize).min(self.rows);
+            for j in j0..j1 {
+                for i in i0..i1 {
+                    let (c, at) = (self.center(i, j), j * self.cols + i);
+                    if self.free[at] && shape.distance_to_point(c) <= need {
+                        self.free[at] = false;
+                    }
+                    if !mark_moves {
+                        continue;
+                    }
+                    for (bit, (di, dj)) in MOVES.iter().enumerate() {
+                        let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                        if ni < 0 || nj < 0 || ni >= self.cols as i64 || nj >= self.rows as i64 {
+                            continue;
+                        }
+                        let to = self.center(ni as usize, nj as usize) - c;
+                        let len = to.norm();
+                        if shape.cast_ray(c, to * (1.0 / len), len).is_some() {
+                            self.walled[at] |= 1 << bit;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn center(&self, i: usize, j: usize) -> Vec2 {
+        Vec2::new((i as f64 + 0.5) * self.cell, (j as f64 + 0.5) * self.cell)
     }
 
     fn cell_of(&self, p: Vec2) -> Option<usize> {
@@ -132,22 +213,13 @@ impl PathField {
                 continue;
             }
             let (ci, cj) = ((i % cols) as i64, (i / cols) as i64);
-            for (di, dj) in [
-                (-1, 0),
-                (1, 0),
-                (0, -1),
-                (0, 1),
-                (-1, -1),
-                (-1, 1),
-                (1, -1),
-                (1, 1),
-            ] {
+            for (bit, &(di, dj)) in MOVES.iter().enumerate() {
                 let (ni, nj) = (ci + di, cj + dj);
                 if ni < 0 || nj < 0 || ni >= cols as i64 || nj >= rows as i64 {
                     continue;
                 }
                 let n = nj as usize * cols + ni as usize;
-                if !self.free[n] || !self.diagonal_open(i, di, dj) {
+                if !self.free[n] || !self.move_open(i, bit, di, dj) {
                     continue;
                 }
                 let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
@@ -160,11 +232,17 @@ impl PathField {
         self.heap = heap;
     }
 
-    /// Whether the move from cell `i` by (`di`, `dj`) may be taken past the two cells beside
-    /// it (always, but for a faithful grid's diagonal between two blocked ones). The move's
-    /// end is on the grid.
-    fn diagonal_open(&self, i: usize, di: i64, dj: i64) -> bool {
-        if self.fidelity == Fidelity::Optimistic || di == 0 || dj == 0 {
+    /// Whether the move from cell `i` by `MOVES[bit]` = (`di`, `dj`) may be taken: always on
+    /// an optimistic grid; on a faithful one, if its line crosses no obstacle and, for a
+    /// diagonal, one of the two cells beside it is free. The move's end is on the grid.
+    fn move_open(&self, i: usize, bit: usize, di: i64, dj: i64) -> bool {
+        if self.fidelity == Fidelity::Optimistic {
+            return true;
+        }
+        if self.walled[i] & (1 << bit) != 0 {
+            return false;
+        }
+        if di == 0 || dj == 0 {
             return true;
         }
         let (ci, cj) = (i % self.cols, i / self.cols);
@@ -203,7 +281,9 @@ impl PathField {
                 // from `p`'s own cell: not across a wall a cell thin.
                 if self.fidelity == Fidelity::Faithful && Some(k) != own {
                     match own {
-                        Some(o) if self.free[k] && self.diagonal_open(o, i - fi, j - fj) => {}
+                        Some(o)
+                            if self.free[k]
+                                && self.move_open(o, move_bit(i - fi, j - fj), i - fi, j - fj) => {}
                         _ => continue,
                     }
                 }
@@ -218,6 +298,14 @@ impl PathField {
         }
         best
     }
+}
+
+/// The index in `MOVES` of the move (`di`, `dj`), not (0, 0).
+fn move_bit(di: i64, dj: i64) -> usize {
+    MOVES
+        .iter()
+        .position(|&m| m == (di, dj))
+        .expect("a neighbour's move")
 }
 
 #[cfg(test)]
@@ -326,5 +414,22 @@ mod tests {
             assert!(f.distance(p).is_infinite(), "{p:?}");
         }
         assert!(f.distance(Vec2::new(2.0, 400.0)).is_finite());
+    }
+
+    #[test]
+    fn a_wall_between_two_rows_of_centres_is_gone_round() {
+        // 2 units thick at y 404…406: the centres at y 402.5 and 407.5 are 1.5 from it, so
+        // both are free, and only the move's line shows the wall between them.
+        let w = world("[[obstacle]]\nshape = \"rect\"\nx = 50.0\ny = 404.0\nw = 700.0\nh = 2.0\n");
+        let (p, q) = (Vec2::new(400.0, 390.0), Vec2::new(400.0, 420.0));
+        let round = 2.0 * (350.0f64 * 350.0 + 15.0 * 15.0).sqrt();
+        let across = |fidelity: Fidelity| {
+            let mut f = PathField::new(&w, &SimConfig::default(), fidelity);
+            f.solve(q);
+            f.distance(p)
+        };
+        let (faithful, optimistic) = (across(Fidelity::Faithful), across(Fidelity::Optimistic));
+        assert!(faithful >= 0.95 * round, "{faithful} against {round}");
+        assert!(optimistic < 40.0, "{optimistic}");
     }
 }
