@@ -318,6 +318,13 @@ mod tests {
         World::new(&Map::parse(&text, "test").unwrap())
     }
 
+    /// The distance from `p` on a grid of `w` solved for the target `q`.
+    fn across(w: &World, p: Vec2, q: Vec2, fidelity: Fidelity) -> f64 {
+        let mut f = PathField::new(w, &SimConfig::default(), fidelity);
+        f.solve(q);
+        f.distance(p)
+    }
+
     #[test]
     fn in_open_space_it_is_the_straight_line_within_the_grids_bias() {
         let w = world("");
@@ -391,12 +398,10 @@ mod tests {
         );
         let (p, q) = (centre + normal * 15.0, centre - normal * 15.0);
         let round = 2.0 * (65.0f64 * 65.0 + 15.0 * 15.0).sqrt();
-        let across = |fidelity: Fidelity| {
-            let mut f = PathField::new(&w, &SimConfig::default(), fidelity);
-            f.solve(q);
-            f.distance(p)
-        };
-        let (faithful, optimistic) = (across(Fidelity::Faithful), across(Fidelity::Optimistic));
+        let (faithful, optimistic) = (
+            across(&w, p, q, Fidelity::Faithful),
+            across(&w, p, q, Fidelity::Optimistic),
+        );
         assert!(faithful >= 0.9 * round, "{faithful} against {round}");
         assert!(optimistic < 0.5 * round, "{optimistic}");
     }
@@ -423,12 +428,10 @@ mod tests {
         let w = world("[[obstacle]]\nshape = \"rect\"\nx = 50.0\ny = 404.0\nw = 700.0\nh = 2.0\n");
         let (p, q) = (Vec2::new(400.0, 390.0), Vec2::new(400.0, 420.0));
         let round = 2.0 * (350.0f64 * 350.0 + 15.0 * 15.0).sqrt();
-        let across = |fidelity: Fidelity| {
-            let mut f = PathField::new(&w, &SimConfig::default(), fidelity);
-            f.solve(q);
-            f.distance(p)
-        };
-        let (faithful, optimistic) = (across(Fidelity::Faithful), across(Fidelity::Optimistic));
+        let (faithful, optimistic) = (
+            across(&w, p, q, Fidelity::Faithful),
+            across(&w, p, q, Fidelity::Optimistic),
+        );
         assert!(faithful >= 0.95 * round, "{faithful} against {round}");
         assert!(optimistic < 40.0, "{optimistic}");
     }
