@@ -10,6 +10,7 @@
 
 use super::config::SimConfig;
 use super::geometry::Vec2;
+use super::grid::cells_near;
 use super::world::World;
 use crate::map::Obstacle;
 use std::cmp::Reverse;
@@ -121,13 +122,7 @@ impl PathField {
         // part for every cell, then each obstacle's over the cells round its bounds only, so
         // that the cost is the cells plus the obstacles' areas, not their product.
         for i in 0..self.free.len() {
-            let p = self.center(i % self.cols, i / self.cols);
-            let border =
-                p.x.min(p.y)
-                    .min(world.size[0] - p.x)
-                    .min(world.size[1] - p.y)
-                    .max(0.0);
-            self.free[i] = border > need;
+            self.free[i] = world.border_clearance(self.center(i % self.cols, i / self.cols)) > need;
         }
         let faithful = self.fidelity == Fidelity::Faithful;
         if faithful {
@@ -152,12 +147,9 @@ impl PathField {
                     0.0
                 };
             let b = world.obstacles[k].bounds();
-            let lo = |v: f64| ((v - reach) / self.cell - 0.5).floor().max(0.0) as usize;
-            let (i0, j0) = (lo(b[0]), lo(b[1]));
-            let i1 = (((b[2] + reach) / self.cell).ceil().max(0.0) as usize).min(self.cols);
-            let j1 = (((b[3] + reach) / self.cell).ceil().max(0.0) as usize).min(self.rows);
-            for j in j0..j1 {
-                for i in i0..i1 {
+            let (is, js) = cells_near(b, reach, self.cell, self.cols, self.rows);
+            for j in js {
+                for i in is.clone() {
                     let (c, at) = (self.center(i, j), j * self.cols + i);
                     if self.free[at] && shape.distance_to_point(c) <= need {
                         self.free[at] = false;
@@ -290,8 +282,7 @@ impl PathField {
                 let v = if Some(k) == self.target_cell {
                     (p - self.target).norm()
                 } else {
-                    let c = Vec2::new((i as f64 + 0.5) * self.cell, (j as f64 + 0.5) * self.cell);
-                    self.dist[k] + (p - c).norm()
+                    self.dist[k] + (p - self.center(i as usize, j as usize)).norm()
                 };
                 best = best.min(v);
             }

@@ -18,6 +18,23 @@ pub struct Grid {
     queue: VecDeque<u32>,
 }
 
+/// The columns and rows of a grid of `cell`-sized cells (`nx` × `ny`) whose centres may lie
+/// within `margin` of `bounds` (min x, min y, max x, max y), with a cell to spare.
+pub(super) fn cells_near(
+    bounds: [f64; 4],
+    margin: f64,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+    let lo = |v: f64| ((v - margin) / cell - 0.5).floor().max(0.0) as usize;
+    let hi = |v: f64, n: usize| (((v + margin) / cell).ceil() as usize).min(n);
+    (
+        lo(bounds[0])..hi(bounds[2], nx),
+        lo(bounds[1])..hi(bounds[3], ny),
+    )
+}
+
 impl Grid {
     /// Builds the grid of `world`'s current obstacles (call [`Grid::rebuild`] after random
     /// obstacles change; the obstacles present now are the static ones).
@@ -37,12 +54,7 @@ impl Grid {
         };
         for j in 0..ny {
             for i in 0..nx {
-                let p = g.center(i, j);
-                let border =
-                    p.x.min(p.y)
-                        .min(world.size[0] - p.x)
-                        .min(world.size[1] - p.y);
-                g.blocked_static[j * nx + i] = border <= inflate;
+                g.blocked_static[j * nx + i] = world.border_clearance(g.center(i, j)) <= inflate;
             }
         }
         g.rasterize(world, 0..world.obstacles.len(), true);
@@ -58,12 +70,9 @@ impl Grid {
         for k in range {
             let b = world.obstacles[k].bounds();
             let shape = &world.shapes()[k];
-            let lo = |v: f64| ((v - self.inflate) / self.cell - 0.5).floor().max(0.0) as usize;
-            let (i0, j0) = (lo(b[0]), lo(b[1]));
-            let i1 = (((b[2] + self.inflate) / self.cell).ceil() as usize).min(self.nx);
-            let j1 = (((b[3] + self.inflate) / self.cell).ceil() as usize).min(self.ny);
-            for j in j0..j1 {
-                for i in i0..i1 {
+            let (is, js) = cells_near(b, self.inflate, self.cell, self.nx, self.ny);
+            for j in js {
+                for i in is.clone() {
                     if shape.distance_to_point(self.center(i, j)) <= self.inflate {
                         let grid = if into_static {
                             &mut self.blocked_static

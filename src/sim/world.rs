@@ -42,13 +42,17 @@ impl World {
         &self.shapes
     }
 
+    /// Distance from `p` to the map's border (0 outside the map).
+    pub fn border_clearance(&self, p: Vec2) -> f64 {
+        p.x.min(p.y)
+            .min(self.size[0] - p.x)
+            .min(self.size[1] - p.y)
+            .max(0.0)
+    }
+
     /// Distance from `p` to the nearest obstacle or border (0 when inside one).
     pub fn clearance_at(&self, p: Vec2) -> f64 {
-        let border =
-            p.x.min(p.y)
-                .min(self.size[0] - p.x)
-                .min(self.size[1] - p.y)
-                .max(0.0);
+        let border = self.border_clearance(p);
         self.shapes
             .iter()
             .map(|s| s.distance_to_point(p))
