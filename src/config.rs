@@ -227,12 +227,17 @@ impl Config {
                 });
             }
         }
+        let mut cfg = self;
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
+            // Read back after each one, so a value of the right type but not one the key
+            // takes (an unknown name) is reported with the --set that wrote it.
+            cfg = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    anyhow::anyhow!("--set {set}: {}", e.message().trim())
+                })?;
         }
-        let cfg: Config = toml::Value::Table(table)
-            .try_into()
-            .map_err(|e: toml::de::Error| anyhow::anyhow!("--set: {}", e.message().trim()))?;
         cfg.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
         Ok(cfg)
     }
@@ -379,6 +384,17 @@ mod tests {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");
         }
+        // An unknown name is read back at its own --set, so the error names the key.
+        let e = Config::load_with_overrides(
+            None,
+            &sets(&["train.algo=td3", "sim.observation=polar", "sim.beams=20"]),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("--set sim.observation=polar: unknown variant `polar`"),
+            "{e}"
+        );
     }
 
     #[test]
