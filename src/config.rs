@@ -225,6 +225,8 @@ impl Config {
                 r.entry("distance").or_insert_with(|| {
                     toml::Value::try_from(self.sim.reward.distance).expect("a name")
                 });
+                r.entry("geodesic_margin")
+                    .or_insert_with(|| self.sim.reward.geodesic_margin.into());
             }
         }
         let mut cfg = self;
@@ -685,5 +687,30 @@ mod tests {
         let e = Config::load_with_overrides(None, &sets(&["sim.reward.distance=manhattan"]))
             .unwrap_err();
         assert!(e.to_string().contains("euclidean"), "{e}");
+    }
+
+    #[test]
+    fn the_geodesic_margin_takes_a_set_needs_the_way_round_and_is_bounded() {
+        assert!(!Config::default().to_toml().contains("geodesic_margin"));
+        let on = [
+            "sim.reward.distance=geodesic",
+            "sim.reward.geodesic_margin=15",
+        ];
+        let cfg = Config::load_with_overrides(None, &sets(&on)).unwrap();
+        assert_eq!(cfg.sim.reward.geodesic_margin, 15.0);
+        assert!(cfg.to_toml().contains("geodesic_margin = 15.0"));
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        let e = Config::load_with_overrides(None, &sets(&["sim.reward.geodesic_margin=15"]))
+            .unwrap_err();
+        assert!(e.to_string().contains("needs sim.reward.distance"), "{e}");
+        for bad in ["-1", "100.5", "nan", "inf"] {
+            let set = format!("sim.reward.geodesic_margin={bad}");
+            let e = Config::load_with_overrides(None, &sets(&[on[0], &set])).unwrap_err();
+            assert!(
+                e.to_string()
+                    .contains("geodesic_margin must be in [0, 100]"),
+                "{bad}: {e}"
+            );
+        }
     }
 }

@@ -64,8 +64,8 @@ fn training_steps_do_not_allocate() {
         // The n-step window (its own preallocated ring) on the two-thread half of the modes,
         // the paper's one-step transitions on the other.
         cfg.train.ddpg.n_step = if parallel { 3 } else { 1 };
-        // Two updates a step, the averaged actor, the proximity cost, the geodesic progress,
-        // prioritised replay and the critic's auxiliary head on the same half.
+        // Two updates a step, the averaged actor, the proximity cost, the geodesic progress (with
+        // a margin), prioritised replay and the critic's auxiliary head on the same half.
         if parallel {
             cfg.train.ddpg.updates_per_step = 2;
             cfg.train.ddpg.aux_clearance = 1.0;
@@ -73,6 +73,7 @@ fn training_steps_do_not_allocate() {
             cfg.train.actor_average = 0.01;
             cfg.sim.reward.r_proximity = -0.1;
             cfg.sim.reward.distance = navtui::sim::ProgressDistance::Geodesic;
+            cfg.sim.reward.geodesic_margin = 15.0;
             // Every episode the planner solves a demonstration (planned at its start), cloned.
             cfg.train.demos = 1.0;
             cfg.train.ddpg.demo_bc = 1.0;

@@ -319,6 +319,36 @@ fn the_geodesic_progress_pays_for_the_way_round_a_wall_and_only_when_asked_for()
         let f: Vec<f64> = (0..5).map(|_| fresh.step(0.3).reward).collect();
         assert_eq!(r, f);
     }
+
+    // With a margin, a step beside the wall (its end 5 units off) away from it is paid more than
+    // without, and an episode's random wall weighs the cells beside it only while it stands.
+    let margin = SimConfig {
+        reward: navtui::sim::config::RewardConfig {
+            geodesic_margin: 15.0,
+            ..geodesic.reward.clone()
+        },
+        ..geodesic.clone()
+    };
+    let away = spec(300.0, 380.0, -std::f64::consts::FRAC_PI_2, (400.0, 500.0));
+    let (plain, _, _) = first(&geodesic, &m, &away);
+    let (kept_off, _, _) = first(&margin, &m, &away);
+    assert!(
+        kept_off.reward > plain.reward + 0.02,
+        "{} {}",
+        kept_off.reward,
+        plain.reward
+    );
+    let (open, _, _) = first(&margin, &map(""), &away);
+    let mut env = Env::new(&map(""), &margin);
+    let mut reward = |random: Vec<navtui::map::Obstacle>| {
+        env.reset(&EpisodeSpec {
+            random,
+            ..away.clone()
+        });
+        env.step(0.0).reward
+    };
+    assert_eq!(reward(vec![random_wall]), kept_off.reward);
+    assert_eq!(reward(vec![]), open.reward);
 }
 
 #[test]

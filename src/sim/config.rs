@@ -82,7 +82,17 @@ pub struct RewardConfig {
     /// still the straight line.
     #[serde(skip_serializing_if = "ProgressDistance::is_euclidean")]
     pub distance: ProgressDistance,
+    /// Not in the paper (its 0 is not written to files), with `distance = "geodesic"` only:
+    /// the way round counts a cell whose body-to-obstacle gap is under this margin up to
+    /// twice its length (`1 + (1 − gap / margin)`), so the shortest way keeps off the walls
+    /// and the progress paid near a wall's end leads away from it first.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub geodesic_margin: f64,
 }
+
+/// The largest `sim.reward.geodesic_margin`, in units (beyond the laser's 150 the agent could
+/// not see what the margin charges for).
+pub const MAX_GEODESIC_MARGIN: f64 = 100.0;
 
 /// The distance of the reward's shaped term (`sim.reward.distance`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -159,6 +169,7 @@ impl Default for RewardConfig {
             r_proximity: 0.0,
             proximity_range: PROXIMITY_RANGE,
             distance: ProgressDistance::Euclidean,
+            geodesic_margin: 0.0,
         }
     }
 }
@@ -271,6 +282,18 @@ impl SimConfig {
             return Err(format!(
                 "sim.reward.proximity_range must be positive and at most sim.max_range less half \
                  the agent's length ({seen}), got {range}"
+            ));
+        }
+        let m = r.geodesic_margin;
+        if !(m.is_finite() && (0.0..=MAX_GEODESIC_MARGIN).contains(&m)) {
+            return Err(format!(
+                "sim.reward.geodesic_margin must be in [0, {MAX_GEODESIC_MARGIN}] (units), got {m}"
+            ));
+        }
+        if m > 0.0 && r.distance.is_euclidean() {
+            return Err(format!(
+                "sim.reward.geodesic_margin = {m} needs sim.reward.distance = \"geodesic\" (the \
+                 straight line has no way round to keep off the walls)"
             ));
         }
         if !(2..=MAX_BEAMS).contains(&self.beams) {

@@ -6,7 +6,9 @@
 //! is progress, and driving at the wall is not.
 //!
 //! The two differ in how faithful the grid must be ([`Fidelity`]): a heuristic may be
-//! optimistic, a reward must not pay for a way through a wall.
+//! optimistic, a reward must not pay for a way through a wall. The reward's may also count
+//! the cells near a wall longer (`sim.reward.geodesic_margin`), so that its shortest way
+//! keeps a margin rather than grazing every corner.
 
 use super::config::SimConfig;
 use super::geometry::Vec2;
@@ -72,6 +74,11 @@ pub struct PathField {
     /// A faithful grid's moves from each cell that cross an obstacle, a bit for each of
     /// `MOVES` (empty for an optimistic grid).
     walled: Vec<u8>,
+    /// With `sim.reward.geodesic_margin` (a faithful grid only; empty at 0): how many times
+    /// its length a way through each cell counts, 1 where the body's gap to every obstacle
+    /// is at least the margin, up to 2 at contact.
+    weight: Vec<f64>,
+    margin: f64,
     dist: Vec<f64>,
     target: Vec2,
     target_cell: Option<usize>,
@@ -90,6 +97,10 @@ impl PathField {
         let cell = GRID_CELL.max((world.size[0] * world.size[1] / GRID_BUDGET).sqrt());
         let cols = (world.size[0] / cell).ceil().max(1.0) as usize;
         let rows = (world.size[1] / cell).ceil().max(1.0) as usize;
+        let margin = match fidelity {
+            Fidelity::Faithful => cfg.reward.geodesic_margin,
+            Fidelity::Optimistic => 0.0,
+        };
         let mut f = PathField {
             fidelity,
             cell,
@@ -101,6 +112,12 @@ impl PathField {
             } else {
                 Vec::new()
             },
+            weight: if margin > 0.0 {
+                vec![1.0; rows * cols]
+            } else {
+                Vec::new()
+            },
+            margin,
             dist: vec![f64::INFINITY; rows * cols],
             target: Vec2::new(0.0, 0.0),
             target_cell: None,
@@ -171,6 +188,39 @@ impl PathField {
                 }
             }
         }
+        if self.margin > 0.0 {
+            self.weigh(world, cfg);
+        }
+    }
+
+    /// The cells' weights for the margin: the centre's clearance (the border's, then each
+    /// obstacle's over the cells it can come within the margin of) less the body's half
+    /// width is its gap.
+    fn weigh(&mut self, world: &World, cfg: &SimConfig) {
+        let half = cfg.agent_width / 2.0;
+        for i in 0..self.weight.len() {
+            self.weight[i] = world.border_clearance(self.center(i % self.cols, i / self.cols));
+        }
+        for (k, shape) in world.shapes().iter().enumerate() {
+            let b = world.obstacles[k].bounds();
+            let (is, js) = cells_near(b, self.margin + half, self.cell, self.cols, self.rows);
+            for j in js {
+                for i in is.clone() {
+                    let at = j * self.cols + i;
+                    let c = shape.distance_to_point(self.center(i, j));
+                    self.weight[at] = self.weight[at].min(c);
+                }
+            }
+        }
+        for w in &mut self.weight {
+            let gap = (*w - half).max(0.0);
+            *w = 1.0 + (1.0 - gap / self.margin).max(0.0);
+        }
+    }
+
+    /// How many times its length a way through cell `k` counts (1 without a margin).
+    fn weight_of(&self, k: usize) -> f64 {
+        self.weight.get(k).copied().unwrap_or(1.0)
     }
 
     fn center(&self, i: usize, j: usize) -> Vec2 {
@@ -214,7 +264,11 @@ impl PathField {
                 if !self.free[n] || !self.move_open(i, bit, di, dj) {
                     continue;
                 }
-                let nd = d + cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
+                let mut step = cell * if di != 0 && dj != 0 { 2f64.sqrt() } else { 1.0 };
+                if !self.weight.is_empty() {
+                    step *= 0.5 * (self.weight[i] + self.weight[n]);
+                }
+                let nd = d + step;
                 if nd < self.dist[n] {
                     self.dist[n] = nd;
                     heap.push((Reverse(Ordered(nd)), n));
@@ -280,9 +334,10 @@ impl PathField {
                     }
                 }
                 let v = if Some(k) == self.target_cell {
-                    (p - self.target).norm()
+                    (p - self.target).norm() * self.weight_of(k)
                 } else {
-                    self.dist[k] + (p - self.center(i as usize, j as usize)).norm()
+                    self.dist[k]
+                        + (p - self.center(i as usize, j as usize)).norm() * self.weight_of(k)
                 };
                 best = best.min(v);
             }
@@ -410,6 +465,51 @@ mod tests {
             assert!(f.distance(p).is_infinite(), "{p:?}");
         }
         assert!(f.distance(Vec2::new(2.0, 400.0)).is_finite());
+    }
+
+    #[test]
+    fn a_margin_charges_the_cells_near_walls_and_leaves_the_open_as_it_was() {
+        let w =
+            world("[[obstacle]]\nshape = \"rect\"\nx = 100.0\ny = 395.0\nw = 600.0\nh = 10.0\n");
+        let cfg = |margin: f64| {
+            let mut c = SimConfig::default();
+            c.reward.distance = super::super::config::ProgressDistance::Geodesic;
+            c.reward.geodesic_margin = margin;
+            c
+        };
+        let target = Vec2::new(400.0, 500.0);
+        let solved = |margin: f64, fidelity: Fidelity| {
+            let mut f = PathField::new(&w, &cfg(margin), fidelity);
+            f.solve(target);
+            f
+        };
+        let (plain, kept) = (
+            solved(0.0, Fidelity::Faithful),
+            solved(15.0, Fidelity::Faithful),
+        );
+        // Far from the wall, on the target's side, the way is the same.
+        let open = Vec2::new(400.0, 600.0);
+        assert_eq!(kept.distance(open), plain.distance(open));
+        // Round the wall the way is longer, by at most what the margin's cells can add.
+        let start = Vec2::new(300.0, 380.0);
+        let (d0, d1) = (plain.distance(start), kept.distance(start));
+        assert!(d1 > d0 + 5.0 && d1 < 2.0 * d0, "{d1} against {d0}");
+        // Beside the wall (a 5-unit gap), a step away from it is paid more with the margin,
+        // and a step towards it less.
+        let step = |f: &PathField, by: Vec2| f.distance(start) - f.distance(start + by);
+        let (away, towards) = (Vec2::new(0.0, -5.0), Vec2::new(0.0, 5.0));
+        assert!(step(&kept, away) > step(&plain, away) + 1.0);
+        assert!(step(&kept, towards) < step(&plain, towards) - 1.0);
+        // A cell at contact counts twice its length; past the margin once.
+        let (at_wall, clear) = (kept.cell_of(Vec2::new(400.0, 387.0)), kept.cell_of(open));
+        assert!((kept.weight_of(at_wall.unwrap()) - 2.0).abs() < 0.25);
+        assert_eq!(kept.weight_of(clear.unwrap()), 1.0);
+        // The planner's optimistic grid ignores it, bit for bit.
+        let (a, b) = (
+            solved(0.0, Fidelity::Optimistic),
+            solved(15.0, Fidelity::Optimistic),
+        );
+        assert_eq!(a.dist, b.dist);
     }
 
     #[test]
