@@ -14,7 +14,8 @@ it finds the obstacle the last step ran into and reports:
 - the last 3 actions: turning hard (|action| >= 0.95, one sign) away from it or towards it, or
   gentle, with the target on the obstacle's side (within 90 degrees of the heading, the same
   side) or elsewhere.
-Reads only; geometry in plain Python (approximate: outline sampled every 0.5 units).
+Reads only; geometry in plain Python (approximate: outline sampled every 0.5 units). On a single map it also counts
+the obstacle struck (its index in the map's list, or the border).
 """
 import json
 import math
@@ -147,13 +148,15 @@ def analyse(ep):
         near = {max(0, min(n_beams - 1, int(math.floor(f)) + d)) for d in (0, 1)}
         seen = "seen" if min(obs[i] for i in near) * 150.0 <= gap + 10.0 else "between beams"
     GAPS.append(gap)
-    return part, seen, lock, "border" if obstacles[k] is None else obstacles[k]["shape"]
+    return part, seen, lock, "border" if obstacles[k] is None else f"{k} ({obstacles[k]['shape']})"
 
 
 policy, planner = episodes(sys.argv[1]), episodes(sys.argv[2])
 if policy.keys() != planner.keys():
     sys.exit("the traces hold different episodes")
 rows = Counter()
+struck = Counter()
+maps = set()
 n = 0
 for k, ep in sorted(policy.items()):
     last = ep["steps"][-1]
@@ -164,6 +167,8 @@ for k, ep in sorted(policy.items()):
     n += 1
     part, seen, lock, what = analyse(ep)
     rows[(part, seen, lock)] += 1
+    struck[what] += 1
+    maps.add(ep["head"]["map"])
 print(f"{n} avoidable late collisions (policy collides after step {EARLY}, the planner reaches)")
 print("| part touching | obstacle before the step | last 3 actions | episodes |")
 print("|---|---|---|---|")
@@ -173,3 +178,7 @@ if GAPS:
     g = sorted(GAPS)
     print(f"\nthe obstacle's nearest point from the centre before the step: {g[0]:.1f} to {g[-1]:.1f} units, "
           f"median {g[len(g) // 2]:.1f} (the body reaches 5 to the sides and 10 ahead)")
+# On one map (not generated ones, each episode its own), which obstacle: its index in the map's
+# list of obstacles (0-based), or the border.
+if len(maps) == 1:
+    print("\nby obstacle struck: " + ", ".join(f"{w}: {v}" for w, v in struck.most_common()))
