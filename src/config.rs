@@ -229,20 +229,37 @@ impl Config {
                     .or_insert_with(|| self.sim.reward.geodesic_margin.into());
             }
         }
-        let mut cfg = self;
+        let before = table.clone();
         for set in sets {
             apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
-            // Read back after each one, so a value of the right type but not one the key
-            // takes (an unknown name) is reported with the --set that wrote it.
-            cfg = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(|e: toml::de::Error| {
-                    anyhow::anyhow!("--set {set}: {}", e.message().trim())
-                })?;
         }
+        let cfg: Config = match toml::Value::Table(table).try_into() {
+            Ok(cfg) => cfg,
+            Err(e) => return Err(culprit(before, sets, &e)),
+        };
         cfg.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
         Ok(cfg)
     }
+}
+
+/// The error of a table the `--set` values made unreadable (a value of the right type that the
+/// key does not take, such as an unknown name), naming the `--set` that wrote it: of the last
+/// `--set` of each key (an earlier value overwritten is fine), the first that alone makes the
+/// table unreadable (each key is read apart from the others).
+fn culprit(table: toml::Table, sets: &[String], all: &toml::de::Error) -> anyhow::Error {
+    let key = |set: &str| set.split_once('=').map(|(k, _)| k.trim().to_string());
+    for (i, set) in sets.iter().enumerate() {
+        if sets[i + 1..].iter().any(|later| key(later) == key(set)) {
+            continue;
+        }
+        let mut alone = table.clone();
+        if apply_set(&mut alone, set).is_ok() {
+            if let Err(e) = toml::Value::Table(alone).try_into::<Config>() {
+                return anyhow::anyhow!("--set {set}: {}", e.message().trim());
+            }
+        }
+    }
+    anyhow::anyhow!("--set: {}", all.message().trim())
 }
 
 /// Writes one dotted `KEY=VALUE` into the table. Only existing keys may be set, so a typo is
@@ -386,10 +403,16 @@ mod tests {
             let e = Config::load_with_overrides(None, &sets(&[bad])).unwrap_err();
             assert!(e.to_string().contains(why), "{bad}: {e}");
         }
-        // An unknown name is read back at its own --set, so the error names the key.
+        // An unknown name is read back at its own --set, so the error names the key; one a
+        // later --set overwrites is no error.
         let e = Config::load_with_overrides(
             None,
-            &sets(&["train.algo=td3", "sim.observation=polar", "sim.beams=20"]),
+            &sets(&[
+                "train.algo=ddpg3",
+                "train.algo=td3",
+                "sim.observation=polar",
+                "sim.beams=20",
+            ]),
         )
         .unwrap_err();
         assert!(
@@ -397,6 +420,12 @@ mod tests {
                 .starts_with("--set sim.observation=polar: unknown variant `polar`"),
             "{e}"
         );
+        let cfg = Config::load_with_overrides(
+            None,
+            &sets(&["sim.observation=polar", "sim.observation=egocentric"]),
+        )
+        .unwrap();
+        assert_eq!(cfg.sim.observation, Observation::Egocentric);
     }
 
     #[test]
@@ -700,6 +729,9 @@ mod tests {
         assert_eq!(cfg.sim.reward.geodesic_margin, 15.0);
         assert!(cfg.to_toml().contains("geodesic_margin = 15.0"));
         assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        // The order of the two does not matter: the config is checked once they are all set.
+        let reversed = Config::load_with_overrides(None, &sets(&[on[1], on[0]])).unwrap();
+        assert_eq!(reversed, cfg);
         let e = Config::load_with_overrides(None, &sets(&["sim.reward.geodesic_margin=15"]))
             .unwrap_err();
         assert!(e.to_string().contains("needs sim.reward.distance"), "{e}");

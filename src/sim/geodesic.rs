@@ -504,6 +504,10 @@ mod tests {
         let (at_wall, clear) = (kept.cell_of(Vec2::new(400.0, 387.0)), kept.cell_of(open));
         assert!((kept.weight_of(at_wall.unwrap()) - 2.0).abs() < 0.25);
         assert_eq!(kept.weight_of(clear.unwrap()), 1.0);
+        // The border is a wall too: the cell centred 7.5 from it has a 2.5-unit gap.
+        let by_border = kept.cell_of(Vec2::new(7.0, 600.0)).unwrap();
+        assert!(kept.free[by_border]);
+        assert!((kept.weight_of(by_border) - (2.0 - 2.5 / 15.0)).abs() < 1e-12);
         // The planner's optimistic grid ignores it, bit for bit.
         let (a, b) = (
             solved(0.0, Fidelity::Optimistic),
