@@ -253,10 +253,10 @@ fn culprit(table: toml::Table, sets: &[String], all: &toml::de::Error) -> anyhow
             continue;
         }
         let mut alone = table.clone();
-        if apply_set(&mut alone, set).is_ok() {
-            if let Err(e) = toml::Value::Table(alone).try_into::<Config>() {
-                return anyhow::anyhow!("--set {set}: {}", e.message().trim());
-            }
+        if apply_set(&mut alone, set).is_ok()
+            && let Err(e) = toml::Value::Table(alone).try_into::<Config>()
+        {
+            return anyhow::anyhow!("--set {set}: {}", e.message().trim());
         }
     }
     anyhow::anyhow!("--set: {}", all.message().trim())
