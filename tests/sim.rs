@@ -291,16 +291,20 @@ fn the_geodesic_progress_pays_for_the_way_round_a_wall_and_only_when_asked_for()
         angle: 0.0,
     };
     let (static_wall, _, _) = first(&geodesic, &m, &left);
-    let mut env = Env::new(&map(""), &geodesic);
-    let mut reward = |random: Vec<navtui::map::Obstacle>| {
+    // One Env over episodes with and without a random obstacle: the first step's reward.
+    let with_random = |env: &mut Env, s: &EpisodeSpec, random: Vec<navtui::map::Obstacle>| {
         env.reset(&EpisodeSpec {
             random,
-            ..left.clone()
+            ..s.clone()
         });
         env.step(0.0).reward
     };
-    assert_eq!(reward(vec![random_wall]), static_wall.reward);
-    assert_eq!(reward(vec![]), b.reward);
+    let mut env = Env::new(&map(""), &geodesic);
+    assert_eq!(
+        with_random(&mut env, &left, vec![random_wall]),
+        static_wall.reward
+    );
+    assert_eq!(with_random(&mut env, &left, vec![]), b.reward);
 
     // An environment kept over episodes with one target (training redraws it every
     // `target_redraw_every` episodes), then another, pays what a new one would.
@@ -340,15 +344,11 @@ fn the_geodesic_progress_pays_for_the_way_round_a_wall_and_only_when_asked_for()
     );
     let (open, _, _) = first(&margin, &map(""), &away);
     let mut env = Env::new(&map(""), &margin);
-    let mut reward = |random: Vec<navtui::map::Obstacle>| {
-        env.reset(&EpisodeSpec {
-            random,
-            ..away.clone()
-        });
-        env.step(0.0).reward
-    };
-    assert_eq!(reward(vec![random_wall]), kept_off.reward);
-    assert_eq!(reward(vec![]), open.reward);
+    assert_eq!(
+        with_random(&mut env, &away, vec![random_wall]),
+        kept_off.reward
+    );
+    assert_eq!(with_random(&mut env, &away, vec![]), open.reward);
 }
 
 #[test]
