@@ -6,7 +6,7 @@ use crate::controller::Controller;
 use crate::map::{Map, Obstacle};
 use crate::mapgen::MapSource;
 use crate::planner::Verdict;
-use crate::sim::{Drawer, Env, EpisodeSpec, Event, SimConfig};
+use crate::sim::{Drawer, Env, EpisodeSpec, Event, RewardConfig, SimConfig};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::io::Write;
@@ -155,6 +155,8 @@ struct EpisodeLine<'a> {
     target: [f64; 2],
     /// The layouts `obs` is in: the target inputs' and the ranges'.
     obs_layout: ObsLayout,
+    /// The reward every `reward` of the episode follows (the command's, not a policy's).
+    reward: &'a serde_json::Value,
     obs: &'a [f32],
     obstacles: &'a [Obstacle],
 }
@@ -177,6 +179,18 @@ struct StepLine<'a> {
     event: Event,
 }
 
+/// The reward a report's `mean_return` and a trace's `reward` follow, every key named: files
+/// leave out the options beyond the paper at their off value, but a reader of a report should
+/// not have to know those values to tell which reward it was.
+pub fn reward_json(r: &RewardConfig) -> serde_json::Value {
+    let mut v = serde_json::to_value(r).expect("a reward config is plain numbers and names");
+    v["distance"] = serde_json::to_value(r.distance).expect("a name");
+    v["geodesic_margin"] = r.geodesic_margin.into();
+    v["r_proximity"] = r.r_proximity.into();
+    v["proximity_range"] = r.proximity_range.into();
+    v
+}
+
 /// Plays one episode to its end. With `trace`, appends its JSON lines.
 pub fn run_episode(
     env: &mut Env,
@@ -188,6 +202,7 @@ pub fn run_episode(
     env.reset(spec);
     ctrl.begin(env);
     if let Some((out, map, seed, k)) = trace.as_mut() {
+        let reward = reward_json(&env.config().reward);
         let line = EpisodeLine {
             r#type: "episode",
             map,
@@ -200,6 +215,7 @@ pub fn run_episode(
                 target: env.config().observation.name(),
                 ranges: env.config().range_inputs.name(),
             },
+            reward: &reward,
             obs: env.observation(),
             obstacles: &env.world().obstacles,
         };

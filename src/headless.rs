@@ -90,7 +90,7 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if args.json {
-        let doc = report_json(&ctrl.name(), args.seed, &reports);
+        let doc = report_json(&ctrl.name(), args.seed, &cfg.sim.reward, &reports);
         writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
     } else {
         write!(out, "{}", table(&reports))?;
@@ -151,11 +151,17 @@ pub fn evaluate_maps(
 }
 
 /// The `eval --json` document.
-pub fn report_json(controller: &str, seed: u64, reports: &[MapReport]) -> serde_json::Value {
+pub fn report_json(
+    controller: &str,
+    seed: u64,
+    reward: &crate::sim::RewardConfig,
+    reports: &[MapReport],
+) -> serde_json::Value {
     serde_json::json!({
         "navtui": env!("CARGO_PKG_VERSION"),
         "controller": controller,
         "seed": seed,
+        "reward": eval::reward_json(reward),
         "maps": reports,
     })
 }

@@ -60,6 +60,65 @@ fn json_report_has_the_documented_schema() {
     }
     assert_eq!(doc["controller"], "apf");
     assert_eq!(doc["seed"], 0);
+    // The paper's reward, every key named (files leave the options at their off value out).
+    let r = &doc["reward"];
+    assert_eq!(r["distance"], "euclidean");
+    assert_eq!(r["geodesic_margin"], 0.0);
+    assert_eq!(r["r_collision"], -1.0);
+    assert_eq!(r["r_proximity"], 0.0);
+}
+
+#[test]
+fn report_and_trace_name_the_reward_their_returns_follow() {
+    let dir = std::env::temp_dir().join(format!("navtui-reward-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |sets: &[&str], trace: &str| {
+        let trace = dir.join(trace);
+        let _ = std::fs::remove_file(&trace);
+        let mut args = vec![
+            "eval",
+            "--no-ui",
+            "--map",
+            "env2",
+            "--controller",
+            "straight",
+            "--episodes",
+            "6",
+            "--json",
+            "--trace",
+            trace.to_str().unwrap(),
+        ];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let doc: serde_json::Value = serde_json::from_slice(&navtui(&args, "2").stdout).unwrap();
+        let text = std::fs::read_to_string(&trace).unwrap();
+        let first: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+        assert_eq!(first["type"], "episode");
+        assert_eq!(first["reward"], doc["reward"]);
+        doc
+    };
+    let paper = run(&[], "paper.jsonl");
+    let recipe = run(
+        &[
+            "sim.reward.r_collision=-5",
+            "sim.reward.distance=geodesic",
+            "sim.reward.geodesic_margin=15",
+        ],
+        "recipe.jsonl",
+    );
+    let r = &recipe["reward"];
+    assert_eq!(r["distance"], "geodesic");
+    assert_eq!(r["geodesic_margin"], 15.0);
+    assert_eq!(r["r_collision"], -5.0);
+    assert_eq!(paper["reward"]["distance"], "euclidean");
+    // The same episodes (the straight line into Env-2's walls), two rewards: the returns are
+    // the recorded reward's.
+    let (p, q) = (&paper["maps"][0], &recipe["maps"][0]);
+    assert_eq!(p["collision"], q["collision"]);
+    assert!(p["collision"].as_f64().unwrap() > 0.0);
+    assert!(q["mean_return"].as_f64().unwrap() < p["mean_return"].as_f64().unwrap());
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
@@ -134,6 +193,7 @@ fn trace_lines_follow_the_format() {
                 assert_eq!(l["obs"].as_array().unwrap().len(), 23);
                 assert_eq!(l["obs_layout"]["target"], "paper");
                 assert_eq!(l["obs_layout"]["ranges"], "linear");
+                assert_eq!(l["reward"]["distance"], "euclidean");
                 assert_eq!(l["start"].as_array().unwrap().len(), 3);
                 assert_eq!(l["target"].as_array().unwrap().len(), 2);
                 assert_eq!(l["obstacles"].as_array().unwrap().len(), 18);

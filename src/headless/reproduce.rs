@@ -567,7 +567,7 @@ fn cached_eval(
         0,
         None,
     )?);
-    let mut doc = super::report_json(&ctrl.name(), 0, &reports);
+    let mut doc = super::report_json(&ctrl.name(), 0, &sim.reward, &reports);
     doc["key"] = key.into();
     write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())
         .with_context(|| format!("{}: cannot write", path.display()))?;
