@@ -7,6 +7,7 @@
 //! - [`sim`]: the world: geometry, agent kinematics, lidar, reward, episode draws, `Env`.
 //! - [`mapgen`]: procedural maps (rooms, clutter, corridors), checked solvable; `gen:KIND`.
 //! - [`seed`]: named random streams from one `--seed`.
+//! - [`csv`]: the logs' CSV rows (a map's name quoted when it holds a comma).
 //! - [`controller`]: the observation → action interface, and the classical controllers.
 //! - [`planner`]: the privileged planner (sees the whole map), the ceiling of an episode set.
 //! - [`eval`]: the parallel runner over fixed episode sets, its reports and traces.
@@ -23,6 +24,7 @@
 pub mod cli;
 pub mod config;
 pub mod controller;
+pub mod csv;
 pub mod eval;
 pub mod fsio;
 pub mod headless;

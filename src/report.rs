@@ -34,9 +34,10 @@ pub fn success_curve(csv: &str, window: usize) -> anyhow::Result<Vec<(u64, f64)>
     let mut wins = std::collections::VecDeque::with_capacity(window);
     let mut out = Vec::new();
     for (i, line) in lines.enumerate() {
-        let outcome = line
-            .split(',')
-            .nth(5)
+        let fields = crate::csv::fields(line)
+            .ok_or_else(|| anyhow::anyhow!("line {}: a quoted field is not closed", i + 2))?;
+        let outcome: &str = fields
+            .get(5)
             .ok_or_else(|| anyhow::anyhow!("line {}: fewer than 6 fields", i + 2))?;
         if !matches!(outcome, "reach" | "collision" | "timeout") {
             anyhow::bail!(

@@ -456,7 +456,7 @@ impl Worker {
         let t = self.trainer.as_mut().expect("training");
         let selection = match self.log.as_mut() {
             Some(log) => log.episode_done(t, s, seconds)?,
-            None if t.selection_due() => Some(t.select(seconds)?),
+            None if t.selection_due() => t.select(seconds).map(|s| Some((s.report, s.better)))?,
             None => None,
         };
         if let Some((r, better)) = selection {

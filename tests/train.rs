@@ -208,9 +208,21 @@ fn resume_from_the_command_line_is_byte_identical() {
         "--stop-after",
         "4",
     ]);
+    // A selection the stopped process made after its checkpoint (as one killed between the
+    // two would have) is cut from the log when the run resumes.
+    let sel = dir.join("b.selections.csv");
+    let mut rows = std::fs::read_to_string(&sel).unwrap();
+    assert_eq!(rows.lines().count(), 2, "{rows}");
+    rows.push_str("5,Env-1,8,1000,1,0,0,1\n");
+    std::fs::write(&sel, rows).unwrap();
     let ckpt = dir.join("b.ckpt.safetensors");
     train(&["--resume", ckpt.to_str().unwrap()]);
-    for ext in [".safetensors", ".last.safetensors", ".csv"] {
+    for ext in [
+        ".safetensors",
+        ".last.safetensors",
+        ".csv",
+        ".selections.csv",
+    ] {
         let (x, y) = (dir.join(format!("a{ext}")), dir.join(format!("b{ext}")));
         assert!(
             std::fs::read(&x).unwrap() == std::fs::read(&y).unwrap(),
@@ -1224,6 +1236,24 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
     run(&mut t, &out, None, &AtomicBool::new(false), false).unwrap();
     let rep = t.last_selection.clone().unwrap();
     assert_eq!(rep.map, "env1 + gen:clutter");
+    // The selections log: each part's row, then the set's, best marked on all three.
+    let log = std::fs::read_to_string(out.selections()).unwrap();
+    let rows: Vec<Vec<&str>> = log.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(
+        log.lines().next().unwrap(),
+        navtui::rl::run::SELECTIONS_HEADER
+    );
+    assert_eq!(rows.len(), 4, "{log}");
+    let names: Vec<&str> = rows[1..].iter().map(|r| r[1]).collect();
+    assert_eq!(names, ["Env-1", "gen:clutter", "env1 + gen:clutter"]);
+    let col = |r: &[&str], i: usize| r[i].parse::<f64>().unwrap();
+    assert_eq!(col(&rows[3], 4), rep.success);
+    assert_eq!(col(&rows[3], 2), 16.0);
+    assert!(
+        rows[1..]
+            .iter()
+            .all(|r| r[0] == "4" && r[3] == "1000" && r[7] == "1")
+    );
     assert_eq!(rep.episodes, 2 * cfg.train.select_episodes);
     let ctrl = t.controller();
     let parts: Vec<_> = ["env1", "gen:clutter"]
@@ -1234,6 +1264,11 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
             evaluate_source(&src, &cfg.sim, &ctrl, 8, seed, None, &|_| {}).unwrap()
         })
         .collect();
+    for (row, part) in rows[1..3].iter().zip(&parts) {
+        assert_eq!(col(row, 4), part.success);
+        assert_eq!(col(row, 5), part.collision);
+        assert_eq!(col(row, 6), part.timeout);
+    }
     for (what, got, a, b) in [
         ("success", rep.success, parts[0].success, parts[1].success),
         (
@@ -1282,6 +1317,69 @@ fn a_selection_set_of_several_maps_scores_the_mean_of_its_parts() {
     c.train.select_map = vec!["env1"; 17].join("+");
     let e = Trainer::new(c, 3).err().expect("refused").to_string();
     assert!(e.contains("17 maps joined by `+`, at most 16"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_map_named_with_a_comma_is_one_quoted_field_in_the_logs_and_the_curves_read_it() {
+    let dir = tmp("comma");
+    std::fs::create_dir_all(&dir).unwrap();
+    let map = dir.join("room.toml");
+    let text = std::fs::read_to_string("maps/env1.toml").unwrap();
+    let renamed = text.replacen("name = \"Env-1\"", "name = \"Room, \\\"big\\\"\"", 1);
+    assert_ne!(text, renamed);
+    std::fs::write(&map, renamed).unwrap();
+    let mut cfg = small(6);
+    cfg.train.stages = vec![navtui::rl::config::StageConfig {
+        map: map.to_str().unwrap().into(),
+        episodes: 6,
+    }];
+    cfg.train.select_map = format!("env1+{}", map.display());
+    cfg.train.select_episodes = 4;
+    cfg.sim.max_steps = 60;
+    let (whole, out) = train_into(&dir, cfg.clone(), 5, "whole", None);
+    let csv = std::fs::read_to_string(out.csv()).unwrap();
+    let row = csv.lines().nth(1).unwrap();
+    assert!(row.starts_with("0,0,\"Room, \"\"big\"\"\","), "{row}");
+    let fields = navtui::csv::fields(row).unwrap();
+    assert_eq!(
+        fields.len(),
+        navtui::rl::train::CSV_HEADER.split(',').count()
+    );
+    assert_eq!(fields[2], "Room, \"big\"");
+    let sel = std::fs::read_to_string(out.selections()).unwrap();
+    let parts: Vec<_> = sel
+        .lines()
+        .skip(1)
+        .map(|l| navtui::csv::fields(l).unwrap())
+        .collect();
+    assert_eq!(parts[1][1], "Room, \"big\"", "{sel}");
+    assert!(parts.iter().all(|r| r.len() == 8), "{sel}");
+    // The curves read the outcomes from the right column.
+    let curve = navtui::report::success_curve(&csv, 3).unwrap();
+    let reached = csv.lines().skip(1).take(1).any(|l| l.contains(",reach,"));
+    assert_eq!(curve[0].1, if reached { 1.0 } else { 0.0 });
+    // And a resume reads them back too (the rolling success it shows).
+    let (part, out) = train_into(&dir, cfg, 5, "part", Some(3));
+    assert_eq!((part.episode, whole.episode), (3, 6));
+    let resumed = checkpoint::load(&out.checkpoint()).unwrap();
+    let log = navtui::rl::run::RunLog::open(&resumed, out).unwrap();
+    let want: Vec<String> = csv
+        .lines()
+        .skip(1)
+        .take(3)
+        .map(|l| navtui::csv::fields(l).unwrap()[5].to_string())
+        .collect();
+    let got: Vec<String> = log
+        .outcomes
+        .iter()
+        .map(|e| format!("{e:?}").to_lowercase())
+        .collect();
+    assert!(
+        want.iter().any(|o| o != "timeout"),
+        "{want:?}: the test needs an ending"
+    );
+    assert_eq!(got, want);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -423,8 +423,9 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         })?;
         let meta = PolicyMeta::read(&out.policy())?;
         let last = PolicyMeta::read(&out.last())?;
-        let csv = std::fs::read_to_string(out.csv())
-            .with_context(|| format!("{}: cannot read", out.csv().display()))?;
+        let csv =
+            crate::fsio::read_text_limited(&out.csv(), crate::fsio::LOG_LIMIT, "a training log")
+                .with_context(|| format!("{}: cannot read", out.csv().display()))?;
         results.push(RunResult {
             experiment: r.experiment,
             seed: r.seed,

@@ -33,12 +33,17 @@ impl Outputs {
     pub fn config(&self) -> PathBuf {
         with_suffix(&self.stem, ".config.toml")
     }
+    /// Every selection evaluation's result, one row per part of the set.
+    pub fn selections(&self) -> PathBuf {
+        with_suffix(&self.stem, ".selections.csv")
+    }
 
     /// Every file a run writes.
     pub fn all(&self) -> Vec<PathBuf> {
         let meta = |p: PathBuf| p.with_extension("toml");
         vec![
             self.csv(),
+            self.selections(),
             self.checkpoint(),
             self.policy(),
             meta(self.policy()),
@@ -85,7 +90,8 @@ fn open_csv(
         for r in rows {
             text.push_str(r);
             text.push('\n');
-            outcomes.push(match r.split(',').nth(5) {
+            let fields = crate::csv::fields(r);
+            outcomes.push(match fields.as_ref().and_then(|f| f.get(5)).map(|o| &**o) {
                 Some("reach") => Event::Reach,
                 Some("collision") => Event::Collision,
                 _ => Event::Timeout,
@@ -101,10 +107,56 @@ fn open_csv(
     Ok((std::io::BufWriter::new(f), outcomes))
 }
 
+/// The selections log's columns: `set` is a part's map (`Env-2`, `gen:mixed`) or, after the
+/// parts of a set of several, the set itself (`env2+gen:mixed`: what the choice compares);
+/// `best` is 1 on every row of a selection whose actor became the best so far.
+pub const SELECTIONS_HEADER: &str = "episode,set,episodes,seed,success,collision,timeout,best";
+
+/// Opens the selections log: fresh, or (resuming at episode `keep`) cut back to the rows of
+/// the selections made by then. A run from before the log existed resumes with it empty.
+fn open_selections(path: &Path, keep: u64) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
+    let mut text = format!("{SELECTIONS_HEADER}\n");
+    if keep > 0 && path.exists() {
+        let old = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, "a selections log")?;
+        for (i, row) in old.lines().enumerate().skip(1) {
+            let episode: u64 = crate::csv::fields(row)
+                .and_then(|f| f.first()?.parse().ok())
+                .with_context(|| {
+                    format!("{}:{}: not a selection row: {row:?}", path.display(), i + 1)
+                })?;
+            if episode <= keep {
+                text.push_str(row);
+                text.push('\n');
+            }
+        }
+    }
+    write_atomic(path, text.as_bytes())
+        .with_context(|| format!("{}: cannot write the selections log", path.display()))?;
+    let f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .with_context(|| format!("{}: cannot open the selections log", path.display()))?;
+    Ok(std::io::BufWriter::new(f))
+}
+
+fn selection_row(episode: u64, set: &str, r: &MapReport, better: bool) -> String {
+    format!(
+        "{episode},{},{},{},{},{},{},{}",
+        crate::csv::field(set),
+        r.episodes,
+        r.seed,
+        r.success,
+        r.collision,
+        r.timeout,
+        u8::from(better)
+    )
+}
+
 /// A run's open log and what it does after every episode.
 pub struct RunLog {
     pub out: Outputs,
     csv: std::io::BufWriter<std::fs::File>,
+    selections: std::io::BufWriter<std::fs::File>,
     /// Outcomes of the log's episodes so far, newest last (for a rolling success).
     pub outcomes: Vec<Event>,
 }
@@ -116,7 +168,13 @@ impl RunLog {
             format!("{}: cannot write the run's config", out.config().display())
         })?;
         let (csv, outcomes) = open_csv(&out.csv(), t.episode)?;
-        Ok(RunLog { out, csv, outcomes })
+        let selections = open_selections(&out.selections(), t.episode)?;
+        Ok(RunLog {
+            out,
+            csv,
+            selections,
+            outcomes,
+        })
     }
 
     /// After episode `s`: its log row, the selection evaluation when one is due (a new best
@@ -133,11 +191,27 @@ impl RunLog {
         self.outcomes.push(s.event);
         let mut selection = None;
         if t.selection_due() {
-            let (r, better) = t.select(seconds)?;
-            if better {
+            let sel = t.select(seconds)?;
+            if sel.better {
                 save_policies(t, &self.out, seconds)?;
             }
-            selection = Some((r, better));
+            if sel.parts.len() > 1 {
+                for p in &sel.parts {
+                    writeln!(
+                        self.selections,
+                        "{}",
+                        selection_row(t.episode, &p.map, p, sel.better)
+                    )?;
+                }
+            }
+            let r = &sel.report;
+            writeln!(
+                self.selections,
+                "{}",
+                selection_row(t.episode, &r.map, r, sel.better)
+            )?;
+            self.selections.flush()?;
+            selection = Some((sel.report, sel.better));
         }
         if t.checkpoint_due() {
             checkpoint::save(t, &self.out.checkpoint(), seconds)?;
@@ -149,6 +223,7 @@ impl RunLog {
     /// policy files.
     pub fn close(&mut self, t: &Trainer, seconds: f64) -> anyhow::Result<()> {
         self.csv.flush()?;
+        self.selections.flush()?;
         checkpoint::save(t, &self.out.checkpoint(), seconds)?;
         save_policies(t, &self.out, seconds)
     }

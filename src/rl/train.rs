@@ -61,7 +61,7 @@ impl EpisodeSummary {
             "{},{},{},{},{},{},{},{},{},{},{}",
             self.episode,
             self.stage,
-            self.map,
+            crate::csv::field(&self.map),
             self.steps,
             self.ret,
             outcome,
@@ -140,6 +140,15 @@ pub struct Best {
     pub updates: u64,
     pub wall_time_s: f64,
     pub report: MapReport,
+}
+
+/// One selection evaluation: the set's report (its parts merged when `train.select_map` has
+/// several), each part's own, and whether the actor became the best so far.
+#[derive(Debug, Clone)]
+pub struct Selection {
+    pub report: MapReport,
+    pub parts: Vec<MapReport>,
+    pub better: bool,
 }
 
 pub struct Trainer {
@@ -622,9 +631,8 @@ impl Trainer {
     }
 
     /// Evaluates the noiseless actor on the selection set; keeps it when it is the best so
-    /// far. Returns the report and whether it became the best.
-    /// `seconds` is the run's wall time so far, recorded with a new best.
-    pub fn select(&mut self, seconds: f64) -> anyhow::Result<(MapReport, bool)> {
+    /// far. `seconds` is the run's wall time so far, recorded with a new best.
+    pub fn select(&mut self, seconds: f64) -> anyhow::Result<Selection> {
         let t = &self.cfg.train;
         let ctrl = self.controller();
         let mut parts = Vec::with_capacity(self.select_maps.len());
@@ -658,7 +666,11 @@ impl Trainer {
             });
         }
         self.last_selection = Some(report.clone());
-        Ok((report, better))
+        Ok(Selection {
+            report,
+            parts,
+            better,
+        })
     }
 
     pub fn checkpoint_due(&self) -> bool {
