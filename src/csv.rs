@@ -53,6 +53,14 @@ pub fn fields(row: &str) -> Option<Vec<Cow<'_, str>>> {
     }
 }
 
+/// A row as an error quotes it: its first 80 characters (a broken log line can be long).
+pub fn excerpt(row: &str) -> String {
+    match row.char_indices().nth(80) {
+        Some((i, _)) => format!("{:?}…", &row[..i]),
+        None => format!("{row:?}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -75,5 +83,12 @@ mod tests {
     fn broken_quotes_are_refused() {
         assert_eq!(fields("1,\"open"), None);
         assert_eq!(fields("1,\"a\"b,2"), None);
+    }
+
+    #[test]
+    fn an_excerpt_is_at_most_80_characters_and_cut_on_a_character() {
+        assert_eq!(excerpt("1,a"), "\"1,a\"");
+        let long = "é".repeat(200);
+        assert_eq!(excerpt(&long), format!("\"{}\"…", "é".repeat(80)));
     }
 }

@@ -35,7 +35,7 @@ pub fn success_curve(csv: &str, window: usize) -> anyhow::Result<Vec<(u64, f64)>
     let mut out = Vec::new();
     for (i, line) in lines.enumerate() {
         let fields = crate::csv::fields(line)
-            .ok_or_else(|| anyhow::anyhow!("line {}: a quoted field is not closed", i + 2))?;
+            .ok_or_else(|| anyhow::anyhow!("line {}: a quoted field is malformed", i + 2))?;
         let outcome: &str = fields
             .get(5)
             .ok_or_else(|| anyhow::anyhow!("line {}: fewer than 6 fields", i + 2))?;

@@ -62,10 +62,26 @@ fn json_report_has_the_documented_schema() {
     assert_eq!(doc["seed"], 0);
     // The paper's reward, every key named (files leave the options at their off value out).
     let r = &doc["reward"];
+    let keys: Vec<&str> = r.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    let mut want = [
+        "r_reach",
+        "r_collision",
+        "r_penalty",
+        "n_need",
+        "lambda_grow",
+        "lambda_shrink",
+        "r_proximity",
+        "proximity_range",
+        "distance",
+        "geodesic_margin",
+    ];
+    want.sort();
+    assert_eq!(keys, want);
     assert_eq!(r["distance"], "euclidean");
     assert_eq!(r["geodesic_margin"], 0.0);
     assert_eq!(r["r_collision"], -1.0);
     assert_eq!(r["r_proximity"], 0.0);
+    assert_eq!(r["proximity_range"], 20.0);
 }
 
 #[test]

@@ -56,7 +56,13 @@ const RUNS: [&str; 4] = ["exp1-seed1", "exp1-seed2", "exp4-seed1", "exp4-seed2"]
 /// The run files that must match byte for byte (the `.toml` metadata hold wall times).
 fn same_runs(a: &Path, b: &Path) {
     for r in RUNS {
-        for ext in [".csv", ".safetensors", ".last.safetensors", ".config.toml"] {
+        for ext in [
+            ".csv",
+            ".selections.csv",
+            ".safetensors",
+            ".last.safetensors",
+            ".config.toml",
+        ] {
             let (x, y) = (a.join(format!("{r}{ext}")), b.join(format!("{r}{ext}")));
             let norm = |p: &Path| {
                 // The two-thread switch changes no result; where jobs < cores it is on.

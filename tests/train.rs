@@ -229,6 +229,68 @@ fn resume_from_the_command_line_is_byte_identical() {
             "{ext} differs"
         );
     }
+    // Selections at 4, 8 and 10, each marked best exactly when it beats every earlier one.
+    let log = std::fs::read_to_string(dir.join("a.selections.csv")).unwrap();
+    let mut top = f64::NEG_INFINITY;
+    let mut episodes = Vec::new();
+    for row in log.lines().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        let success: f64 = f[4].parse().unwrap();
+        assert_eq!(f[7] == "1", success > top, "{log}");
+        top = top.max(success);
+        episodes.push(f[0]);
+    }
+    assert_eq!(episodes, ["4", "8", "10"]);
+    // A broken row, a row cut short at the end, and a log gone: each as it should be.
+    for (what, edit, fine) in [
+        ("broken", "4,Env-2,8\n", false),
+        ("cut", "4,Env-2,8,1000,0.5,0.5,0,1\n5,En", true),
+        ("gone", "", true),
+    ] {
+        let stem = dir.join(what);
+        let stem = stem.to_str().unwrap();
+        let args = [
+            "--experiment",
+            "2",
+            "--seed",
+            "2",
+            "--config",
+            c,
+            "--out",
+            stem,
+        ];
+        train(&[&args[..], &["--stop-after", "4"]].concat());
+        let sel = dir.join(format!("{what}.selections.csv"));
+        let head = navtui::rl::run::SELECTIONS_HEADER;
+        match edit {
+            "" => std::fs::remove_file(&sel).unwrap(),
+            rows => std::fs::write(&sel, format!("{head}\n{rows}")).unwrap(),
+        }
+        let out = Command::new(bin)
+            .args(["train", "--no-ui", "--resume"])
+            .arg(dir.join(format!("{what}.ckpt.safetensors")))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.success(), fine, "{what}: {err}");
+        if !fine {
+            let want = "broken.selections.csv:2: not a selection row: \"4,Env-2,8\"";
+            assert!(err.contains(want), "{err}");
+            continue;
+        }
+        let kept = std::fs::read_to_string(&sel).unwrap();
+        let rows: Vec<&str> = kept
+            .lines()
+            .skip(1)
+            .map(|l| &l[..l.find(',').unwrap()])
+            .collect();
+        let want: &[&str] = if what == "cut" {
+            &["4", "8", "10"]
+        } else {
+            &["8", "10"]
+        };
+        assert_eq!(rows, want, "{what}: {kept}");
+    }
     // And the result evaluates through the controller interface.
     let out = succeeds(
         Command::new(bin)

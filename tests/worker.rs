@@ -244,7 +244,7 @@ fn the_live_run_is_the_headless_run() {
         &dir,
         "headless",
         "live",
-        &["csv", "safetensors", "last.safetensors"],
+        &["csv", "selections.csv", "safetensors", "last.safetensors"],
         "the live and the headless run",
     );
     let csv = std::fs::read_to_string(dir.join("live.csv")).unwrap();

@@ -87,24 +87,40 @@ fn open_csv(
                 rows.len()
             );
         }
-        for r in rows {
+        for (i, r) in rows.into_iter().enumerate() {
             text.push_str(r);
             text.push('\n');
             let fields = crate::csv::fields(r);
             outcomes.push(match fields.as_ref().and_then(|f| f.get(5)).map(|o| &**o) {
                 Some("reach") => Event::Reach,
                 Some("collision") => Event::Collision,
-                _ => Event::Timeout,
+                Some("timeout") => Event::Timeout,
+                _ => bail!(
+                    "{}:{}: not a training log row (no outcome in its 6th field): {}",
+                    path.display(),
+                    i + 2,
+                    crate::csv::excerpt(r)
+                ),
             });
         }
     }
+    Ok((restart_log(path, &text, "training log")?, outcomes))
+}
+
+/// Writes a log's kept `text` whole (write, then rename: a crash leaves the old or the new)
+/// and opens it to append the rows that follow.
+fn restart_log(
+    path: &Path,
+    text: &str,
+    what: &str,
+) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     write_atomic(path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write the training log", path.display()))?;
+        .with_context(|| format!("{}: cannot write the {what}", path.display()))?;
     let f = std::fs::OpenOptions::new()
         .append(true)
         .open(path)
-        .with_context(|| format!("{}: cannot open the training log", path.display()))?;
-    Ok((std::io::BufWriter::new(f), outcomes))
+        .with_context(|| format!("{}: cannot open the {what}", path.display()))?;
+    Ok(std::io::BufWriter::new(f))
 }
 
 /// The selections log's columns: `set` is a part's map (`Env-2`, `gen:mixed`) or, after the
@@ -117,26 +133,51 @@ pub const SELECTIONS_HEADER: &str = "episode,set,episodes,seed,success,collision
 fn open_selections(path: &Path, keep: u64) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     let mut text = format!("{SELECTIONS_HEADER}\n");
     if keep > 0 && path.exists() {
-        let old = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, "a selections log")?;
-        for (i, row) in old.lines().enumerate().skip(1) {
+        let old = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, "a selections log")
+            .with_context(|| format!("{}: cannot read the run's selections", path.display()))?;
+        let mut lines = old.split_inclusive('\n');
+        if lines.next().map(str::trim_end) != Some(SELECTIONS_HEADER) {
+            bail!(
+                "{}:1: not a selections log (its header is not `{SELECTIONS_HEADER}`)",
+                path.display()
+            );
+        }
+        for (i, line) in lines.enumerate() {
+            // A last row without its line break is one the run's end cut short: never kept.
+            let Some(row) = line.strip_suffix('\n') else {
+                break;
+            };
             let episode: u64 = crate::csv::fields(row)
-                .and_then(|f| f.first()?.parse().ok())
+                .filter(|f| f.len() == SELECTIONS_HEADER.split(',').count())
+                .and_then(|f| f[0].parse().ok())
                 .with_context(|| {
-                    format!("{}:{}: not a selection row: {row:?}", path.display(), i + 1)
+                    format!(
+                        "{}:{}: not a selection row: {}",
+                        path.display(),
+                        i + 2,
+                        crate::csv::excerpt(row)
+                    )
                 })?;
-            if episode <= keep {
-                text.push_str(row);
-                text.push('\n');
+            // The rows are in episode order: the first past the checkpoint ends what is kept.
+            if episode > keep {
+                break;
             }
+            text.push_str(row);
+            text.push('\n');
         }
     }
-    write_atomic(path, text.as_bytes())
-        .with_context(|| format!("{}: cannot write the selections log", path.display()))?;
-    let f = std::fs::OpenOptions::new()
-        .append(true)
-        .open(path)
-        .with_context(|| format!("{}: cannot open the selections log", path.display()))?;
-    Ok(std::io::BufWriter::new(f))
+    restart_log(path, &text, "selections log")
+}
+
+/// Appends `rows` to a log and flushes it, an error naming the file.
+fn append(
+    w: &mut std::io::BufWriter<std::fs::File>,
+    rows: &str,
+    path: &Path,
+) -> anyhow::Result<()> {
+    w.write_all(rows.as_bytes())
+        .and_then(|()| w.flush())
+        .with_context(|| format!("{}: cannot write", path.display()))
 }
 
 fn selection_row(episode: u64, set: &str, r: &MapReport, better: bool) -> String {
@@ -186,8 +227,11 @@ impl RunLog {
         s: &EpisodeSummary,
         seconds: f64,
     ) -> anyhow::Result<Option<(MapReport, bool)>> {
-        writeln!(self.csv, "{}", s.csv_row())?;
-        self.csv.flush()?;
+        append(
+            &mut self.csv,
+            &format!("{}\n", s.csv_row()),
+            &self.out.csv(),
+        )?;
         self.outcomes.push(s.event);
         let mut selection = None;
         if t.selection_due() {
@@ -195,22 +239,17 @@ impl RunLog {
             if sel.better {
                 save_policies(t, &self.out, seconds)?;
             }
-            if sel.parts.len() > 1 {
-                for p in &sel.parts {
-                    writeln!(
-                        self.selections,
-                        "{}",
-                        selection_row(t.episode, &p.map, p, sel.better)
-                    )?;
-                }
+            let parts = if sel.parts.len() > 1 {
+                &sel.parts[..]
+            } else {
+                &[]
+            };
+            let mut rows = String::new();
+            for r in parts.iter().chain([&sel.report]) {
+                rows += &selection_row(t.episode, &r.map, r, sel.better);
+                rows.push('\n');
             }
-            let r = &sel.report;
-            writeln!(
-                self.selections,
-                "{}",
-                selection_row(t.episode, &r.map, r, sel.better)
-            )?;
-            self.selections.flush()?;
+            append(&mut self.selections, &rows, &self.out.selections())?;
             selection = Some((sel.report, sel.better));
         }
         if t.checkpoint_due() {
@@ -222,8 +261,8 @@ impl RunLog {
     /// The end of this invocation (finished, stopped or interrupted): a checkpoint and the
     /// policy files.
     pub fn close(&mut self, t: &Trainer, seconds: f64) -> anyhow::Result<()> {
-        self.csv.flush()?;
-        self.selections.flush()?;
+        append(&mut self.csv, "", &self.out.csv())?;
+        append(&mut self.selections, "", &self.out.selections())?;
         checkpoint::save(t, &self.out.checkpoint(), seconds)?;
         save_policies(t, &self.out, seconds)
     }
