@@ -185,29 +185,14 @@ fn resume_from_the_command_line_is_byte_identical() {
         succeeds(Command::new(bin).arg("train").arg("--no-ui").args(extra));
     };
     let c = cfg.to_str().unwrap();
-    let (a, b) = (dir.join("a"), dir.join("b"));
-    train(&[
-        "--experiment",
-        "2",
-        "--seed",
-        "2",
-        "--config",
-        c,
-        "--out",
-        a.to_str().unwrap(),
-    ]);
-    train(&[
-        "--experiment",
-        "2",
-        "--seed",
-        "2",
-        "--config",
-        c,
-        "--out",
-        b.to_str().unwrap(),
-        "--stop-after",
-        "4",
-    ]);
+    // Experiment 2, seed 2, the small config, into `dir/stem`.
+    let train_as = |stem: &str, extra: &[&str]| {
+        let out = dir.join(stem);
+        let args = ["--experiment", "2", "--seed", "2", "--config", c, "--out"];
+        train(&[&args[..], &[out.to_str().unwrap()], extra].concat());
+    };
+    train_as("a", &[]);
+    train_as("b", &["--stop-after", "4"]);
     // A selection the stopped process made after its checkpoint (as one killed between the
     // two would have) is cut from the log when the run resumes.
     let sel = dir.join("b.selections.csv");
@@ -247,19 +232,7 @@ fn resume_from_the_command_line_is_byte_identical() {
         ("cut", "4,Env-2,8,1000,0.5,0.5,0,1\n5,En", true),
         ("gone", "", true),
     ] {
-        let stem = dir.join(what);
-        let stem = stem.to_str().unwrap();
-        let args = [
-            "--experiment",
-            "2",
-            "--seed",
-            "2",
-            "--config",
-            c,
-            "--out",
-            stem,
-        ];
-        train(&[&args[..], &["--stop-after", "4"]].concat());
+        train_as(what, &["--stop-after", "4"]);
         let sel = dir.join(format!("{what}.selections.csv"));
         let head = navtui::rl::run::SELECTIONS_HEADER;
         match edit {
