@@ -17,6 +17,19 @@ fn navtui(args: &[&str], threads: &str) -> std::process::Output {
     out
 }
 
+/// `eval` of the `straight` controller on Env-2's first `episodes`, traced to `trace`.
+fn straight_on_env2<'a>(episodes: &'a str, trace: &'a str) -> Vec<&'a str> {
+    let args = [
+        "eval",
+        "--no-ui",
+        "--map",
+        "env2",
+        "--controller",
+        "straight",
+    ];
+    [&args[..], &["--episodes", episodes, "--trace", trace]].concat()
+}
+
 #[test]
 fn json_report_has_the_documented_schema() {
     let out = navtui(
@@ -91,19 +104,8 @@ fn report_and_trace_name_the_reward_their_returns_follow() {
     let run = |sets: &[&str], trace: &str| {
         let trace = dir.join(trace);
         let _ = std::fs::remove_file(&trace);
-        let mut args = vec![
-            "eval",
-            "--no-ui",
-            "--map",
-            "env2",
-            "--controller",
-            "straight",
-            "--episodes",
-            "6",
-            "--json",
-            "--trace",
-            trace.to_str().unwrap(),
-        ];
+        let mut args = straight_on_env2("6", trace.to_str().unwrap());
+        args.push("--json");
         for s in sets {
             args.extend(["--set", s]);
         }
@@ -179,21 +181,7 @@ fn trace_lines_follow_the_format() {
     let dir = std::env::temp_dir().join(format!("navtui-fmt-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("t.jsonl");
-    navtui(
-        &[
-            "eval",
-            "--no-ui",
-            "--map",
-            "env2",
-            "--controller",
-            "straight",
-            "--episodes",
-            "3",
-            "--trace",
-            path.to_str().unwrap(),
-        ],
-        "2",
-    );
+    navtui(&straight_on_env2("3", path.to_str().unwrap()), "2");
     let text = std::fs::read_to_string(&path).unwrap();
     let lines: Vec<serde_json::Value> = text
         .lines()
