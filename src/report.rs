@@ -39,14 +39,14 @@ pub fn success_curve(csv: &str, window: usize) -> anyhow::Result<Vec<(u64, f64)>
         let outcome: &str = fields
             .get(5)
             .ok_or_else(|| anyhow::anyhow!("line {}: fewer than 6 fields", i + 2))?;
-        if !matches!(outcome, "reach" | "collision" | "timeout") {
+        let Some(event) = crate::rl::train::outcome_event(outcome) else {
             anyhow::bail!(
                 "line {}: outcome `{}` is not reach, collision or timeout",
                 i + 2,
                 outcome.escape_debug()
             );
-        }
-        wins.push_back(outcome == "reach");
+        };
+        wins.push_back(event == crate::sim::Event::Reach);
         if wins.len() > window {
             wins.pop_front();
         }

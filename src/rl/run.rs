@@ -91,17 +91,18 @@ fn open_csv(
             text.push_str(r);
             text.push('\n');
             let fields = crate::csv::fields(r);
-            outcomes.push(match fields.as_ref().and_then(|f| f.get(5)).map(|o| &**o) {
-                Some("reach") => Event::Reach,
-                Some("collision") => Event::Collision,
-                Some("timeout") => Event::Timeout,
-                _ => bail!(
-                    "{}:{}: not a training log row (no outcome in its 6th field): {}",
-                    path.display(),
-                    i + 2,
-                    crate::csv::excerpt(r)
-                ),
-            });
+            let word = fields.as_ref().and_then(|f| f.get(5));
+            outcomes.push(
+                match word.and_then(|w| crate::rl::train::outcome_event(w)) {
+                    Some(event) => event,
+                    None => bail!(
+                        "{}:{}: not a training log row (no outcome in its 6th field): {}",
+                        path.display(),
+                        i + 2,
+                        crate::csv::excerpt(r)
+                    ),
+                },
+            );
         }
     }
     Ok((restart_log(path, &text, "training log")?, outcomes))

@@ -48,15 +48,28 @@ pub struct EpisodeSummary {
 pub const CSV_HEADER: &str =
     "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise,saturated";
 
+/// The training log's word for how an episode ended (its `outcome` field).
+pub fn outcome_word(event: Event) -> &'static str {
+    match event {
+        Event::Reach => "reach",
+        Event::Collision => "collision",
+        Event::Timeout => "timeout",
+        Event::None => "none",
+    }
+}
+
+/// The ending an `outcome` field names, back from [`outcome_word`]; `None` for anything that
+/// is not one of the three endings a logged episode can have.
+pub fn outcome_event(word: &str) -> Option<Event> {
+    [Event::Reach, Event::Collision, Event::Timeout]
+        .into_iter()
+        .find(|e| outcome_word(*e) == word)
+}
+
 impl EpisodeSummary {
     pub fn csv_row(&self) -> String {
         let o = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
-        let outcome = match self.event {
-            Event::Reach => "reach",
-            Event::Collision => "collision",
-            Event::Timeout => "timeout",
-            Event::None => "none",
-        };
+        let outcome = outcome_word(self.event);
         format!(
             "{},{},{},{},{},{},{},{},{},{},{}",
             self.episode,
@@ -701,6 +714,17 @@ impl Trainer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_logged_ending_reads_back_as_itself_and_nothing_else_reads() {
+        for e in [Event::Reach, Event::Collision, Event::Timeout] {
+            assert_eq!(outcome_event(outcome_word(e)), Some(e));
+        }
+        // An episode is logged only once it ended: `none` in a log is damage, not an outcome.
+        for w in ["none", "", "Reach", "reach "] {
+            assert_eq!(outcome_event(w), None, "{w:?}");
+        }
+    }
 
     #[test]
     fn the_auxiliary_target_is_the_clearance_of_the_scan_each_sample_leads_to() {
