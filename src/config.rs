@@ -202,6 +202,8 @@ impl Config {
                     .or_insert_with(|| self.train.ddpg.aux_clearance.into());
                 ddpg.entry("demo_bc")
                     .or_insert_with(|| self.train.ddpg.demo_bc.into());
+                ddpg.entry("actor_lr_final")
+                    .or_insert_with(|| self.train.ddpg.actor_lr_final.into());
             }
             if !t.contains_key("td3") {
                 let td3 = toml::Table::try_from(&self.train.td3).expect("plain numbers");

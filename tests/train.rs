@@ -1491,6 +1491,46 @@ fn an_n_step_run_learns_from_n_step_returns_and_resumes_byte_identically() {
 }
 
 #[test]
+fn a_falling_actor_rate_ends_at_its_final_value_and_resumes_byte_identically() {
+    let dir = tmp("actor-lr-final");
+    let cfg = |last: f64| {
+        let mut c = small(6);
+        c.train.ddpg.actor_lr = 1e-3;
+        c.train.ddpg.actor_lr_final = last;
+        c.train.ddpg.warmup = 40;
+        c
+    };
+    let train = |c: Config, stem: &str, stop: Option<u64>| train_into(&dir, c, 5, stem, stop);
+    let (off, _) = train(cfg(0.0), "off", None);
+    // A final rate equal to the first is the constant rate, byte for byte.
+    let (level, _) = train(cfg(1e-3), "level", None);
+    same_state(&off, &level);
+    let (fall, _) = train(cfg(1e-4), "fall", None);
+    assert!(fall.updates > 0 && fall.agent.actor_p != off.agent.actor_p);
+    // The last episode trained at the final rate; the constant run never left its own.
+    assert!(
+        (fall.agent.actor_adam.lr - 1e-4).abs() < 1e-9,
+        "{}",
+        fall.agent.actor_adam.lr
+    );
+    assert_eq!(off.agent.actor_adam.lr, 1e-3);
+    // A checkpoint keeps no rate: the resumed run sets it from the episode, as the whole one did.
+    resumes_into(&dir, cfg(1e-4), 5, (&fall, "fall"), "part");
+    written_only_when_on(
+        &dir,
+        ("fall", "actor_lr_final = 0.0001"),
+        ("off", "actor_lr_final"),
+    );
+    set_refused(
+        &dir,
+        "train.ddpg.actor_lr_final",
+        &["-1e-5", "2", "nan", "inf"],
+        "train.ddpg.actor_lr_final must be 0 (off) or in (0, 1]",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn updates_per_step_takes_that_many_updates_each_step_and_resumes_byte_identically() {
     let dir = tmp("updates-per-step");
     let cfg = |k: usize| {

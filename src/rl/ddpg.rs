@@ -75,6 +75,13 @@ pub struct DdpgConfig {
     /// the actor to them where the critic agrees they are better than its own.
     #[serde(skip_serializing_if = "is_zero")]
     pub demo_bc: f64,
+    /// Not in the paper (its 0, a constant rate, is left out of written files): the actor's
+    /// rate at the run's last episode, falling (or rising) linearly from `actor_lr` at its
+    /// first, set at the start of each episode. Its job is the late actor's drift: actors a
+    /// few hundred episodes apart late in the generated stage differ by more than the
+    /// selection can tell apart (README, "What the selection compares").
+    #[serde(skip_serializing_if = "is_zero")]
+    pub actor_lr_final: f64,
 }
 
 /// `train.ddpg.demo_bc` at most: past it the term would drown the critic's gradient.
@@ -119,6 +126,7 @@ impl Default for DdpgConfig {
             priority_beta: DEFAULT_PRIORITY_BETA,
             aux_clearance: 0.0,
             demo_bc: 0.0,
+            actor_lr_final: 0.0,
         }
     }
 }
@@ -133,6 +141,21 @@ impl DdpgConfig {
             (episode as f64 / (total - 1) as f64).min(1.0)
         };
         self.priority_beta + (1.0 - self.priority_beta) * f
+    }
+
+    /// The actor's rate for `episode` (from 0) of a run of `total`: `actor_lr` at the first,
+    /// moving linearly to `actor_lr_final` at the last (and held past it); `actor_lr`
+    /// throughout when that is 0 (off).
+    pub fn actor_lr_at(&self, episode: u64, total: u64) -> f64 {
+        if self.actor_lr_final == 0.0 {
+            return self.actor_lr;
+        }
+        let f = if total <= 1 {
+            1.0
+        } else {
+            (episode as f64 / (total - 1) as f64).min(1.0)
+        };
+        self.actor_lr + (self.actor_lr_final - self.actor_lr) * f
     }
 
     /// The critic's outputs per sample: Q, and the auxiliary head when it is trained.
@@ -152,6 +175,12 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg learning rates must be in (0, 1], got actor_lr {} and critic_lr {}",
                 self.actor_lr, self.critic_lr
+            ));
+        }
+        if !(self.actor_lr_final == 0.0 || rate(self.actor_lr_final)) {
+            return Err(format!(
+                "train.ddpg.actor_lr_final must be 0 (off) or in (0, 1], got {}",
+                self.actor_lr_final
             ));
         }
         if !(1..=MAX_N_STEP).contains(&self.n_step) {
@@ -882,6 +911,33 @@ mod tests {
     use super::*;
     use crate::nn::CriticNorm;
     use rand::SeedableRng;
+
+    #[test]
+    fn the_actor_rate_moves_linearly_from_its_start_to_its_final_value() {
+        let mut c = DdpgConfig {
+            actor_lr: 3e-5,
+            ..DdpgConfig::default()
+        };
+        // Off: the constant rate, whatever the episode.
+        assert_eq!(c.actor_lr_at(0, 100), 3e-5);
+        assert_eq!(c.actor_lr_at(99, 100), 3e-5);
+        c.actor_lr_final = 3e-6;
+        assert_eq!(c.actor_lr_at(0, 101), 3e-5);
+        assert!((c.actor_lr_at(50, 101) - 1.65e-5).abs() < 1e-18);
+        assert!((c.actor_lr_at(100, 101) - 3e-6).abs() < 1e-18);
+        // Past the last (a run resumed with more episodes reads its own total) it holds.
+        assert!((c.actor_lr_at(500, 101) - 3e-6).abs() < 1e-18);
+        assert!((c.actor_lr_at(0, 1) - 3e-6).abs() < 1e-18);
+        assert!(c.validate().is_ok());
+        for bad in [-1e-6, 1.5, f64::NAN, f64::INFINITY] {
+            c.actor_lr_final = bad;
+            let e = c.validate().unwrap_err();
+            assert!(
+                e.contains("train.ddpg.actor_lr_final must be 0 (off)"),
+                "{bad}: {e}"
+            );
+        }
+    }
 
     fn small() -> NetConfig {
         NetConfig {
