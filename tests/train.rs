@@ -1514,8 +1514,27 @@ fn a_falling_actor_rate_ends_at_its_final_value_and_resumes_byte_identically() {
         fall.agent.actor_adam.lr
     );
     assert_eq!(off.agent.actor_adam.lr, 1e-3);
-    // A checkpoint keeps no rate: the resumed run sets it from the episode, as the whole one did.
+    // Half way the rate is the run's, not a stage's: episode 2 of 6 (Env-1's last) is 2/5 of
+    // the way, 6.4e-4; and the actor is still learning after it, so a resume that lost the
+    // rate would show.
+    let (half, _) = train(cfg(1e-4), "half", Some(3));
+    let want = 1e-3 + (1e-4 - 1e-3) * 0.4;
+    assert!(
+        (half.agent.actor_adam.lr - want).abs() < 1e-9,
+        "{}",
+        half.agent.actor_adam.lr
+    );
+    assert!(half.updates > 0 && half.updates < fall.updates);
+    // A checkpoint keeps no rate: the resumed run sets it from the episode, as the whole one
+    // did; TD3's actor, which steps every second update, too.
     resumes_into(&dir, cfg(1e-4), 5, (&fall, "fall"), "part");
+    let td3 = || {
+        let mut c = cfg(1e-4);
+        c.train.algo = navtui::rl::ddpg::Algo::Td3;
+        c
+    };
+    let (fall_td3, _) = train(td3(), "fall-td3", None);
+    resumes_into(&dir, td3(), 5, (&fall_td3, "fall-td3"), "part-td3");
     written_only_when_on(
         &dir,
         ("fall", "actor_lr_final = 0.0001"),
@@ -1524,8 +1543,22 @@ fn a_falling_actor_rate_ends_at_its_final_value_and_resumes_byte_identically() {
     set_refused(
         &dir,
         "train.ddpg.actor_lr_final",
-        &["-1e-5", "2", "nan", "inf"],
-        "train.ddpg.actor_lr_final must be 0 (off) or in (0, 1]",
+        &["-1e-5", "2", "nan", "inf", "1e-12"],
+        "train.ddpg.actor_lr_final must be 0 (off) or in [1e-9, 1]",
+    );
+    // And a value in range reaches the run from the command line.
+    let o = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["train", "--no-ui", "--episodes", "1", "--set"])
+        .arg("train.ddpg.actor_lr_final=3e-6")
+        .arg("--out")
+        .arg(dir.join("cli"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    written_only_when_on(
+        &dir,
+        ("cli", "actor_lr_final = 0.000003"),
+        ("off", "actor_lr_final"),
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -84,6 +84,11 @@ pub struct DdpgConfig {
     pub actor_lr_final: f64,
 }
 
+/// The least `train.ddpg.actor_lr_final` but 0: Adam moves a weight by about the rate a
+/// step, and below this that is under half an f32 ulp of a typical actor weight (~0.05), so
+/// the actor would end the run frozen by rounding rather than by the schedule.
+pub const MIN_ACTOR_LR_FINAL: f64 = 1e-9;
+
 /// `train.ddpg.demo_bc` at most: past it the term would drown the critic's gradient.
 pub const MAX_DEMO_BC: f64 = 100.0;
 
@@ -144,7 +149,7 @@ impl DdpgConfig {
     }
 
     /// The actor's rate for `episode` (from 0) of a run of `total`: `actor_lr` at the first,
-    /// moving linearly to `actor_lr_final` at the last (and held past it); `actor_lr`
+    /// moving linearly to `actor_lr_final` at the last; `actor_lr`
     /// throughout when that is 0 (off).
     pub fn actor_lr_at(&self, episode: u64, total: u64) -> f64 {
         if self.actor_lr_final == 0.0 {
@@ -177,10 +182,10 @@ impl DdpgConfig {
                 self.actor_lr, self.critic_lr
             ));
         }
-        if !(self.actor_lr_final == 0.0 || rate(self.actor_lr_final)) {
+        let last = self.actor_lr_final;
+        if !(last == 0.0 || (rate(last) && last >= MIN_ACTOR_LR_FINAL)) {
             return Err(format!(
-                "train.ddpg.actor_lr_final must be 0 (off) or in (0, 1], got {}",
-                self.actor_lr_final
+                "train.ddpg.actor_lr_final must be 0 (off) or in [{MIN_ACTOR_LR_FINAL:e}, 1], got {last}"
             ));
         }
         if !(1..=MAX_N_STEP).contains(&self.n_step) {
@@ -925,11 +930,11 @@ mod tests {
         assert_eq!(c.actor_lr_at(0, 101), 3e-5);
         assert!((c.actor_lr_at(50, 101) - 1.65e-5).abs() < 1e-18);
         assert!((c.actor_lr_at(100, 101) - 3e-6).abs() < 1e-18);
-        // Past the last (a run resumed with more episodes reads its own total) it holds.
+        // Past the last (no run gets there: a resume keeps its checkpoint's episodes) it holds.
         assert!((c.actor_lr_at(500, 101) - 3e-6).abs() < 1e-18);
         assert!((c.actor_lr_at(0, 1) - 3e-6).abs() < 1e-18);
         assert!(c.validate().is_ok());
-        for bad in [-1e-6, 1.5, f64::NAN, f64::INFINITY] {
+        for bad in [-1e-6, 1.5, f64::NAN, f64::INFINITY, 1e-50] {
             c.actor_lr_final = bad;
             let e = c.validate().unwrap_err();
             assert!(

@@ -729,6 +729,11 @@ mod tests {
         for w in ["none", "", "Reach", "reach "] {
             assert_eq!(outcome_event(w), None, "{w:?}");
         }
+        // The eval report and traces name an ending through serde: the same words.
+        for e in [Event::None, Event::Reach, Event::Collision, Event::Timeout] {
+            let json = serde_json::to_string(&e).unwrap();
+            assert_eq!(json, format!("\"{}\"", outcome_word(e)));
+        }
     }
 
     #[test]
