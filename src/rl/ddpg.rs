@@ -136,16 +136,21 @@ impl Default for DdpgConfig {
     }
 }
 
+/// How far `episode` (from 0) is through a run of `total`: 0 at the first, 1 at the last
+/// (and past it), for the schedules that move linearly over a run.
+fn run_fraction(episode: u64, total: u64) -> f64 {
+    if total <= 1 {
+        1.0
+    } else {
+        (episode as f64 / (total - 1) as f64).min(1.0)
+    }
+}
+
 impl DdpgConfig {
     /// Prioritised replay's β for `episode` (from 0) of a run of `total`: β₀ at the first,
     /// rising linearly to 1 at the last (and 1 past it).
     pub fn priority_beta_at(&self, episode: u64, total: u64) -> f64 {
-        let f = if total <= 1 {
-            1.0
-        } else {
-            (episode as f64 / (total - 1) as f64).min(1.0)
-        };
-        self.priority_beta + (1.0 - self.priority_beta) * f
+        self.priority_beta + (1.0 - self.priority_beta) * run_fraction(episode, total)
     }
 
     /// The actor's rate for `episode` (from 0) of a run of `total`: `actor_lr` at the first,
@@ -155,12 +160,7 @@ impl DdpgConfig {
         if self.actor_lr_final == 0.0 {
             return self.actor_lr;
         }
-        let f = if total <= 1 {
-            1.0
-        } else {
-            (episode as f64 / (total - 1) as f64).min(1.0)
-        };
-        self.actor_lr + (self.actor_lr_final - self.actor_lr) * f
+        self.actor_lr + (self.actor_lr_final - self.actor_lr) * run_fraction(episode, total)
     }
 
     /// The critic's outputs per sample: Q, and the auxiliary head when it is trained.

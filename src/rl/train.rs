@@ -412,10 +412,9 @@ impl Trainer {
         self.memory.start(s.env.reset(&spec));
         self.noise.reset();
         // Set each episode from the config, never carried: a resumed run (whose checkpoint
-        // keeps no rate) and an unbroken one take the same rate from here on.
-        if self.cfg.train.ddpg.actor_lr_final > 0.0 {
-            self.agent.actor_adam.lr = self.cfg.train.ddpg.actor_lr_at(e, total) as f32;
-        }
+        // keeps no rate) and an unbroken one take the same rate from here on. Off, it is
+        // `actor_lr`, the f32 the optimiser was built with.
+        self.agent.actor_adam.lr = self.cfg.train.ddpg.actor_lr_at(e, total) as f32;
         // A demonstration: the coin from a stream of its own, then the plan; an episode the
         // planner solves no plan for is the actor's.
         let demo = match &mut self.planner {
