@@ -1439,16 +1439,19 @@ fn written_only_when_on(dir: &Path, (on, set): (&str, &str), (off, key): (&str, 
     assert!(!m.contains(key), "{off}.toml mentions `{key}`: {m}");
 }
 
+/// `navtui train --no-ui --episodes 1 --set SET --out dir/STEM`.
+fn train_one_with(dir: &Path, set: &str, stem: &str) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["train", "--no-ui", "--episodes", "1", "--set", set, "--out"])
+        .arg(dir.join(stem))
+        .output()
+        .unwrap()
+}
+
 /// `navtui train --set KEY=V` refuses each of `bad` before training, saying `why`.
 fn set_refused(dir: &Path, key: &str, bad: &[&str], why: &str) {
     for v in bad {
-        let o = Command::new(env!("CARGO_BIN_EXE_navtui"))
-            .args(["train", "--no-ui", "--episodes", "1", "--set"])
-            .arg(format!("{key}={v}"))
-            .arg("--out")
-            .arg(dir.join("bad"))
-            .output()
-            .unwrap();
+        let o = train_one_with(dir, &format!("{key}={v}"), "bad");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success() && err.contains(why), "{key}={v}: {err}");
     }
@@ -1547,13 +1550,7 @@ fn a_falling_actor_rate_ends_at_its_final_value_and_resumes_byte_identically() {
         "train.ddpg.actor_lr_final must be 0 (off) or in [1e-9, 1]",
     );
     // And a value in range reaches the run from the command line.
-    let o = Command::new(env!("CARGO_BIN_EXE_navtui"))
-        .args(["train", "--no-ui", "--episodes", "1", "--set"])
-        .arg("train.ddpg.actor_lr_final=3e-6")
-        .arg("--out")
-        .arg(dir.join("cli"))
-        .output()
-        .unwrap();
+    let o = train_one_with(&dir, "train.ddpg.actor_lr_final=3e-6", "cli");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     written_only_when_on(
         &dir,
