@@ -323,6 +323,10 @@ pub fn to_toml(map: &Map, comment: &str) -> String {
     format!("# {comment}\n{body}")
 }
 
+/// Parts a set of maps joined by `+` may have at most (a selection pays `select_episodes`
+/// for each).
+pub const MAX_SET_PARTS: usize = 16;
+
 /// Where episodes are played: one map, or a generator's new map per episode (evaluation) or
 /// per `train.gen_every` episodes (training).
 #[derive(Debug, Clone, PartialEq)]
@@ -338,6 +342,39 @@ impl MapSource {
             Some(kind) => Ok(MapSource::Generated(kind.map_err(anyhow::Error::msg)?)),
             None => Ok(MapSource::Fixed(Map::resolve(name)?)),
         }
+    }
+
+    /// `spec` as a set: one map or generator, or several joined by `+` (`env2+gen:mixed`),
+    /// each named once. `key` is the setting errors name.
+    pub fn resolve_set(spec: &str, key: &str) -> anyhow::Result<Vec<MapSource>> {
+        if spec.trim().is_empty() {
+            anyhow::bail!("{key} is empty: name a map, a generator, or several joined by `+`");
+        }
+        // A whole name that resolves is one map (a file may have a `+` in its name).
+        if let Ok(one) = MapSource::resolve(spec.trim()) {
+            return Ok(vec![one]);
+        }
+        let parts: Vec<&str> = spec.split('+').map(str::trim).collect();
+        if parts.len() > MAX_SET_PARTS {
+            anyhow::bail!(
+                "{key}: {} maps joined by `+`, at most {MAX_SET_PARTS}",
+                parts.len()
+            );
+        }
+        let mut set: Vec<MapSource> = Vec::with_capacity(parts.len());
+        for p in parts {
+            if p.is_empty() {
+                anyhow::bail!("{key}: `{spec}` has an empty part around a `+`");
+            }
+            let src = MapSource::resolve(p).map_err(|e| anyhow::anyhow!("{key}: {e}"))?;
+            // Twice the same generator in a training stage would draw the same maps, and
+            // reports name their parts by these names.
+            if set.iter().any(|s| s.name() == src.name()) {
+                anyhow::bail!("{key}: `{spec}` names {} twice", src.name());
+            }
+            set.push(src);
+        }
+        Ok(set)
     }
 
     /// The name reports show.

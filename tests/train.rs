@@ -1201,6 +1201,84 @@ fn a_generator_stage_trains_on_a_new_map_every_gen_every_episodes_and_resumes_id
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The `map` column of a training log.
+fn logged_maps(csv_path: &Path) -> Vec<String> {
+    let csv = std::fs::read_to_string(csv_path).unwrap();
+    csv.lines()
+        .skip(1)
+        .map(|l| navtui::csv::fields(l).unwrap()[2].to_string())
+        .collect()
+}
+
+#[test]
+fn the_parts_of_a_mixed_stage_take_turns_each_with_its_own_maps_and_resume_identically() {
+    let dir = tmp("mixed-stage");
+    let stage = |map: &str, episodes| StageConfig {
+        map: map.into(),
+        episodes,
+    };
+    let mut cfg = small(0);
+    cfg.train.gen_every = 2;
+    cfg.train.select_every = 0;
+    cfg.train.ddpg.warmup = 60;
+    cfg.sim.max_steps = 40;
+    // The generator alone, for the maps its part of a mixed stage must see.
+    let mut alone = cfg.clone();
+    alone.train.stages = vec![stage("env4", 1), stage("gen:mixed", 4)];
+    let (_, out) = train_into(&dir, alone, 4, "alone", None);
+    let gen_maps = logged_maps(&out.csv())[1..].to_vec();
+    assert!(gen_maps[0] == gen_maps[1] && gen_maps[1] != gen_maps[2]);
+
+    cfg.train.stages = vec![stage("env4", 1), stage(" gen:mixed + env1 ", 8)];
+    let (whole, out) = train_into(&dir, cfg.clone(), 4, "whole", None);
+    let maps = logged_maps(&out.csv());
+    assert_eq!(maps[0], "Env-4");
+    // Turns in the order named; the generator counts its own episodes for gen_every (its
+    // maps are the ones it draws alone, two episodes each), and Env-1 its own starts.
+    let (gen_part, env1): (Vec<_>, Vec<_>) = maps[1..].chunks(2).map(|t| (&t[0], &t[1])).unzip();
+    assert!(env1.iter().all(|m| *m == "Env-1"), "{maps:?}");
+    assert_eq!(gen_part, gen_maps.iter().collect::<Vec<_>>(), "{maps:?}");
+    // Stopped inside the mixed stage, between turns, the resumed run is the same run.
+    assert!(whole.updates > 100);
+    resumes_into(&dir, cfg.clone(), 4, (&whole, "whole"), "part");
+
+    // The schedule that keeps Env-2 in its last stage, by name.
+    let mut rehearse = small(10);
+    rehearse.train.select_every = 0;
+    rehearse.sim.max_steps = 30;
+    rehearse.train.schedule = navtui::rl::config::Schedule::Rehearse;
+    let (_, out) = train_into(&dir, rehearse, 4, "rehearse", None);
+    let maps = logged_maps(&out.csv());
+    assert_eq!(
+        &maps[..7],
+        [
+            "Env-1", "Env-1", "Env-1", "Env-2", "Env-2", "Env-2", "Env-2"
+        ]
+    );
+    assert!(maps[7].starts_with("gen:mixed#") && maps[9].starts_with("gen:mixed#"));
+    assert_eq!(maps[8], "Env-2");
+
+    // A part named twice, or one that does not resolve, is refused by the stage's place.
+    for (map, why) in [
+        (
+            "env1+gen:mixed+env1",
+            "train.stages[1].map: `env1+gen:mixed+env1` names Env-1 twice",
+        ),
+        ("gen:clutter + gen:clutter", "names gen:clutter twice"),
+        ("env1+nope", "train.stages[1].map: nope: no such map file"),
+        (
+            "env1+",
+            "train.stages[1].map: `env1+` has an empty part around a `+`",
+        ),
+    ] {
+        let mut c = cfg.clone();
+        c.train.stages[1].map = map.into();
+        let e = Trainer::new(c, 4).err().expect("refused").to_string();
+        assert!(e.contains(why), "{map}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn experiment_5_trains_saves_resumes_byte_identically_and_evaluates() {
     let dir = tmp("exp5");

@@ -28,6 +28,9 @@ pub enum Schedule {
     /// Env-1 (30 % of the episodes), Env-2 (30 %), then generated maps (`gen:mixed`, 40 %):
     /// the curriculum with a third stage for maps unlike the bundled ones.
     Generalize,
+    /// Generalize's stages with Env-2 kept in the last one: Env-2 and the generated maps take
+    /// turns there (`env2+gen:mixed`), so that learning new maps does not forget the old.
+    Rehearse,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,7 +54,7 @@ pub struct TrainConfig {
     /// Episodes over all stages (the paper: 40 000).
     pub episodes: u64,
     /// When non-empty, these stages replace the schedule (maps by name or path, or
-    /// `gen:KIND` for procedurally generated maps).
+    /// `gen:KIND` for procedurally generated maps; several joined by `+` take turns).
     pub stages: Vec<StageConfig>,
     /// A generator stage draws a new map every this many episodes. Not written at its
     /// default.
@@ -140,8 +143,12 @@ impl TrainConfig {
                     episodes: e - e / 2,
                 },
             ],
-            Schedule::Generalize => {
+            Schedule::Generalize | Schedule::Rehearse => {
                 let third = e * 3 / 10;
+                let last = match self.schedule {
+                    Schedule::Rehearse => "env2+gen:mixed",
+                    _ => "gen:mixed",
+                };
                 vec![
                     StageConfig {
                         map: "env1".into(),
@@ -152,7 +159,7 @@ impl TrainConfig {
                         episodes: third,
                     },
                     StageConfig {
-                        map: "gen:mixed".into(),
+                        map: last.into(),
                         episodes: e - 2 * third,
                     },
                 ]

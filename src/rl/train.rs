@@ -87,13 +87,49 @@ impl EpisodeSummary {
     }
 }
 
-struct Stage {
+/// One map or generator of a stage.
+struct Part {
     /// A generator (`gen:KIND`): `map` is its `loaded`-th map, replaced every
-    /// `train.gen_every` episodes.
+    /// `train.gen_every` of the part's episodes.
     generator: Option<(Kind, u64)>,
     map: Map,
     drawer: Drawer,
     env: Env,
+}
+
+impl Part {
+    fn of_map(map: Map, sim: &SimConfig) -> anyhow::Result<Part> {
+        Ok(Part {
+            generator: None,
+            drawer: Drawer::new(&map, sim)?,
+            env: Env::new(&map, sim),
+            map,
+        })
+    }
+
+    /// Generator `kind`'s map `j` in stage `index` of a run seeded `seed`.
+    fn generated(
+        kind: Kind,
+        j: u64,
+        index: usize,
+        seed: u64,
+        sim: &SimConfig,
+    ) -> anyhow::Result<Part> {
+        let map_seed = MapSource::train_map_seed(kind, seed, index, j);
+        let map = crate::mapgen::generate(kind, map_seed, sim).map_err(anyhow::Error::msg)?;
+        Ok(Part {
+            generator: Some((kind, j)),
+            ..Part::of_map(map, sim)?
+        })
+    }
+}
+
+/// A run of episodes on one map or generator, or on several taking turns (a stage's map
+/// `env2+gen:mixed`: Env-2, a generated map, Env-2, ...).
+struct Stage {
+    parts: Vec<Part>,
+    /// The part of the episode under way (or of the last one).
+    at: usize,
     /// Global index of the stage's first episode, and its length.
     first: u64,
     episodes: u64,
@@ -102,25 +138,15 @@ struct Stage {
 impl Stage {
     fn of_map(map: Map, sim: &SimConfig, first: u64, episodes: u64) -> anyhow::Result<Stage> {
         Ok(Stage {
-            generator: None,
-            drawer: Drawer::new(&map, sim)?,
-            env: Env::new(&map, sim),
-            map,
+            parts: vec![Part::of_map(map, sim)?],
+            at: 0,
             first,
             episodes,
         })
     }
 
-    /// Stage `index`'s generated map `j` of a run seeded `seed`.
-    fn generated(
-        kind: Kind,
-        j: u64,
-        index: usize,
-        seed: u64,
-        sim: &SimConfig,
-    ) -> anyhow::Result<Map> {
-        let map_seed = MapSource::train_map_seed(kind, seed, index, j);
-        crate::mapgen::generate(kind, map_seed, sim).map_err(anyhow::Error::msg)
+    fn part(&self) -> &Part {
+        &self.parts[self.at]
     }
 }
 
@@ -200,57 +226,30 @@ pub struct Trainer {
     map_override: Option<usize>,
 }
 
-/// Parts of a selection set at most (each costs `select_episodes` per selection).
-const MAX_SELECT_PARTS: usize = 16;
-
-/// `train.select_map`'s parts: one map or generator, or several joined by `+`.
-fn select_maps(spec: &str) -> anyhow::Result<Vec<MapSource>> {
-    if spec.trim().is_empty() {
-        anyhow::bail!(
-            "train.select_map is empty: name a map, a generator, or several joined by `+`"
-        );
-    }
-    // A whole name that resolves is one map (a file may have a `+` in its name).
-    if let Ok(one) = MapSource::resolve(spec.trim()) {
-        return Ok(vec![one]);
-    }
-    let parts: Vec<&str> = spec.split('+').map(str::trim).collect();
-    if parts.len() > MAX_SELECT_PARTS {
-        anyhow::bail!(
-            "train.select_map: {} maps joined by `+`, at most {MAX_SELECT_PARTS}",
-            parts.len()
-        );
-    }
-    parts
-        .iter()
-        .map(|p| {
-            if p.is_empty() {
-                anyhow::bail!("train.select_map: `{spec}` has an empty part around a `+`");
-            }
-            MapSource::resolve(p).map_err(|e| anyhow::anyhow!("train.select_map: {e}"))
-        })
-        .collect()
-}
-
 impl Trainer {
     pub fn new(cfg: Config, seed: u64) -> anyhow::Result<Trainer> {
         cfg.validate().map_err(anyhow::Error::msg)?;
         let mut stages = Vec::new();
         let mut first = 0;
         for (i, s) in cfg.train.stage_plan().iter().enumerate() {
-            let source = MapSource::resolve(&s.map)
-                .map_err(|e| anyhow::anyhow!("train.stages (or the schedule): {e}"))?;
-            let stage = match source {
-                MapSource::Fixed(map) => Stage::of_map(map, &cfg.sim, first, s.episodes)?,
-                MapSource::Generated(kind) => {
-                    let map = Stage::generated(kind, 0, i, seed, &cfg.sim)?;
-                    Stage {
-                        generator: Some((kind, 0)),
-                        ..Stage::of_map(map, &cfg.sim, first, s.episodes)?
-                    }
-                }
+            let key = if cfg.train.stages.is_empty() {
+                "the schedule's map".to_string()
+            } else {
+                format!("train.stages[{i}].map")
             };
-            stages.push(stage);
+            let parts = MapSource::resolve_set(&s.map, &key)?
+                .into_iter()
+                .map(|source| match source {
+                    MapSource::Fixed(map) => Part::of_map(map, &cfg.sim),
+                    MapSource::Generated(kind) => Part::generated(kind, 0, i, seed, &cfg.sim),
+                })
+                .collect::<anyhow::Result<_>>()?;
+            stages.push(Stage {
+                parts,
+                at: 0,
+                first,
+                episodes: s.episodes,
+            });
             first += s.episodes;
         }
         let t = &cfg.train;
@@ -292,7 +291,7 @@ impl Trainer {
             last_selection: None,
             prior_seconds: 0.0,
             pool,
-            select_maps: select_maps(&t.select_map)?,
+            select_maps: MapSource::resolve_set(&t.select_map, "train.select_map")?,
             map_override: None,
             cfg,
         })
@@ -341,8 +340,10 @@ impl Trainer {
             .unwrap_or(self.stages.len() - 1)
     }
 
+    /// The map of stage `stage`'s episode under way (or its last one; its first before it
+    /// began).
     pub fn stage_map(&self, stage: usize) -> &Map {
-        &self.stages[stage].map
+        &self.stages[stage].part().map
     }
 
     /// The stage the next (or current) step belongs to.
@@ -354,7 +355,7 @@ impl Trainer {
 
     /// The environment of the current stage, for display.
     pub fn env(&self) -> &Env {
-        &self.stages[self.current_stage()].env
+        &self.stages[self.current_stage()].part().env
     }
 
     pub fn in_episode(&self) -> bool {
@@ -396,20 +397,19 @@ impl Trainer {
         let stage = self.stage_of(e);
         let total = self.total_episodes();
         let s = &mut self.stages[stage];
-        if let Some((kind, loaded)) = s.generator {
-            let j = e.saturating_sub(s.first) / self.cfg.train.gen_every;
+        // The parts take turns; each counts its own episodes for its generator's maps.
+        let k = e.saturating_sub(s.first);
+        let n = s.parts.len() as u64;
+        s.at = (k % n) as usize;
+        let p = &mut s.parts[s.at];
+        if let Some((kind, loaded)) = p.generator {
+            let j = k / n / self.cfg.train.gen_every;
             if j != loaded {
-                let map = Stage::generated(kind, j, stage, self.seed, &self.cfg.sim)?;
-                *s = Stage {
-                    generator: Some((kind, j)),
-                    ..Stage::of_map(map, &self.cfg.sim, s.first, s.episodes)?
-                };
+                *p = Part::generated(kind, j, stage, self.seed, &self.cfg.sim)?;
             }
         }
-        let spec = s
-            .drawer
-            .train_episode(self.seed, e.saturating_sub(s.first))?;
-        self.memory.start(s.env.reset(&spec));
+        let spec = p.drawer.train_episode(self.seed, k)?;
+        self.memory.start(p.env.reset(&spec));
         self.noise.reset();
         // Set each episode from the config, never carried: a resumed run (whose checkpoint
         // keeps no rate) and an unbroken one take the same rate from here on. Off, it is
@@ -418,11 +418,11 @@ impl Trainer {
         // A demonstration: the coin from a stream of its own, then the plan; an episode the
         // planner solves no plan for is the actor's.
         let demo = match &mut self.planner {
-            Some(p)
+            Some(planner)
                 if seed::rng(self.seed, Stream::TrainDemo, 0, e).random::<f64>()
                     < self.cfg.train.demos =>
             {
-                p.search_only(&s.env)
+                planner.search_only(&p.env)
             }
             _ => false,
         };
@@ -459,7 +459,8 @@ impl Trainer {
             self.begin_episode()?;
         }
         let cur = self.cur.as_mut().expect("episode under way");
-        let env = &mut self.stages[cur.stage].env;
+        let s = &mut self.stages[cur.stage];
+        let env = &mut s.parts[s.at].env;
 
         // Act: μ(s) plus exploration noise, clipped to the action range; in a demonstration
         // the plan's next action.
@@ -560,19 +561,19 @@ impl Trainer {
         }
         let cur = self.cur.take().expect("episode under way");
         let n = cur.updates as f64;
+        let part = self.stages[cur.stage].part();
         let summary = EpisodeSummary {
             episode: self.episode,
             stage: cur.stage,
-            map: self.stages[cur.stage].map.name.clone(),
-            steps: self.stages[cur.stage].env.steps(),
+            map: part.map.name.clone(),
+            steps: part.env.steps(),
             ret: cur.ret,
             event: step.event,
             critic_loss: (cur.updates > 0).then(|| cur.loss / n),
             mean_q: (cur.updates > 0).then(|| cur.q / n),
             max_q: (cur.updates > 0).then_some(cur.q_max),
             sigma: cur.sigma,
-            saturated: f64::from(cur.saturated)
-                / f64::from(self.stages[cur.stage].env.steps().max(1)),
+            saturated: f64::from(cur.saturated) / f64::from(part.env.steps().max(1)),
             demo: cur.demo,
         };
         self.episode += 1;
@@ -759,7 +760,7 @@ mod tests {
                 Some(cur) => cur.stage,
                 None => t.stage_of(t.episode - 1),
             };
-            let env = &t.stages[stage].env;
+            let env = &t.stages[stage].part().env;
             let gap = env
                 .ranges()
                 .iter()
