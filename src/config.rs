@@ -159,10 +159,27 @@ impl Config {
         if sets.is_empty() {
             return Ok(self);
         }
+        let mut table = self.settable_table()?;
+        let before = table.clone();
+        for set in sets {
+            apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
+        }
+        let cfg: Config = match toml::Value::Table(table).try_into() {
+            Ok(cfg) => cfg,
+            Err(e) => return Err(culprit(before, sets, &e)),
+        };
+        cfg.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// This config as the table `--set` writes into: every key, the ones files leave out at
+    /// their defaults too (`apply_set` takes only keys the table has, so that a typo is an
+    /// error). A new key skipped at its default must be added here; the test
+    /// `every_key_serde_reads_takes_a_set` names any that is missing.
+    fn settable_table(&self) -> anyhow::Result<toml::Table> {
         // Flags applied before the --set values may hold integers TOML cannot (over 2^63 − 1).
-        let mut table = toml::Table::try_from(&self)
+        let mut table = toml::Table::try_from(self)
             .map_err(|e| anyhow::anyhow!("{e}: integers in a config are at most {}", i64::MAX))?;
-        // Keys not written at their default value must still take a --set.
         if let Some(toml::Value::Table(t)) = table.get_mut("train") {
             t.entry("precision")
                 .or_insert_with(|| self.train.precision.to_string().into());
@@ -231,16 +248,7 @@ impl Config {
                     .or_insert_with(|| self.sim.reward.geodesic_margin.into());
             }
         }
-        let before = table.clone();
-        for set in sets {
-            apply_set(&mut table, set).map_err(|e| anyhow::anyhow!("--set {set}: {e}"))?;
-        }
-        let cfg: Config = match toml::Value::Table(table).try_into() {
-            Ok(cfg) => cfg,
-            Err(e) => return Err(culprit(before, sets, &e)),
-        };
-        cfg.validate().map_err(|e| anyhow::anyhow!("--set: {e}"))?;
-        Ok(cfg)
+        Ok(table)
     }
 }
 
@@ -335,6 +343,60 @@ mod tests {
 
     fn sets(s: &[&str]) -> Vec<String> {
         s.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The fields serde reads in the table at `path`, from its own error for an unknown one
+    /// (every config table denies unknown fields).
+    fn fields_serde_reads(full: &toml::Table, path: &[String]) -> Vec<String> {
+        let mut probe = full.clone();
+        let mut at = &mut probe;
+        for part in path {
+            at = match at.get_mut(part) {
+                Some(toml::Value::Table(t)) => t,
+                _ => unreachable!("a table"),
+            };
+        }
+        at.insert("zz_not_a_key".into(), 0.into());
+        let e = toml::Value::Table(probe)
+            .try_into::<Config>()
+            .expect_err("an unknown key is refused")
+            .message()
+            .to_string();
+        let (_, expected) = e.split_once("expected").expect("serde names the fields");
+        expected
+            .split('`')
+            .skip(1)
+            .step_by(2)
+            .map(String::from)
+            .collect()
+    }
+
+    #[test]
+    fn every_key_serde_reads_takes_a_set() {
+        let full = Config::default().settable_table().unwrap();
+        let mut tables = vec![Vec::<String>::new()];
+        let mut checked = 0;
+        while let Some(path) = tables.pop() {
+            let mut at = &full;
+            for part in &path {
+                at = at[part].as_table().unwrap();
+            }
+            let want = fields_serde_reads(&full, &path);
+            assert!(want.len() >= 2, "{path:?}: {want:?}");
+            for key in want {
+                let dotted = [&path[..], &[key.clone()]].concat().join(".");
+                assert!(
+                    at.contains_key(&key),
+                    "{dotted} is read from files but --set cannot reach it: add it to settable_table"
+                );
+                if at[&key].is_table() {
+                    tables.push([&path[..], &[key]].concat());
+                }
+                checked += 1;
+            }
+        }
+        // All of them, down to the reward's weights and TD3's values.
+        assert!(checked > 80, "{checked}");
     }
 
     #[test]
