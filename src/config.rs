@@ -190,6 +190,8 @@ impl Config {
             t.entry("actor_average")
                 .or_insert_with(|| self.train.actor_average.into());
             t.entry("demos").or_insert_with(|| self.train.demos.into());
+            t.entry("stage_checkpoints")
+                .or_insert_with(|| self.train.stage_checkpoints.into());
             if let Some(toml::Value::Table(net)) = t.get_mut("net") {
                 net.entry("critic_activation").or_insert_with(|| {
                     toml::Value::try_from(self.train.net.critic_activation).expect("a name")

@@ -119,12 +119,26 @@ pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
 /// The outputs of a new run at `stem`, refused when a run is there already (unless `force`).
 pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
     let out = Outputs { stem };
+    let stages = out.stage_checkpoints();
     let existing: Vec<String> = out
         .all()
         .into_iter()
         .filter(|p| p.exists())
+        .chain(stages.iter().cloned())
         .map(|p| p.display().to_string())
         .collect();
+    if force {
+        // The new run writes every other file afresh; a stage checkpoint of the old one it
+        // might not (its stages may end elsewhere) would be left to be forked by mistake.
+        for p in &stages {
+            std::fs::remove_file(p).with_context(|| {
+                format!(
+                    "{}: cannot remove the replaced run's stage checkpoint",
+                    p.display()
+                )
+            })?;
+        }
+    }
     if !existing.is_empty() && !force {
         // A run can hold hours of training: never replace one unasked.
         bail!(

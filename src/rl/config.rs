@@ -78,6 +78,10 @@ pub struct TrainConfig {
     pub select_seed: u64,
     /// Save a checkpoint every this many episodes (0: only at the end and on Ctrl-C).
     pub checkpoint_every: u64,
+    /// Also keep the checkpoint at each stage's end, `STEM.epE.ckpt.safetensors` for the
+    /// end at episode E: the point `train --fork` branches a run from. Not written when off.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub stage_checkpoints: bool,
     pub net: NetConfig,
     pub ddpg: DdpgConfig,
     pub noise: NoiseConfig,
@@ -112,6 +116,7 @@ impl Default for TrainConfig {
             select_map: "env2".into(),
             select_seed: 1000,
             checkpoint_every: 250,
+            stage_checkpoints: false,
             net: NetConfig::default(),
             ddpg: DdpgConfig::default(),
             noise: NoiseConfig::default(),

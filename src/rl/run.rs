@@ -30,6 +30,38 @@ impl Outputs {
     pub fn checkpoint(&self) -> PathBuf {
         with_suffix(&self.stem, ".ckpt.safetensors")
     }
+    /// The checkpoint kept at the end of the stage that ends at `episode`
+    /// (`train.stage_checkpoints`).
+    pub fn stage_checkpoint(&self, episode: u64) -> PathBuf {
+        with_suffix(&self.stem, &format!(".ep{episode}.ckpt.safetensors"))
+    }
+    /// The stage checkpoints on disk (a directory that cannot be read has none).
+    pub fn stage_checkpoints(&self) -> Vec<PathBuf> {
+        let (Some(dir), Some(name)) = (self.stem.parent(), self.stem.file_name()) else {
+            return Vec::new();
+        };
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
+        let prefix = format!("{}.ep", name.to_string_lossy());
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Vec::new();
+        };
+        let mut found: Vec<PathBuf> = entries
+            .filter_map(Result::ok)
+            .filter(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                n.strip_prefix(&prefix)
+                    .and_then(|rest| rest.strip_suffix(".ckpt.safetensors"))
+                    .is_some_and(|ep| !ep.is_empty() && ep.bytes().all(|b| b.is_ascii_digit()))
+            })
+            .map(|e| self.stem.with_file_name(e.file_name()))
+            .collect();
+        found.sort();
+        found
+    }
     pub fn config(&self) -> PathBuf {
         with_suffix(&self.stem, ".config.toml")
     }
@@ -255,6 +287,9 @@ impl RunLog {
         }
         if t.checkpoint_due() {
             checkpoint::save(t, &self.out.checkpoint(), seconds)?;
+        }
+        if t.cfg.train.stage_checkpoints && t.stage_end() {
+            checkpoint::save(t, &self.out.stage_checkpoint(t.episode), seconds)?;
         }
         Ok(selection)
     }

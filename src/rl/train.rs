@@ -691,6 +691,18 @@ impl Trainer {
         })
     }
 
+    /// Whether the episode just finished ended a stage of the schedule before the last
+    /// (the run's end has its checkpoint anyway). Never off the schedule: a run whose map
+    /// was chosen by hand is not its config's run.
+    pub fn stage_end(&self) -> bool {
+        self.map_override.is_none()
+            && !self.finished()
+            && self
+                .stages
+                .iter()
+                .any(|s| s.first + s.episodes == self.episode)
+    }
+
     pub fn checkpoint_due(&self) -> bool {
         let every = self.cfg.train.checkpoint_every;
         every > 0 && self.episode > 0 && self.episode.is_multiple_of(every)
