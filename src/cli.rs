@@ -169,6 +169,10 @@ pub struct TrainArgs {
     /// Continue from a checkpoint (OUT.ckpt.safetensors).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Branch a new run (--out) from a checkpoint (a stage's end, `train.stage_checkpoints`):
+    /// its state and log, and its config with --set's changes to what comes after it.
+    #[arg(long)]
+    pub fork: Option<PathBuf>,
     /// Use a second thread inside each DDPG update (same results, faster).
     #[arg(long)]
     pub threads2: bool,

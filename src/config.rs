@@ -176,7 +176,7 @@ impl Config {
     /// their defaults too (`apply_set` takes only keys the table has, so that a typo is an
     /// error). A new key skipped at its default must be added here; the test
     /// `every_key_serde_reads_takes_a_set` names any that is missing.
-    fn settable_table(&self) -> anyhow::Result<toml::Table> {
+    pub(crate) fn settable_table(&self) -> anyhow::Result<toml::Table> {
         // Flags applied before the --set values may hold integers TOML cannot (over 2^63 − 1).
         let mut table = toml::Table::try_from(self)
             .map_err(|e| anyhow::anyhow!("{e}: integers in a config are at most {}", i64::MAX))?;

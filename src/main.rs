@@ -48,8 +48,8 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
     let mut seed = 0;
     let mut out = None;
     if let Some(t) = train {
-        if t.resume.is_some() || t.stop_after.is_some() {
-            anyhow::bail!("--resume and --stop-after are for headless runs: add --no-ui");
+        if t.resume.is_some() || t.fork.is_some() || t.stop_after.is_some() {
+            anyhow::bail!("--resume, --fork and --stop-after are for headless runs: add --no-ui");
         }
         if let Some(stem) = &t.out {
             // The live run writes what `train --no-ui --out` would, and as carefully.

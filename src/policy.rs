@@ -63,6 +63,11 @@ pub struct PolicyMeta {
     pub wall_time_s: f64,
     #[serde(default)]
     pub evaluation: Option<EvalSummary>,
+    /// Where the run was branched from a checkpoint (`train --fork`), oldest first: `config`
+    /// is the fork's, and the episodes before each branch were trained under the parent's
+    /// config with the changes undone. Not written when the run is no fork.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub forks: Vec<crate::rl::fork::Fork>,
     /// The full merged configuration of the run.
     pub config: Config,
 }

@@ -4,6 +4,7 @@
 pub mod checkpoint;
 pub mod config;
 pub mod ddpg;
+pub mod fork;
 pub mod noise;
 pub mod nstep;
 pub mod priority;

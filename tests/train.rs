@@ -575,6 +575,10 @@ fn headless_only_flags_are_refused_by_the_session_before_it_opens() {
             &["train", "--resume", "x.ckpt.safetensors"][..],
             "are for headless runs",
         ),
+        (
+            &["train", "--fork", "x.ep3.ckpt.safetensors", "--out", "y"][..],
+            "are for headless runs",
+        ),
     ] {
         let out = Command::new(bin).args(args).output().unwrap();
         assert_eq!(out.status.code(), Some(1), "{args:?}");
@@ -1275,6 +1279,145 @@ fn the_parts_of_a_mixed_stage_take_turns_each_with_its_own_maps_and_resume_ident
         c.train.stages[1].map = map.into();
         let e = Trainer::new(c, 4).err().expect("refused").to_string();
         assert!(e.contains(why), "{map}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_branched() {
+    let dir = tmp("fork");
+    let mut cfg = small(10);
+    // Env-1 3, Env-2 3, then the generated maps 4 (generalize) or Env-2 with them (rehearse).
+    cfg.train.schedule = navtui::rl::config::Schedule::Generalize;
+    cfg.train.stage_checkpoints = true;
+    cfg.train.select_every = 2;
+    cfg.train.select_episodes = 3;
+    cfg.train.ddpg.warmup = 60;
+    cfg.sim.max_steps = 40;
+    let conf = dir.join("cfg.toml");
+    std::fs::write(&conf, cfg.to_toml()).unwrap();
+    let at = |stem: &str| dir.join(stem).to_str().unwrap().to_string();
+    let (conf, parent, ep6) = (
+        conf.to_str().unwrap().to_string(),
+        at("parent"),
+        at("parent.ep6.ckpt.safetensors"),
+    );
+    let train = |args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_navtui"));
+        c.args(["train", "--no-ui"]).args(args);
+        c
+    };
+    succeeds(&mut train(&[
+        "--config", &conf, "--seed", "4", "--out", &parent,
+    ]));
+    // Each stage's end but the run's own (its checkpoint is the usual one).
+    for (e, kept) in [(3, true), (6, true), (10, false)] {
+        let p = dir.join(format!("parent.ep{e}.ckpt.safetensors"));
+        assert_eq!(p.exists(), kept, "{}", p.display());
+    }
+    let rehearse = ["--set", "train.schedule=rehearse"];
+    let whole = at("whole");
+    succeeds(train(&["--config", &conf, "--seed", "4", "--out", &whole]).args(rehearse));
+    // Branched where the schedules part, stopped inside the fork and resumed: the run that
+    // rehearse trains from the start, byte for byte.
+    let fork = at("fork");
+    succeeds(train(&["--fork", &ep6, "--out", &fork, "--stop-after", "2"]).args(rehearse));
+    succeeds(&mut train(&[
+        "--resume",
+        &format!("{fork}.ckpt.safetensors"),
+    ]));
+    same_files(
+        &dir,
+        "whole",
+        "fork",
+        &[
+            "safetensors",
+            "last.safetensors",
+            "csv",
+            "selections.csv",
+            "config.toml",
+        ],
+        "fork",
+    );
+    // Not the parent's run: rehearse's last stage trained otherwise.
+    assert!(
+        std::fs::read(dir.join("parent.last.safetensors")).unwrap()
+            != std::fs::read(dir.join("fork.last.safetensors")).unwrap()
+    );
+    // Its policy files say where it branched and what changed; the whole run's say nothing.
+    for stem in ["fork", "fork.last"] {
+        let meta =
+            navtui::policy::PolicyMeta::read(&dir.join(format!("{stem}.safetensors"))).unwrap();
+        assert_eq!(
+            meta.forks,
+            [navtui::rl::fork::Fork {
+                from: "parent.ep6.ckpt.safetensors".into(),
+                episode: 6,
+                changes: vec!["train.schedule: \"generalize\" → \"rehearse\"".into()],
+            }]
+        );
+    }
+    let text = std::fs::read_to_string(dir.join("whole.toml")).unwrap();
+    assert!(!text.contains("forks"), "{text}");
+
+    // What it refuses, each before anything is written.
+    let lonely = at("lonely.ep3.ckpt.safetensors");
+    std::fs::copy(dir.join("parent.ep3.ckpt.safetensors"), &lonely).unwrap();
+    let (x, done) = (at("x"), format!("{parent}.ckpt.safetensors"));
+    for (args, why) in [
+        (
+            &["--fork", &ep6, "--out", &x, "--set", "sim.beams=10"][..],
+            "sim.beams is 20 in the checkpoint's run and 10 in the fork's",
+        ),
+        (
+            &["--fork", &ep6, "--out", &x, "--set", "train.episodes=12"][..],
+            "train.episodes is 10",
+        ),
+        (
+            &[
+                "--fork",
+                &ep6,
+                "--out",
+                &x,
+                "--set",
+                "train.stages=[{map=\"env2\",episodes=10}]",
+            ][..],
+            "stage 1 was 3 episodes on env1",
+        ),
+        (
+            &["--fork", &ep6, "--out", &x, "--seed", "5"][..],
+            "drop --resume, --experiment, --seed",
+        ),
+        (&["--fork", &ep6][..], "give its --out stem"),
+        (
+            &["--fork", &ep6, "--out", &parent][..],
+            "that is the run forked from",
+        ),
+        (
+            &["--fork", &done, "--out", &x][..],
+            "has trained all its 10 episodes",
+        ),
+        (
+            &["--fork", &ep6, "--out", &whole][..],
+            "a run with this stem exists",
+        ),
+        (
+            &["--fork", &lonely, "--out", &x][..],
+            "lonely.csv: the forked run's training log",
+        ),
+        (
+            &["--fork", &conf, "--out", &x][..],
+            "a checkpoint's name ends in .ckpt.safetensors",
+        ),
+    ] {
+        let out = train(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "{args:?}: {err}");
+        assert!(
+            !dir.join("x.csv").exists() && !dir.join("x.config.toml").exists(),
+            "{args:?}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

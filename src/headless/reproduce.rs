@@ -312,6 +312,7 @@ fn train_one(
                 threads2,
                 precision: None,
                 stop_after: None,
+                fork: None,
                 force: false,
             },
         )?,
@@ -360,6 +361,7 @@ fn train_args(r: &RunSpec, out: &Outputs, args: &ReproduceArgs) -> TrainArgs {
         threads2: false,
         precision: None,
         stop_after: None,
+        fork: None,
         force: false,
     }
 }

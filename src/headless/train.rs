@@ -32,6 +32,9 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if let Some(out) = &args.out {
         check_stem(out)?;
     }
+    if let Some(ckpt) = &args.fork {
+        return fork(session, args, ckpt);
+    }
     if let Some(ckpt) = &args.resume {
         if args.experiment.is_some()
             || args.seed.is_some()
@@ -92,6 +95,104 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     });
     let out = claim(stem, args.force)?;
     Ok((Trainer::new(cfg, args.seed.unwrap_or(1))?, out))
+}
+
+/// `train --fork CKPT --out STEM`: a new run at STEM that begins as the checkpoint's run
+/// (its state and its log up to the checkpoint) and goes on under the checkpoint's config
+/// with `--set`'s changes, which `fork::changes` allows only where they change what comes
+/// after the checkpoint. The change is recorded in the fork's checkpoints and policy files.
+fn fork(
+    session: &SessionArgs,
+    args: &TrainArgs,
+    ckpt: &std::path::Path,
+) -> anyhow::Result<(Trainer, Outputs)> {
+    if args.resume.is_some()
+        || args.experiment.is_some()
+        || args.seed.is_some()
+        || args.episodes.is_some()
+        || session.config.is_some()
+    {
+        bail!(
+            "--fork continues the checkpoint's run (its seed and config) with --set's changes: drop --resume, --experiment, --seed, --episodes and --config"
+        );
+    }
+    let Some(stem) = &args.out else {
+        bail!("--fork makes a new run: give its --out stem");
+    };
+    let name = ckpt.to_string_lossy();
+    let Some(parent) = name.strip_suffix(".ckpt.safetensors") else {
+        bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
+    };
+    // A stage's checkpoint, STEM.epE, belongs to the run at STEM.
+    let parent = match parent.rsplit_once(".ep") {
+        Some((run, e)) if !e.is_empty() && e.bytes().all(|b| b.is_ascii_digit()) => run,
+        _ => parent,
+    };
+    let parent = Outputs {
+        stem: PathBuf::from(parent),
+    };
+    if parent.stem == *stem {
+        bail!(
+            "--out {}: that is the run forked from; a fork is a new run",
+            stem.display()
+        );
+    }
+    let mut record = None;
+    let mut t = checkpoint::load_as(ckpt, |cfg, episode| {
+        let mut new = cfg.clone();
+        if let Some(p) = &args.precision {
+            new.train.precision = precision(p)?;
+        }
+        let new = new.with_sets(&session.set)?;
+        let changes = crate::rl::fork::changes(&cfg, &new, episode)
+            .map_err(|e| anyhow::anyhow!("--fork {name}: {e}"))?;
+        record = Some(crate::rl::fork::Fork {
+            from: ckpt
+                .file_name()
+                .map_or_else(|| name.to_string(), |n| n.to_string_lossy().into_owned()),
+            episode,
+            changes,
+        });
+        Ok(new)
+    })?;
+    if t.finished() {
+        bail!(
+            "{name}: its run has trained all its {} episodes, and a fork keeps the run's length: fork from a stage's checkpoint (train.stage_checkpoints)",
+            t.episode
+        );
+    }
+    if args.threads2 {
+        t.set_parallel(true)?;
+    }
+    t.forks.extend(record);
+    // The fork's log begins as the parent's (the run resumed cuts it to the checkpoint).
+    let logs = [
+        (parent.csv(), true, "training log"),
+        (parent.selections(), false, "selections log"),
+    ];
+    let mut texts = Vec::new();
+    for (path, needed, what) in &logs {
+        if !needed && !path.exists() {
+            texts.push(None);
+            continue;
+        }
+        let text = crate::fsio::read_text_limited(path, crate::fsio::LOG_LIMIT, what)
+            .with_context(|| {
+                format!(
+                    "{}: the forked run's {what}, which the fork's begins with",
+                    path.display()
+                )
+            })?;
+        texts.push(Some(text));
+    }
+    let out = claim(stem.clone(), args.force)?;
+    for (to, text) in [out.csv(), out.selections()].iter().zip(texts) {
+        if let Some(text) = text {
+            crate::fsio::write_atomic(to, text.as_bytes())
+                .with_context(|| format!("{}: cannot write", to.display()))?;
+        }
+    }
+    Ok((t, out))
 }
 
 /// Refuses an `--out` that names a directory rather than a file stem.

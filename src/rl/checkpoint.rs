@@ -41,6 +41,9 @@ struct State {
     best_wall_time_s: f64,
     last_selection: Option<MapReport>,
     elapsed_s: f64,
+    /// The run's branch points (`train --fork`); none for a run that is no fork.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    forks: Vec<super::fork::Fork>,
 }
 
 fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
@@ -144,6 +147,7 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         best_wall_time_s: t.best.as_ref().map_or(0.0, |b| b.wall_time_s),
         last_selection: t.last_selection.clone(),
         elapsed_s,
+        forks: t.forks.clone(),
     };
     let mut md = BTreeMap::new();
     md.insert("format".into(), "navtui-checkpoint".into());
@@ -158,6 +162,15 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
 
 /// Rebuilds a trainer from a checkpoint.
 pub fn load(path: &Path) -> anyhow::Result<Trainer> {
+    load_as(path, |cfg, _| Ok(cfg))
+}
+
+/// Rebuilds a trainer from a checkpoint under the config `config` makes of its embedded one,
+/// given that and the checkpoint's episode (a fork's: `train --fork`).
+pub fn load_as(
+    path: &Path,
+    config: impl FnOnce(Config, u64) -> anyhow::Result<Config>,
+) -> anyhow::Result<Trainer> {
     let shown = path.display().to_string();
     let bytes = crate::fsio::read_limited(path, crate::fsio::CHECKPOINT_LIMIT, "a checkpoint")
         .map_err(|e| anyhow!("{shown}: cannot read: {e}"))?;
@@ -188,7 +201,7 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
             .ok_or_else(|| anyhow!("{shown}: no config"))?,
         &format!("{shown} (embedded config)"),
     )?;
-    let mut t = Trainer::new(cfg, state.seed)?;
+    let mut t = Trainer::new(config(cfg, state.episode)?, state.seed)?;
     let err = |e: String| anyhow!("{shown}: {e}");
     {
         let a = &mut t.agent;
@@ -333,6 +346,7 @@ pub fn load(path: &Path) -> anyhow::Result<Trainer> {
     }
     t.last_selection = state.last_selection;
     t.prior_seconds = state.elapsed_s;
+    t.forks = state.forks;
     t.restore_counters(state.episode, state.total_steps, state.updates);
     Ok(t)
 }

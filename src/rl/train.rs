@@ -218,6 +218,8 @@ pub struct Trainer {
     pub last_selection: Option<MapReport>,
     /// Wall seconds spent before this process (from a checkpoint).
     pub prior_seconds: f64,
+    /// The branch points of this run (`train --fork`), oldest first.
+    pub forks: Vec<super::fork::Fork>,
     pool: Option<rayon::ThreadPool>,
     /// The selection set's parts (`train.select_map` split at `+`).
     select_maps: Vec<MapSource>,
@@ -290,6 +292,7 @@ impl Trainer {
             best: None,
             last_selection: None,
             prior_seconds: 0.0,
+            forks: Vec::new(),
             pool,
             select_maps: MapSource::resolve_set(&t.select_map, "train.select_map")?,
             map_override: None,
@@ -635,6 +638,7 @@ impl Trainer {
                 updates,
                 wall_time_s,
                 evaluation,
+                forks: t.forks.clone(),
                 config: t.cfg.clone(),
             },
             net: t.agent.actor.clone(),
