@@ -1359,6 +1359,42 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
     }
     let text = std::fs::read_to_string(dir.join("whole.toml")).unwrap();
     assert!(!text.contains("forks"), "{text}");
+    // A fork of a fork (from its own checkpoint, mid-stage) keeps both branch points.
+    let (one, two) = (at("one"), at("two"));
+    let ep3 = at("parent.ep3.ckpt.safetensors");
+    succeeds(&mut train(&[
+        "--fork",
+        &ep3,
+        "--out",
+        &one,
+        "--stop-after",
+        "1",
+        "--set",
+        "train.ddpg.gamma=0.9",
+    ]));
+    succeeds(&mut train(&[
+        "--fork",
+        &format!("{one}.ckpt.safetensors"),
+        "--out",
+        &two,
+        "--set",
+        "sim.reward.r_reach=5",
+    ]));
+    let meta = navtui::policy::PolicyMeta::read(&dir.join("two.last.safetensors")).unwrap();
+    let got: Vec<_> = meta
+        .forks
+        .iter()
+        .map(|f| (f.from.as_str(), f.episode))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("parent.ep3.ckpt.safetensors", 3),
+            ("one.ckpt.safetensors", 4)
+        ]
+    );
+    assert_eq!(meta.forks[1].changes, ["sim.reward.r_reach: 1.0 → 5.0"]);
+    assert_eq!(meta.config.train.ddpg.gamma, 0.9);
 
     // What it refuses, each before anything is written.
     let lonely = at("lonely.ep3.ckpt.safetensors");
