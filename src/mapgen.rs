@@ -350,9 +350,14 @@ impl MapSource {
         if spec.trim().is_empty() {
             anyhow::bail!("{key} is empty: name a map, a generator, or several joined by `+`");
         }
-        // A whole name that resolves is one map (a file may have a `+` in its name).
-        if let Ok(one) = MapSource::resolve(spec.trim()) {
-            return Ok(vec![one]);
+        // A whole name that resolves is one map (a file may have a `+` in its name), and a
+        // file that is there but does not load says why.
+        match MapSource::resolve(spec.trim()) {
+            Ok(one) => return Ok(vec![one]),
+            Err(e) if spec.contains('+') && std::path::Path::new(spec.trim()).is_file() => {
+                anyhow::bail!("{key}: {e}")
+            }
+            Err(_) => {}
         }
         let parts: Vec<&str> = spec.split('+').map(str::trim).collect();
         if parts.len() > MAX_SET_PARTS {

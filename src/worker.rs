@@ -380,7 +380,7 @@ impl Worker {
     /// map in eval mode.
     fn segment_label(&self) -> String {
         match (self.mode, &self.trainer) {
-            (Mode::Train, Some(t)) => map_label(&t.stage_map(t.current_stage()).name).to_string(),
+            (Mode::Train, Some(t)) => map_label(&t.stage_name(t.current_stage())).to_string(),
             _ => map_label(&self.map.name).to_string(),
         }
     }
@@ -781,7 +781,7 @@ impl Worker {
                         ),
                         stage: t.current_stage(),
                         stages: t.n_stages(),
-                        stage_map: t.stage_map(t.current_stage()).name.clone(),
+                        stage_map: t.stage_name(t.current_stage()),
                         episode: t.episode,
                         episodes: t.total_episodes(),
                         last_selection: self.last_selection.clone(),

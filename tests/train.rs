@@ -1244,6 +1244,9 @@ fn the_parts_of_a_mixed_stage_take_turns_each_with_its_own_maps_and_resume_ident
     assert_eq!(gen_part, gen_maps.iter().collect::<Vec<_>>(), "{maps:?}");
     // Stopped inside the mixed stage, between turns, the resumed run is the same run.
     assert!(whole.updates > 100);
+    // What the session shows and charts a stage under: its parts, not the map of the moment.
+    assert_eq!(whole.stage_name(0), "Env-4");
+    assert_eq!(whole.stage_name(1), "gen:mixed+Env-1");
     resumes_into(&dir, cfg.clone(), 4, (&whole, "whole"), "part");
 
     // The schedule that keeps Env-2 in its last stage, by name.
@@ -1351,7 +1354,7 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
         assert_eq!(
             meta.forks,
             [navtui::rl::fork::Fork {
-                from: "parent.ep6.ckpt.safetensors".into(),
+                from: ep6.clone(),
                 episode: 6,
                 changes: vec!["train.schedule: \"generalize\" → \"rehearse\"".into()],
             }]
@@ -1370,7 +1373,7 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
         "--stop-after",
         "1",
         "--set",
-        "train.ddpg.gamma=0.9",
+        "train.ddpg.gamma=0.8",
     ]));
     succeeds(&mut train(&[
         "--fork",
@@ -1386,20 +1389,29 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
         .iter()
         .map(|f| (f.from.as_str(), f.episode))
         .collect();
-    assert_eq!(
-        got,
-        [
-            ("parent.ep3.ckpt.safetensors", 3),
-            ("one.ckpt.safetensors", 4)
-        ]
-    );
+    let one_ckpt = format!("{one}.ckpt.safetensors");
+    assert_eq!(got, [(ep3.as_str(), 3), (one_ckpt.as_str(), 4)]);
     assert_eq!(meta.forks[1].changes, ["sim.reward.r_reach: 1.0 → 5.0"]);
-    assert_eq!(meta.config.train.ddpg.gamma, 0.9);
+    assert_eq!(meta.config.train.ddpg.gamma, 0.8);
+    assert_eq!(meta.forks[0].changes, ["train.ddpg.gamma: 0.9 → 0.8"]);
+
+    // A fork that changes the selection's set chooses afresh: its best is its own.
+    let sel = at("sel");
+    succeeds(train(&["--fork", &ep6, "--out", &sel]).args(["--set", "train.select_episodes=2"]));
+    let meta = navtui::policy::PolicyMeta::read(&dir.join("sel.safetensors")).unwrap();
+    let taken = meta.evaluation.unwrap();
+    assert!(taken.episodes == 2 && taken.at_episode > 6, "{taken:?}");
 
     // What it refuses, each before anything is written.
     let lonely = at("lonely.ep3.ckpt.safetensors");
     std::fs::copy(dir.join("parent.ep3.ckpt.safetensors"), &lonely).unwrap();
+    let short = at("short.ep6.ckpt.safetensors");
+    std::fs::copy(&ep6, &short).unwrap();
+    let log = std::fs::read_to_string(dir.join("parent.csv")).unwrap();
+    let head: Vec<&str> = log.lines().take(4).collect();
+    std::fs::write(dir.join("short.csv"), head.join("\n") + "\n").unwrap();
     let (x, done) = (at("x"), format!("{parent}.ckpt.safetensors"));
+    let respelled = format!("{}/./parent", dir.display());
     for (args, why) in [
         (
             &["--fork", &ep6, "--out", &x, "--set", "sim.beams=10"][..],
@@ -1445,6 +1457,30 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
             &["--fork", &conf, "--out", &x][..],
             "a checkpoint's name ends in .ckpt.safetensors",
         ),
+        (
+            &["--fork", &ep6, "--out", &respelled, "--force"][..],
+            "that is the run forked from",
+        ),
+        (
+            &["--fork", &ep6, "--out", &at("x.ep3")][..],
+            "a stem ending in .ep and digits names the stage checkpoints of run",
+        ),
+        (
+            &["--fork", &short, "--out", &x][..],
+            "short.csv: the forked run's training log has 3 episodes, the checkpoint 6",
+        ),
+        (
+            &[
+                "--fork",
+                &ep6,
+                "--out",
+                &x,
+                "--set",
+                "train.ddpg.aux_clearance=1",
+            ][..],
+            "train.ddpg.aux_clearance is 0.0 in the checkpoint's run",
+        ),
+        (&["--resume", &ep6][..], "a stage's checkpoint of the run"),
     ] {
         let out = train(args).output().unwrap();
         assert_eq!(out.status.code(), Some(1), "{args:?}");

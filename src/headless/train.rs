@@ -53,6 +53,11 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         let Some(stem) = name.strip_suffix(".ckpt.safetensors") else {
             bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
         };
+        if let Some(run) = crate::rl::run::run_of_stage_stem(stem) {
+            bail!(
+                "{name}: a stage's checkpoint of the run {run}, which goes on from its own {run}.ckpt.safetensors; branch a new run from this one with --fork {name} --out STEM"
+            );
+        }
         let mut t = checkpoint::load(ckpt)?;
         if args.threads2 {
             // The mode changes speed only, never results, so a resumed run may pick it.
@@ -123,15 +128,13 @@ fn fork(
     let Some(parent) = name.strip_suffix(".ckpt.safetensors") else {
         bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
     };
+    check_stem(stem)?;
     // A stage's checkpoint, STEM.epE, belongs to the run at STEM.
-    let parent = match parent.rsplit_once(".ep") {
-        Some((run, e)) if !e.is_empty() && e.bytes().all(|b| b.is_ascii_digit()) => run,
-        _ => parent,
-    };
     let parent = Outputs {
-        stem: PathBuf::from(parent),
+        stem: PathBuf::from(crate::rl::run::run_of_stage_stem(parent).unwrap_or(parent)),
     };
-    if parent.stem == *stem {
+    if same_file_stem(&parent.stem, stem) {
+        // Even with --force: replacing it would delete the checkpoint being forked.
         bail!(
             "--out {}: that is the run forked from; a fork is a new run",
             stem.display()
@@ -147,9 +150,7 @@ fn fork(
         let changes = crate::rl::fork::changes(&cfg, &new, episode)
             .map_err(|e| anyhow::anyhow!("--fork {name}: {e}"))?;
         record = Some(crate::rl::fork::Fork {
-            from: ckpt
-                .file_name()
-                .map_or_else(|| name.to_string(), |n| n.to_string_lossy().into_owned()),
+            from: name.to_string(),
             episode,
             changes,
         });
@@ -163,6 +164,17 @@ fn fork(
     }
     if args.threads2 {
         t.set_parallel(true)?;
+    }
+    if let Some(f) = &record {
+        let set = crate::rl::fork::SELECTION_SET;
+        if f.changes
+            .iter()
+            .any(|c| set.iter().any(|k| c.starts_with(&format!("{k}:"))))
+        {
+            // The parent's best was scored on another set: the fork chooses afresh.
+            t.best = None;
+            t.last_selection = None;
+        }
     }
     t.forks.extend(record);
     // The fork's log begins as the parent's (the run resumed cuts it to the checkpoint).
@@ -183,6 +195,14 @@ fn fork(
                     path.display()
                 )
             })?;
+        let rows = text.lines().skip(1).count() as u64;
+        if *needed && rows < t.episode {
+            bail!(
+                "{}: the forked run's {what} has {rows} episodes, the checkpoint {}",
+                path.display(),
+                t.episode
+            );
+        }
         texts.push(Some(text));
     }
     let out = claim(stem.clone(), args.force)?;
@@ -195,8 +215,35 @@ fn fork(
     Ok((t, out))
 }
 
-/// Refuses an `--out` that names a directory rather than a file stem.
+/// Whether two stems name the same files (their directories resolved; one that does not exist
+/// yet is no other's).
+fn same_file_stem(a: &std::path::Path, b: &std::path::Path) -> bool {
+    let resolved = |p: &std::path::Path| {
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        Some(dir.canonicalize().ok()?.join(p.file_name()?))
+    };
+    match (resolved(a), resolved(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// Refuses an `--out` that names a directory rather than a file stem, or one that reads as a
+/// stage checkpoint's (`STEM.epE`, see `train.stage_checkpoints`).
 pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
+    if let Some(run) = out
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(crate::rl::run::run_of_stage_stem)
+    {
+        bail!(
+            "--out {}: a stem ending in .ep and digits names the stage checkpoints of run {run}; choose another",
+            out.display()
+        );
+    }
     if out.as_os_str().is_empty()
         || out.file_name().is_none()
         || matches!(

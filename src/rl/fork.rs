@@ -39,8 +39,23 @@ const MAY_CHANGE: &[&str] = &[
     "sim.reward.",
 ];
 
-/// Within `MAY_CHANGE`, what shapes the checkpoint's state after all.
-const MAY_NOT_CHANGE: &[&str] = &["train.ddpg.replay_capacity", "train.ddpg.priority_alpha"];
+/// Within `MAY_CHANGE`, what shapes the checkpoint's state after all: the replay memory's
+/// layout, the critic's outputs (the clearance head), and what a stored transition means (its
+/// n-step return).
+const MAY_NOT_CHANGE: &[&str] = &[
+    "train.ddpg.replay_capacity",
+    "train.ddpg.priority_alpha",
+    "train.ddpg.aux_clearance",
+    "train.ddpg.n_step",
+];
+
+/// The selection's set: a fork that changes it starts its choice afresh (`Trainer::select`
+/// compares scores on one set only).
+pub const SELECTION_SET: &[&str] = &[
+    "train.select_map",
+    "train.select_episodes",
+    "train.select_seed",
+];
 
 /// The keys `new` changes from `old` at episode `episode`, as `key: old → new`, or why a fork
 /// may not make the change.
@@ -61,6 +76,13 @@ pub fn changes(old: &Config, new: &Config, episode: u64) -> Result<Vec<String>, 
             .any(|p| key == p.trim_end_matches('.') || (p.ends_with('.') && key.starts_with(p)))
             && !MAY_NOT_CHANGE.contains(&key.as_str());
         let shown = vb.map_or("(none)".to_string(), |v| v.to_string());
+        if key == "train.ddpg.gamma" && old.train.ddpg.n_step > 1 {
+            return Err(format!(
+                "train.ddpg.gamma is {va} in the checkpoint's run and {shown} in the fork's, and \
+                 its replay memory holds {}-step returns summed with the old γ",
+                old.train.ddpg.n_step
+            ));
+        }
         if !allowed {
             return Err(format!(
                 "{key} is {va} in the checkpoint's run and {shown} in the fork's: a fork may \
@@ -128,7 +150,8 @@ fn check_plan(old: &Config, new: &Config, episode: u64) -> Result<(), String> {
         let moved = if ends_before {
             t.episodes != s.episodes
         } else {
-            first + t.episodes <= episode
+            // The stage under way may end at the branch, not before it.
+            first + t.episodes < episode
         };
         if t.map != s.map || moved {
             return Err(format!(
@@ -142,7 +165,8 @@ fn check_plan(old: &Config, new: &Config, episode: u64) -> Result<(), String> {
                 t.map
             ));
         }
-        if !ends_before && old.train.gen_every != new.train.gen_every {
+        let generated = s.map.split('+').any(|p| p.trim().starts_with("gen:"));
+        if !ends_before && generated && old.train.gen_every != new.train.gen_every {
             return Err(format!(
                 "train.gen_every would change in the middle of stage {} (episode {episode}): \
                  fork at a stage's end to change it",
@@ -203,15 +227,21 @@ mod tests {
         assert!(e.contains("stage 2 was 3 episodes on env2"), "{e}");
         // Inside stage 2 (episode 4) its end may move as long as it still holds episode 4.
         assert!(changes(&old, &late, 4).is_ok());
-        assert!(
-            changes(&old, &late, 5).is_err(),
-            "episode 5 would be gen:mixed's"
-        );
+        assert!(changes(&old, &late, 5).is_ok(), "it may end at the branch");
+        let mut early = late.clone();
+        early.train.stages[1].episodes = 1;
+        early.train.stages[2].episodes = 6;
+        let e = changes(&old, &early, 5).unwrap_err();
+        assert!(e.contains("stage 2 was 3 episodes on env2"), "{e}");
         let mut gen_every = old.clone();
         gen_every.train.gen_every = 3;
         assert!(changes(&old, &gen_every, 6).is_ok(), "at a stage's end");
         let e = changes(&old, &gen_every, 7).unwrap_err();
         assert!(e.contains("in the middle of stage 3"), "{e}");
+        assert!(
+            changes(&old, &gen_every, 4).is_ok(),
+            "stage 2 generates no maps"
+        );
         for (edit, key) in [
             (
                 &(|c: &mut Config| c.sim.beams = 10) as &dyn Fn(&mut Config),
@@ -234,12 +264,29 @@ mod tests {
                 "train.actor_average",
             ),
             (&|c: &mut Config| c.sim.max_steps = 100, "sim.max_steps"),
+            (
+                &|c: &mut Config| c.train.ddpg.aux_clearance = 1.0,
+                "train.ddpg.aux_clearance",
+            ),
+            (
+                &|c: &mut Config| c.train.ddpg.n_step = 3,
+                "train.ddpg.n_step",
+            ),
         ] {
             let mut c = old.clone();
             edit(&mut c);
             let e = changes(&old, &c, 6).unwrap_err();
             assert!(e.starts_with(&format!("{key} is ")), "{e}");
         }
+        // γ may change where the memory holds one-step transitions, not n-step sums.
+        let mut gamma = old.clone();
+        gamma.train.ddpg.gamma = 0.8;
+        assert!(changes(&old, &gamma, 6).is_ok());
+        let (mut n3, mut n3_gamma) = (old.clone(), gamma.clone());
+        n3.train.ddpg.n_step = 3;
+        n3_gamma.train.ddpg.n_step = 3;
+        let e = changes(&n3, &n3_gamma, 6).unwrap_err();
+        assert!(e.contains("3-step returns summed with the old γ"), "{e}");
         let mut longer = old.clone();
         longer.train.episodes = 12;
         let e = changes(&old, &longer, 6).unwrap_err();

@@ -45,7 +45,7 @@ impl Outputs {
         } else {
             dir
         };
-        let prefix = format!("{}.ep", name.to_string_lossy());
+        let name = name.to_string_lossy();
         let Ok(entries) = std::fs::read_dir(dir) else {
             return Vec::new();
         };
@@ -53,9 +53,9 @@ impl Outputs {
             .filter_map(Result::ok)
             .filter(|e| {
                 let n = e.file_name().to_string_lossy().into_owned();
-                n.strip_prefix(&prefix)
-                    .and_then(|rest| rest.strip_suffix(".ckpt.safetensors"))
-                    .is_some_and(|ep| !ep.is_empty() && ep.bytes().all(|b| b.is_ascii_digit()))
+                n.strip_suffix(".ckpt.safetensors")
+                    .and_then(run_of_stage_stem)
+                    .is_some_and(|run| run == name)
             })
             .map(|e| self.stem.with_file_name(e.file_name()))
             .collect();
@@ -84,6 +84,13 @@ impl Outputs {
             self.config(),
         ]
     }
+}
+
+/// The run `STEM` of a stage checkpoint's stem `STEM.epE`. Run stems may not end so
+/// (`headless::train::check_stem`), so that the name is never another run's.
+pub fn run_of_stage_stem(stem: &str) -> Option<&str> {
+    let (run, e) = stem.rsplit_once(".ep")?;
+    (!run.is_empty() && !e.is_empty() && e.bytes().all(|b| b.is_ascii_digit())).then_some(run)
 }
 
 /// Saves the best actor (or the current one before any selection) as the policy, and the

@@ -92,6 +92,8 @@ struct Part {
     /// A generator (`gen:KIND`): `map` is its `loaded`-th map, replaced every
     /// `train.gen_every` of the part's episodes.
     generator: Option<(Kind, u64)>,
+    /// The map's or the generator's name (`MapSource::name`): what the stage is on.
+    source: String,
     map: Map,
     drawer: Drawer,
     env: Env,
@@ -101,6 +103,7 @@ impl Part {
     fn of_map(map: Map, sim: &SimConfig) -> anyhow::Result<Part> {
         Ok(Part {
             generator: None,
+            source: map.name.clone(),
             drawer: Drawer::new(&map, sim)?,
             env: Env::new(&map, sim),
             map,
@@ -119,6 +122,7 @@ impl Part {
         let map = crate::mapgen::generate(kind, map_seed, sim).map_err(anyhow::Error::msg)?;
         Ok(Part {
             generator: Some((kind, j)),
+            source: MapSource::Generated(kind).name(),
             ..Part::of_map(map, sim)?
         })
     }
@@ -343,6 +347,17 @@ impl Trainer {
             .unwrap_or(self.stages.len() - 1)
     }
 
+    /// What stage `stage` trains on: its map's or generator's name, or its parts' joined by
+    /// `+` (`Env-2+gen:mixed`).
+    pub fn stage_name(&self, stage: usize) -> String {
+        let names: Vec<&str> = self.stages[stage]
+            .parts
+            .iter()
+            .map(|p| p.source.as_str())
+            .collect();
+        names.join("+")
+    }
+
     /// The map of stage `stage`'s episode under way (or its last one; its first before it
     /// began).
     pub fn stage_map(&self, stage: usize) -> &Map {
@@ -411,7 +426,12 @@ impl Trainer {
                 *p = Part::generated(kind, j, stage, self.seed, &self.cfg.sim)?;
             }
         }
-        let spec = p.drawer.train_episode(self.seed, k)?;
+        // A part's episodes are its own count from the stage's first episode: its targets
+        // move every `target_redraw_every` of them, and a map that had a stage of its own
+        // before (Env-2 in rehearse) does not replay that stage's episodes. A stage of one
+        // map counts from 0, as it always did.
+        let draw = if n == 1 { k } else { s.first + k / n };
+        let spec = p.drawer.train_episode(self.seed, draw)?;
         self.memory.start(p.env.reset(&spec));
         self.noise.reset();
         // Set each episode from the config, never carried: a resumed run (whose checkpoint
