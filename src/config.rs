@@ -386,7 +386,7 @@ mod tests {
             let want = fields_serde_reads(&full, &path);
             assert!(want.len() >= 2, "{path:?}: {want:?}");
             for key in want {
-                let dotted = [&path[..], &[key.clone()]].concat().join(".");
+                let dotted = [&path[..], std::slice::from_ref(&key)].concat().join(".");
                 assert!(
                     at.contains_key(&key),
                     "{dotted} is read from files but --set cannot reach it: add it to settable_table"
