@@ -40,8 +40,9 @@ pub fn success_curve(csv: &str, window: usize) -> anyhow::Result<Vec<(u64, f64)>
             .get(5)
             .ok_or_else(|| anyhow::anyhow!("line {}: fewer than 6 fields", i + 2))?;
         let Some(event) = crate::rl::train::outcome_event(outcome) else {
+            let [a, b, c] = crate::rl::train::LOGGED_ENDINGS.map(crate::rl::train::outcome_word);
             anyhow::bail!(
-                "line {}: outcome `{}` is not reach, collision or timeout",
+                "line {}: outcome `{}` is not {a}, {b} or {c}",
                 i + 2,
                 outcome.escape_debug()
             );

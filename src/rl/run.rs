@@ -245,11 +245,12 @@ pub struct RunLog {
 impl RunLog {
     /// Writes the run's config and opens its log (cut back to `t`'s episodes when resuming).
     pub fn open(t: &Trainer, out: Outputs) -> anyhow::Result<RunLog> {
+        // The logs first: a resume refused for a missing or short log writes nothing.
+        let (csv, outcomes) = open_csv(&out.csv(), t.episode)?;
+        let selections = open_selections(&out.selections(), t.episode)?;
         write_atomic(&out.config(), t.cfg.to_toml().as_bytes()).with_context(|| {
             format!("{}: cannot write the run's config", out.config().display())
         })?;
-        let (csv, outcomes) = open_csv(&out.csv(), t.episode)?;
-        let selections = open_selections(&out.selections(), t.episode)?;
         Ok(RunLog {
             out,
             csv,

@@ -49,6 +49,9 @@ pub const CSV_HEADER: &str =
     "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise,saturated";
 
 /// The training log's word for how an episode ended (its `outcome` field).
+/// The endings a logged episode can have.
+pub const LOGGED_ENDINGS: [Event; 3] = [Event::Reach, Event::Collision, Event::Timeout];
+
 pub fn outcome_word(event: Event) -> &'static str {
     match event {
         Event::Reach => "reach",
@@ -61,7 +64,7 @@ pub fn outcome_word(event: Event) -> &'static str {
 /// The ending an `outcome` field names, back from [`outcome_word`]; `None` for anything that
 /// is not one of the three endings a logged episode can have.
 pub fn outcome_event(word: &str) -> Option<Event> {
-    [Event::Reach, Event::Collision, Event::Timeout]
+    LOGGED_ENDINGS
         .into_iter()
         .find(|e| outcome_word(*e) == word)
 }
@@ -758,7 +761,7 @@ mod tests {
 
     #[test]
     fn every_logged_ending_reads_back_as_itself_and_nothing_else_reads() {
-        for e in [Event::Reach, Event::Collision, Event::Timeout] {
+        for e in LOGGED_ENDINGS {
             assert_eq!(outcome_event(outcome_word(e)), Some(e));
         }
         // An episode is logged only once it ended: `none` in a log is damage, not an outcome.
