@@ -1497,7 +1497,10 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
     let out = train(&["--resume", &bare]).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bare.csv: the run's log is needed to resume"), "{err}");
+    assert!(
+        err.contains("bare.csv: the run's log is needed to resume"),
+        "{err}"
+    );
     assert!(!dir.join("bare.config.toml").exists() && !dir.join("bare.csv").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
