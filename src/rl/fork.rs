@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Fork {
-    /// The checkpoint branched from (its file name).
+    /// The checkpoint branched from (its path as given).
     pub from: String,
     /// The episodes the parent had trained: the fork's own begin here.
     pub episode: u64,
