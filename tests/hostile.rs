@@ -372,7 +372,8 @@ fn write_errors_name_the_file_and_what_was_being_done() {
             "--out",
             "/dev/null/run",
         ],
-        "/dev/null/run.config.toml: cannot write the run's config",
+        // The log comes first: a resume refused for its log writes nothing.
+        "/dev/null/run.csv: cannot write the training log",
     );
 }
 
