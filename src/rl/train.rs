@@ -48,10 +48,10 @@ pub struct EpisodeSummary {
 pub const CSV_HEADER: &str =
     "episode,stage,map,steps,return,outcome,critic_loss,mean_q,max_q,noise,saturated";
 
-/// The training log's word for how an episode ended (its `outcome` field).
 /// The endings a logged episode can have.
 pub const LOGGED_ENDINGS: [Event; 3] = [Event::Reach, Event::Collision, Event::Timeout];
 
+/// The training log's word for how an episode ended (its `outcome` field).
 pub fn outcome_word(event: Event) -> &'static str {
     match event {
         Event::Reach => "reach",
