@@ -50,9 +50,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             );
         }
         let name = ckpt.to_string_lossy();
-        let Some(stem) = name.strip_suffix(".ckpt.safetensors") else {
-            bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
-        };
+        let stem = checkpoint_stem(&name)?;
         if let Some(run) = crate::rl::run::run_of_stage_stem(stem) {
             bail!(
                 "{name}: a stage's checkpoint of the run {run}, which goes on from its own {run}.ckpt.safetensors; branch a new run from this one with --fork {name} --out STEM"
@@ -125,9 +123,7 @@ fn fork(
         bail!("--fork makes a new run: give its --out stem");
     };
     let name = ckpt.to_string_lossy();
-    let Some(parent) = name.strip_suffix(".ckpt.safetensors") else {
-        bail!("{name}: a checkpoint's name ends in .ckpt.safetensors");
-    };
+    let parent = checkpoint_stem(&name)?;
     check_stem(stem)?;
     // A stage's checkpoint, STEM.epE, belongs to the run at STEM.
     let parent = Outputs {
@@ -140,7 +136,7 @@ fn fork(
             stem.display()
         );
     }
-    let mut record = None;
+    let (mut record, mut reselect) = (None, false);
     let mut t = checkpoint::load_as(ckpt, |cfg, episode| {
         let mut new = cfg.clone();
         if let Some(p) = &args.precision {
@@ -149,6 +145,7 @@ fn fork(
         let new = new.with_sets(&session.set)?;
         let changes = crate::rl::fork::changes(&cfg, &new, episode)
             .map_err(|e| anyhow::anyhow!("--fork {name}: {e}"))?;
+        reselect = crate::rl::fork::reselects(&cfg, &new);
         record = Some(crate::rl::fork::Fork {
             from: name.to_string(),
             episode,
@@ -165,16 +162,10 @@ fn fork(
     if args.threads2 {
         t.set_parallel(true)?;
     }
-    if let Some(f) = &record {
-        let set = crate::rl::fork::SELECTION_SET;
-        if f.changes
-            .iter()
-            .any(|c| set.iter().any(|k| c.starts_with(&format!("{k}:"))))
-        {
-            // The parent's best was scored on another set: the fork chooses afresh.
-            t.best = None;
-            t.last_selection = None;
-        }
+    if reselect {
+        // The parent's best was scored on another set: the fork chooses afresh.
+        t.best = None;
+        t.last_selection = None;
     }
     t.forks.extend(record);
     // The fork's log begins as the parent's (the run resumed cuts it to the checkpoint).
@@ -213,6 +204,12 @@ fn fork(
         }
     }
     Ok((t, out))
+}
+
+/// The run stem of a checkpoint's name (`STEM.ckpt.safetensors`).
+fn checkpoint_stem(name: &str) -> anyhow::Result<&str> {
+    name.strip_suffix(".ckpt.safetensors")
+        .ok_or_else(|| anyhow::anyhow!("{name}: a checkpoint's name ends in .ckpt.safetensors"))
 }
 
 /// Whether two stems name the same files (their directories resolved; one that does not exist

@@ -49,13 +49,13 @@ const MAY_NOT_CHANGE: &[&str] = &[
     "train.ddpg.n_step",
 ];
 
-/// The selection's set: a fork that changes it starts its choice afresh (`Trainer::select`
-/// compares scores on one set only).
-pub const SELECTION_SET: &[&str] = &[
-    "train.select_map",
-    "train.select_episodes",
-    "train.select_seed",
-];
+/// Whether `new` scores the selection on another set than `old`: a fork that changes it
+/// starts its choice afresh (`Trainer::select` compares scores on one set only).
+pub fn reselects(old: &Config, new: &Config) -> bool {
+    let (a, b) = (&old.train, &new.train);
+    (&a.select_map, a.select_episodes, a.select_seed)
+        != (&b.select_map, b.select_episodes, b.select_seed)
+}
 
 /// The keys `new` changes from `old` at episode `episode`, as `key: old → new`, or why a fork
 /// may not make the change.
@@ -165,7 +165,10 @@ fn check_plan(old: &Config, new: &Config, episode: u64) -> Result<(), String> {
                 t.map
             ));
         }
-        let generated = s.map.split('+').any(|p| p.trim().starts_with("gen:"));
+        let generated = s
+            .map
+            .split('+')
+            .any(|p| crate::mapgen::Kind::parse_source(p.trim()).is_some());
         if !ends_before && generated && old.train.gen_every != new.train.gen_every {
             return Err(format!(
                 "train.gen_every would change in the middle of stage {} (episode {episode}): \

@@ -95,8 +95,6 @@ struct Part {
     /// A generator (`gen:KIND`): `map` is its `loaded`-th map, replaced every
     /// `train.gen_every` of the part's episodes.
     generator: Option<(Kind, u64)>,
-    /// The map's or the generator's name (`MapSource::name`): what the stage is on.
-    source: String,
     map: Map,
     drawer: Drawer,
     env: Env,
@@ -106,7 +104,6 @@ impl Part {
     fn of_map(map: Map, sim: &SimConfig) -> anyhow::Result<Part> {
         Ok(Part {
             generator: None,
-            source: map.name.clone(),
             drawer: Drawer::new(&map, sim)?,
             env: Env::new(&map, sim),
             map,
@@ -125,9 +122,16 @@ impl Part {
         let map = crate::mapgen::generate(kind, map_seed, sim).map_err(anyhow::Error::msg)?;
         Ok(Part {
             generator: Some((kind, j)),
-            source: MapSource::Generated(kind).name(),
             ..Part::of_map(map, sim)?
         })
+    }
+
+    /// The map's or the generator's name (`MapSource::name`): what the part is on.
+    fn source(&self) -> String {
+        match self.generator {
+            Some((kind, _)) => MapSource::Generated(kind).name(),
+            None => self.map.name.clone(),
+        }
     }
 }
 
@@ -353,11 +357,7 @@ impl Trainer {
     /// What stage `stage` trains on: its map's or generator's name, or its parts' joined by
     /// `+` (`Env-2+gen:mixed`).
     pub fn stage_name(&self, stage: usize) -> String {
-        let names: Vec<&str> = self.stages[stage]
-            .parts
-            .iter()
-            .map(|p| p.source.as_str())
-            .collect();
+        let names: Vec<String> = self.stages[stage].parts.iter().map(Part::source).collect();
         names.join("+")
     }
 
