@@ -19,16 +19,21 @@ pub struct Cli {
 /// Flags of the interactive session opened by a bare `navtui`.
 #[derive(Debug, Args, Clone, Default)]
 pub struct SessionArgs {
-    /// Map: env1..env4, random20, or a TOML file.
+    /// Map: env1..env4, random20, a map TOML file, gen:rooms|clutter|corridors|mixed (a
+    /// generated map each episode), or all (eval: the five bundled maps). Default env1. Used
+    /// by eval and the session; the other commands refuse it.
     #[arg(long, global = true)]
     pub map: Option<String>,
-    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file.
+    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file
+    /// (eval and the session).
     #[arg(long, global = true)]
     pub policy: Option<String>,
-    /// A classical controller: straight or apf.
+    /// A classical controller: straight, apf (eval's default) or planner (privileged: it sees
+    /// the whole map) (eval and the session).
     #[arg(long, global = true)]
     pub controller: Option<String>,
-    /// A TOML config overriding [sim] and [train] defaults.
+    /// A TOML config overriding [sim] and [train] defaults (eval, train, reproduce, the
+    /// session).
     #[arg(long, global = true)]
     pub config: Option<PathBuf>,
     /// Override one config value, applied after the file and the other flags, e.g.
@@ -115,6 +120,9 @@ pub enum PlotWhat {
         /// Episodes in the moving window.
         #[arg(long, default_value_t = 100)]
         window: usize,
+        /// Replace an existing picture at --out.
+        #[arg(long)]
+        force: bool,
     },
     /// The paths of an evaluation trace (`eval --trace`) drawn on its map.
     Trace {
@@ -126,6 +134,9 @@ pub enum PlotWhat {
         /// Episodes drawn (the first N of the trace).
         #[arg(long, default_value_t = 10)]
         episodes: usize,
+        /// Replace an existing picture at --out.
+        #[arg(long)]
+        force: bool,
     },
 }
 
@@ -137,6 +148,7 @@ pub struct EvalArgs {
     /// Episodes per map (default 500; 1000 for random20 under --map all).
     #[arg(long)]
     pub episodes: Option<u64>,
+    /// Seed of the episode sets (0: the protocol's, which the README's tables use).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Print one JSON document instead of the table.
@@ -149,6 +161,7 @@ pub struct EvalArgs {
 
 #[derive(Debug, Args, Clone)]
 pub struct TrainArgs {
+    /// Train headless (a progress bar and log lines) instead of in the live session.
     #[arg(long)]
     pub no_ui: bool,
     /// Preset: the paper's 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
@@ -160,7 +173,8 @@ pub struct TrainArgs {
     /// Seeds everything (default 1; at most 2^63 − 1, so that files can record it).
     #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seed: Option<u64>,
-    /// Output stem: writes OUT.safetensors, OUT.toml, OUT.csv, OUT.ckpt.*
+    /// Output stem: writes OUT.safetensors, OUT.toml, OUT.csv, OUT.ckpt.* (default
+    /// policies/expE-seedS, or policies/expx-seedS without --experiment).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Total episodes over all stages (scales the schedule; default the paper's 40 000).

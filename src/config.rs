@@ -24,6 +24,53 @@ pub const RECIPE: [&str; 11] = [
     "train.actor_average=1e-4",
 ];
 
+/// The keys `--experiment n` sets: the paper's presets the actor and the schedule, the
+/// recipe its own besides.
+fn preset_keys(n: u8) -> Vec<&'static str> {
+    let mut keys = vec!["train.actor", "train.schedule"];
+    if n == 5 {
+        keys.extend(
+            RECIPE
+                .iter()
+                .filter_map(|kv| kv.split_once('=').map(|(k, _)| k)),
+        );
+    }
+    keys
+}
+
+fn read(path: &Path) -> anyhow::Result<String> {
+    crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "a config")
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))
+}
+
+/// The line where a TOML document gives `key` (dotted: `sim.reward.r_reach`), if it does.
+fn line_of(text: &str, key: &str) -> Option<usize> {
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let mut start = None;
+    let mut parts = key.split('.').peekable();
+    while let Some(part) = parts.next() {
+        let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == part)?;
+        start = Some(k.span().start);
+        if parts.peek().is_some() {
+            match v.get_ref() {
+                toml::de::DeValue::Table(t) => table = t,
+                _ => return None,
+            }
+        }
+    }
+    Some(text[..start?.min(text.len())].matches('\n').count() + 1)
+}
+
+fn value_at<'a>(table: &'a toml::Table, key: &str) -> Option<&'a toml::Value> {
+    let mut parts = key.split('.');
+    let mut at = table.get(parts.next()?)?;
+    for part in parts {
+        at = at.as_table()?.get(part)?;
+    }
+    Some(at)
+}
+
 /// Bytes the replay memory may take (a checkpoint holds it whole and must stay under its
 /// 4 GiB read limit with the networks beside it).
 pub const REPLAY_BUDGET: f64 = 2.0 * (1u64 << 30) as f64;
@@ -62,9 +109,50 @@ impl Config {
     }
 
     pub fn load(path: &Path) -> anyhow::Result<Config> {
-        let text = crate::fsio::read_text_limited(path, crate::fsio::CONFIG_LIMIT, "a config")
-            .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))?;
-        Config::parse(&text, &path.display().to_string())
+        Config::parse(&read(path)?, &path.display().to_string())
+    }
+
+    /// The file (or the defaults) with `--experiment`'s preset over it. A key the file sets
+    /// away from its default and the preset to another value is refused: the preset would
+    /// replace it without a word (`--set`, applied after the preset, is how to change one of
+    /// its values). A default written out (a whole config, as runs write theirs) is the
+    /// presets' to set.
+    pub fn load_with_experiment(
+        path: Option<&Path>,
+        experiment: Option<u8>,
+    ) -> anyhow::Result<Config> {
+        let Some(path) = path else {
+            let mut cfg = Config::default();
+            if let Some(n) = experiment {
+                cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
+            }
+            return Ok(cfg);
+        };
+        let text = read(path)?;
+        let label = path.display().to_string();
+        let file = Config::parse(&text, &label)?;
+        let Some(n) = experiment else {
+            return Ok(file);
+        };
+        let mut cfg = file.clone();
+        cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
+        let (theirs, ours) = (file.settable_table()?, cfg.settable_table()?);
+        let default = Config::default().settable_table()?;
+        for key in preset_keys(n) {
+            let Some(line) = line_of(&text, key) else {
+                continue;
+            };
+            let (was, is) = (value_at(&theirs, key), value_at(&ours, key));
+            if was != is && was != value_at(&default, key) {
+                let show = |v: Option<&toml::Value>| v.map_or("(none)".into(), |v| v.to_string());
+                anyhow::bail!(
+                    "{label}:{line}: {key} = {} is what --experiment {n} sets to {}: drop it from the file, or change the preset's value with --set {key}=… (applied after it)",
+                    show(was),
+                    show(is)
+                );
+            }
+        }
+        Ok(cfg)
     }
 
     pub fn parse(text: &str, label: &str) -> anyhow::Result<Config> {
@@ -78,8 +166,18 @@ impl Config {
             });
             anyhow::anyhow!("{label}:{line}:{col}: {}", e.message().trim())
         })?;
-        cfg.validate()
-            .map_err(|e| anyhow::anyhow!("{label}: {e}"))?;
+        cfg.validate().map_err(|e| {
+            // The message begins with the key it is about (`sim.beams must be …`): point to
+            // the line that gives it.
+            let key = e
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_' || c == '.'))
+                .next()
+                .unwrap_or_default();
+            match line_of(text, key) {
+                Some(line) => anyhow::anyhow!("{label}:{line}: {e}"),
+                None => anyhow::anyhow!("{label}: {e}"),
+            }
+        })?;
         Ok(cfg)
     }
 

@@ -6,6 +6,7 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    check_replaceable(path)?;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
@@ -27,6 +28,28 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     result
+}
+
+/// Refuses to rename over anything but a regular file: a rename would put a file in place of
+/// a device (`-o /dev/null --force` as root replaced the device), a link (the file it points
+/// to kept its old content, the link was gone) or a directory.
+pub fn check_replaceable(path: &Path) -> std::io::Result<()> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if !m.is_file() => Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!(
+                "is {}; only a regular file is replaced",
+                if m.is_dir() {
+                    "a directory"
+                } else if m.file_type().is_symlink() {
+                    "a symbolic link"
+                } else {
+                    "not a regular file (a device, pipe or socket)"
+                }
+            ),
+        )),
+        _ => Ok(()),
+    }
 }
 
 /// Removes the temp files an earlier, killed save of `name` left in `dir`
@@ -116,6 +139,7 @@ pub fn with_suffix(stem: &Path, suffix: &str) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::FileTypeExt;
 
     #[test]
     fn replaces_whole_files_and_leaves_no_temp() {
@@ -134,6 +158,43 @@ mod tests {
             with_suffix(Path::new("p/a.b"), ".csv"),
             PathBuf::from("p/a.b.csv")
         );
+    }
+
+    #[test]
+    fn only_a_regular_file_is_replaced_never_a_link_a_directory_or_a_device() {
+        let dir = std::env::temp_dir().join(format!("navtui-fsio-kind-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("sub")).unwrap();
+        let target = dir.join("target.toml");
+        std::fs::write(&target, b"kept").unwrap();
+        let link = dir.join("link.toml");
+        std::os::unix::fs::symlink(&target, &link).unwrap();
+        // A socket stands in for a device (a test must not risk /dev/null).
+        let _socket = std::os::unix::net::UnixListener::bind(dir.join("sock")).unwrap();
+        for (p, says) in [
+            (link.as_path(), "is a symbolic link"),
+            (&dir.join("sub"), "is a directory"),
+            (&dir.join("sock"), "not a regular file"),
+        ] {
+            let e = write_atomic(p, b"new").unwrap_err().to_string();
+            assert!(e.contains(says), "{}: {e}", p.display());
+        }
+        assert!(
+            std::fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(std::fs::read(&target).unwrap(), b"kept");
+        assert!(
+            std::fs::symlink_metadata(dir.join("sock"))
+                .unwrap()
+                .file_type()
+                .is_socket()
+        );
+        // No temp file is left behind either.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 4);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -63,30 +63,44 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
-    let mut trace = match &args.trace {
-        Some(p) => Some(Named {
-            // A trace never replaces a file (it could be the very map or policy this
-            // evaluation reads); a device or pipe (/dev/stdout, a FIFO) is written to.
-            inner: std::io::BufWriter::new({
-                if std::fs::symlink_metadata(p).is_ok_and(|m| m.is_file()) {
-                    anyhow::bail!(
-                        "{}: exists; a trace never replaces a file (remove it or name another)",
-                        p.display()
-                    );
-                }
-                std::fs::File::create(p)
-                    .with_context(|| format!("{}: cannot create", p.display()))?
-            }),
-            path: p.display().to_string(),
-        }),
-        None => None,
+    if let Some(key) = session
+        .set
+        .iter()
+        .map(|kv| kv.split_once('=').map_or(kv.as_str(), |(k, _)| k).trim())
+        .find(|k| k.starts_with("train.") || *k == "train")
+    {
+        // An evaluation trains nothing: the value would be read, checked and ignored.
+        bail!("eval --no-ui does not use train.* (--set {key}): it evaluates, it does not train");
+    }
+    let (mut trace, created) = match &args.trace {
+        Some(p) => {
+            let (file, created) = open_trace(p)?;
+            let named = Named {
+                inner: std::io::BufWriter::new(file),
+                path: p.display().to_string(),
+            };
+            (Some(named), created.then_some(p))
+        }
+        None => (None, None),
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
-    let reports = evaluate_maps(&maps, &cfg.sim, ctrl.as_ref(), args.episodes, args.seed, t)?;
-    if let Some(mut w) = trace {
-        w.flush()?;
-    }
+    let reports = evaluate_maps(&maps, &cfg.sim, ctrl.as_ref(), args.episodes, args.seed, t)
+        .and_then(|r| match trace.take() {
+            Some(mut w) => w.flush().map(|()| r).map_err(Into::into),
+            None => Ok(r),
+        });
+    let reports = match reports {
+        Ok(r) => r,
+        Err(e) => {
+            // A trace this command created and could not finish would be refused by the
+            // same command run again: it goes with the failure.
+            if let Some(p) = created {
+                let _ = std::fs::remove_file(p);
+            }
+            return Err(e);
+        }
+    };
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -97,6 +111,39 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     }
     eprintln!("evaluated in {elapsed:.2} s");
     Ok(())
+}
+
+/// The trace file, and whether this call created it. A trace never replaces a file (it could
+/// be the very map or policy this evaluation reads), nor one a link points to; a device or
+/// pipe (/dev/stdout, a FIFO) is written to. `create_new` makes the check and the creation
+/// one step (and refuses a link, dangling or not, to a file that does not exist yet).
+fn open_trace(p: &std::path::Path) -> anyhow::Result<(std::fs::File, bool)> {
+    let exists = || {
+        anyhow::anyhow!(
+            "{}: exists; a trace never replaces a file (remove it or name another)",
+            p.display()
+        )
+    };
+    match std::fs::metadata(p) {
+        Ok(m) if m.is_file() => Err(exists()),
+        Ok(m) if m.is_dir() => bail!("{}: is a directory", p.display()),
+        Ok(_) => Ok((
+            std::fs::OpenOptions::new()
+                .write(true)
+                .open(p)
+                .with_context(|| format!("{}: cannot open", p.display()))?,
+            false,
+        )),
+        Err(_) => match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(p)
+        {
+            Ok(f) => Ok((f, true)),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Err(exists()),
+            Err(e) => Err(e).with_context(|| format!("{}: cannot create", p.display())),
+        },
+    }
 }
 
 /// A writer whose errors name its file (`--trace /dev/full` said only "No space left on

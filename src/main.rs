@@ -44,7 +44,8 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
 /// Opens the interactive session: on Env-1 with the bundled default policy if there is
 /// one (else `apf`) unless the flags say otherwise.
 fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
-    let mut cfg = Config::load_or_default(s.config.as_deref())?;
+    let mut cfg =
+        Config::load_with_experiment(s.config.as_deref(), train.and_then(|t| t.experiment))?;
     let mut seed = 0;
     let mut out = None;
     if let Some(t) = train {
@@ -57,9 +58,6 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
             out = Some(headless::train::claim(stem.clone(), t.force)?.stem);
         } else if t.force {
             anyhow::bail!("--force replaces an existing run at --out: give --out");
-        }
-        if let Some(n) = t.experiment {
-            cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
         }
         if let Some(e) = t.episodes {
             cfg.train.episodes = e;
@@ -104,6 +102,13 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
             "error: the interactive session needs a terminal (stdin and stdout, TERM not dumb); for a headless run add --no-ui"
         );
         return Ok(2);
+    }
+    if let (Some(t), Some(stem)) = (train, &w.out)
+        && t.force
+    {
+        // Last, once nothing else can refuse the session: the replaced run's files go
+        // before the live run writes its first.
+        headless::train::replace(&headless::train::Outputs { stem: stem.clone() })?;
     }
     navtui::ui::run(w, s.mouse)?;
     Ok(0)

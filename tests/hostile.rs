@@ -694,7 +694,14 @@ fn messages_name_the_key_the_value_and_the_missing_file() {
             "train.select_seed: integers are at most 9223372036854775807",
         ),
     ] {
-        refused(&["eval", "--no-ui", "--episodes", "1", "--set", set], want);
+        // eval takes no train.* value (it trains nothing): those go to train, refused
+        // before it claims its --out.
+        let command = if set.starts_with("train.") {
+            ["train", "--no-ui", "--out", "/nonexistent/never"]
+        } else {
+            ["eval", "--no-ui", "--episodes", "1"]
+        };
+        refused(&[&command[..], &["--set", set]].concat(), want);
     }
     refused(
         &[
@@ -810,4 +817,206 @@ fn values_from_configs_and_odd_outputs_are_named_in_refusals() {
         "holds no episode (only its header)",
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn saves_replace_only_regular_files_and_a_trace_never_writes_through_a_link() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-kinds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let at = |n: &str| dir.join(n).to_str().unwrap().to_string();
+    let kept = dir.join("kept.toml");
+    std::fs::write(&kept, "name = \"kept\"\n").unwrap();
+    std::os::unix::fs::symlink(&kept, dir.join("link.toml")).unwrap();
+    // A socket stands in for a device: as root, a rename over /dev/null replaced it.
+    let _socket = std::os::unix::net::UnixListener::bind(dir.join("sock.toml")).unwrap();
+    for (name, says) in [
+        ("link.toml", "is a symbolic link"),
+        ("sock.toml", "not a regular file"),
+    ] {
+        let generate = [
+            "maps",
+            "generate",
+            "--kind",
+            "rooms",
+            "--seed",
+            "3",
+            "-o",
+            &at(name),
+            "--force",
+        ];
+        refused(&generate, says);
+    }
+    assert!(
+        std::fs::symlink_metadata(dir.join("link.toml"))
+            .unwrap()
+            .file_type()
+            .is_symlink()
+    );
+    // A trace through a link to a file would overwrite the file (here the map it evaluates).
+    let eval = |trace: &str, extra: &[&str]| {
+        let args = [
+            &["eval", "--no-ui", "--episodes", "1", "--controller", "apf"][..],
+            &["--trace", trace],
+            extra,
+        ]
+        .concat();
+        navtui(&args)
+    };
+    let (code, err) = eval(&at("link.toml"), &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("exists; a trace never replaces a file"),
+        "{err}"
+    );
+    std::os::unix::fs::symlink(dir.join("nowhere"), dir.join("dangling.jsonl")).unwrap();
+    let (code, err) = eval(&at("dangling.jsonl"), &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(!dir.join("nowhere").exists());
+    assert_eq!(std::fs::read_to_string(&kept).unwrap(), "name = \"kept\"\n");
+    // An evaluation that fails takes its unfinished trace with it: the same command, fixed,
+    // is not refused for a file the failure left.
+    let t = at("t.jsonl");
+    let (code, err) = eval(&t, &["--set", "sim.min_start_target_distance=1e9"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(!dir.join("t.jsonl").exists(), "{err}");
+    assert_eq!(eval(&t, &[]).0, 0);
+    // A picture the user names is not replaced unasked; --force replaces it.
+    let png = at("p.png");
+    let plot = |extra: &[&str]| navtui(&[&["plot", "trace", &t, "-o", &png][..], extra].concat());
+    assert_eq!(plot(&[]).0, 0);
+    let (code, err) = plot(&[]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("p.png: exists (give --force to replace it)"),
+        "{err}"
+    );
+    assert_eq!(plot(&["--force"]).0, 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_run_stem_that_is_a_directory_and_files_that_are_not_files_are_refused_before_training() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-stem-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("run.safetensors")).unwrap();
+    let d = dir.to_str().unwrap();
+    refused(
+        &["train", "--no-ui", "--episodes", "1", "--out", d],
+        "give a file stem (e.g. runs/exp4), not a directory",
+    );
+    let run = dir.join("run");
+    refused(
+        &[
+            "train",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--force",
+            "--out",
+            run.to_str().unwrap(),
+        ],
+        "run.safetensors: is a directory; only a regular file is replaced (the run at --out",
+    );
+    assert!(!dir.join("run.csv").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_config_value_an_experiment_would_replace_is_refused_at_its_line() {
+    let dir = std::env::temp_dir().join(format!("navtui-hostile-preset-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("c.toml");
+    let c = cfg.to_str().unwrap();
+    let out = dir.join("r");
+    let train = |exp: &str| {
+        [
+            "train",
+            "--no-ui",
+            "--experiment",
+            exp,
+            "--config",
+            c,
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "sim.max_steps=0",
+        ]
+        .map(String::from)
+    };
+    fn args(v: &[String; 10]) -> Vec<&str> {
+        v.iter().map(String::as_str).collect()
+    }
+    std::fs::write(
+        &cfg,
+        "[train]\nactor = \"flat\"\n[train.ddpg]\ngamma = 0.5\n",
+    )
+    .unwrap();
+    refused(
+        &args(&train("4")),
+        "c.toml:2: train.actor = \"flat\" is what --experiment 4 sets to \"hierarchical\"",
+    );
+    std::fs::write(&cfg, "[sim]\nbeams = 20\n[train.ddpg]\ngamma = 0.5\n").unwrap();
+    refused(
+        &args(&train("5")),
+        "c.toml:4: train.ddpg.gamma = 0.5 is what --experiment 5 sets to 0.97",
+    );
+    // A value the preset agrees with, or one it does not set, passes (on to the --set's
+    // refusal, which shows that the file and the preset were both taken).
+    std::fs::write(
+        &cfg,
+        "[train]\nactor = \"hierarchical\"\n[sim]\nbeams = 20\n",
+    )
+    .unwrap();
+    refused(&args(&train("4")), "sim.max_steps must be positive, got 0");
+    // A value out of range in a file is named with its line.
+    std::fs::write(&cfg, "[train]\nepisodes = 10\n\n[sim]\nbeams = 1\n").unwrap();
+    refused(
+        &["eval", "--no-ui", "--config", c],
+        "c.toml:5: sim.beams must be between 2 and",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn endless_episodes_empty_stages_and_evaluations_given_training_values_are_refused() {
+    for (args, want) in [
+        (
+            &["eval", "--no-ui", "--set", "sim.max_steps=4000000000"][..],
+            "sim.max_steps must be at most 100000, got 4000000000",
+        ),
+        (
+            &[
+                "train",
+                "--no-ui",
+                "--out",
+                "/nonexistent/never",
+                "--set",
+                "train.stages=[{map=\"env1\", episodes=0}]",
+            ],
+            "train.stages: 0 episodes on env1, at least 1 a stage",
+        ),
+        (
+            &["eval", "--no-ui", "--set", "train.ddpg.gamma=0.5"],
+            "eval --no-ui does not use train.* (--set train.ddpg.gamma)",
+        ),
+        (
+            &["eval", "--no-ui", "--set", "sim.grid_cell=1e-300"],
+            "cells of 1e-300 units",
+        ),
+        (
+            &[
+                "train",
+                "--no-ui",
+                "--out",
+                "/nonexistent/never",
+                "--set",
+                "train.actor_average=1e-300",
+            ],
+            "in [1e-6, 1], got 1e-300",
+        ),
+    ] {
+        refused(args, want);
+    }
 }

@@ -816,6 +816,56 @@ fn an_existing_run_is_not_replaced_unless_forced() {
         std::fs::read(dir.join("run.csv")).unwrap() != csv,
         "replaced by the seed-9 run"
     );
+    // A finished run has nothing to resume: its files stay as they are.
+    let ckpt = dir.join("run.ckpt.safetensors");
+    let policy = std::fs::read(dir.join("run.toml")).unwrap();
+    let resumed = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["train", "--no-ui", "--resume"])
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&resumed.stderr);
+    assert_eq!(resumed.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("its run has trained all its 2 episodes: nothing to resume"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(dir.join("run.toml")).unwrap(), policy);
+    // Killed between its last checkpoint and its policies, it does go on: that writes them.
+    std::fs::remove_file(dir.join("run.last.toml")).unwrap();
+    let resumed = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(["train", "--no-ui", "--resume"])
+        .arg(&ckpt)
+        .output()
+        .unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert!(dir.join("run.last.toml").exists());
+    // The files of a run --force replaces are gone before the new one writes any, so that
+    // a replacement killed early leaves no checkpoint of the old run beside the new log.
+    let session = navtui::cli::SessionArgs {
+        config: Some(cfg.clone()),
+        ..Default::default()
+    };
+    let args = navtui::cli::TrainArgs {
+        no_ui: true,
+        experiment: None,
+        seed: Some(4),
+        out: Some(stem.clone()),
+        episodes: None,
+        resume: None,
+        fork: None,
+        threads2: false,
+        precision: None,
+        stop_after: None,
+        force: true,
+    };
+    let (_t, out) = navtui::headless::train::build(&session, &args).unwrap();
+    let left: Vec<_> = out.all().into_iter().filter(|p| p.exists()).collect();
+    assert!(left.is_empty(), "{left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -1509,7 +1559,10 @@ fn a_fork_from_a_stages_end_is_the_run_its_config_makes_and_records_where_it_bra
 fn experiment_5_trains_saves_resumes_byte_identically_and_evaluates() {
     let dir = tmp("exp5");
     let cfg = dir.join("cfg.toml");
-    std::fs::write(&cfg, small(8).to_toml()).unwrap();
+    // The recipe's own selection size (a file setting another would be refused).
+    let mut small = small(8);
+    small.train.select_episodes = Config::default().train.select_episodes;
+    std::fs::write(&cfg, small.to_toml()).unwrap();
     let bin = env!("CARGO_BIN_EXE_navtui");
     let train = |extra: &[&str]| {
         succeeds(Command::new(bin).arg("train").arg("--no-ui").args(extra));

@@ -59,8 +59,7 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
         .map_err(anyhow::Error::msg)?;
     let runs = runs(args)?;
     let cfg_of = |e: u8| -> anyhow::Result<Config> {
-        let mut cfg = Config::load_or_default(session.config.as_deref())?;
-        cfg.apply_experiment(e).map_err(anyhow::Error::msg)?;
+        let mut cfg = Config::load_with_experiment(session.config.as_deref(), Some(e))?;
         if let Some(n) = args.episodes {
             cfg.train.episodes = n;
         }
@@ -583,7 +582,13 @@ pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
         .refuse_unused("plot", &[])
         .map_err(anyhow::Error::msg)?;
     match &args.what {
-        PlotWhat::Curves { files, out, window } => {
+        PlotWhat::Curves {
+            files,
+            out,
+            window,
+            force,
+        } => {
+            refuse_existing(out, *force)?;
             if !(1..=100_000).contains(window) {
                 bail!("--window must be between 1 and 100000 episodes, not {window}");
             }
@@ -605,7 +610,9 @@ pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
             file,
             out,
             episodes,
+            force,
         } => {
+            refuse_existing(out, *force)?;
             if *episodes == 0 {
                 bail!("--episodes must be at least 1");
             }
@@ -620,4 +627,15 @@ pub fn plot(session: &SessionArgs, args: &PlotArgs) -> anyhow::Result<()> {
             plot::trajectories(&eps, &title, out)
         }
     }
+}
+
+/// A picture the user names is not replaced unasked (a study's own pictures, which
+/// `reproduce` draws again from its runs, are).
+fn refuse_existing(out: &Path, force: bool) -> anyhow::Result<()> {
+    // Anything else there (a directory, a link) is refused with or without --force, by
+    // `plot`'s own check of the target.
+    if !force && std::fs::symlink_metadata(out).is_ok_and(|m| m.is_file()) {
+        bail!("{}: exists (give --force to replace it)", out.display());
+    }
+    Ok(())
 }

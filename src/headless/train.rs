@@ -57,21 +57,29 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             );
         }
         let mut t = checkpoint::load(ckpt)?;
+        let out = Outputs {
+            stem: PathBuf::from(stem),
+        };
+        let saved = || {
+            crate::policy::PolicyMeta::read(&out.last())
+                .is_ok_and(|m| m.episodes_trained >= t.episode)
+                && crate::policy::PolicyMeta::read(&out.policy()).is_ok()
+        };
+        // Going on would only write its files again (and its wall time). A run killed
+        // between its last checkpoint and its policies does go on: that writes them.
+        if t.finished() && saved() {
+            bail!(
+                "{name}: its run has trained all its {} episodes: nothing to resume (evaluate it with --policy {stem}; branch from a stage's checkpoint with --fork)",
+                t.episode
+            );
+        }
         if args.threads2 {
             // The mode changes speed only, never results, so a resumed run may pick it.
             t.set_parallel(true)?;
         }
-        return Ok((
-            t,
-            Outputs {
-                stem: PathBuf::from(stem),
-            },
-        ));
+        return Ok((t, out));
     }
-    let mut cfg = Config::load_or_default(session.config.as_deref())?;
-    if let Some(n) = args.experiment {
-        cfg.apply_experiment(n).map_err(anyhow::Error::msg)?;
-    }
+    let mut cfg = Config::load_with_experiment(session.config.as_deref(), args.experiment)?;
     if let Some(e) = args.episodes {
         cfg.train.episodes = e;
     }
@@ -97,7 +105,11 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         ))
     });
     let out = claim(stem, args.force)?;
-    Ok((Trainer::new(cfg, args.seed.unwrap_or(1))?, out))
+    let t = Trainer::new(cfg, args.seed.unwrap_or(1))?;
+    if args.force {
+        replace(&out)?;
+    }
+    Ok((t, out))
 }
 
 /// `train --fork CKPT --out STEM`: a new run at STEM that begins as the checkpoint's run
@@ -197,6 +209,9 @@ fn fork(
         texts.push(Some(text));
     }
     let out = claim(stem.clone(), args.force)?;
+    if args.force {
+        replace(&out)?;
+    }
     for (to, text) in [out.csv(), out.selections()].iter().zip(texts) {
         if let Some(text) = text {
             crate::fsio::write_atomic(to, text.as_bytes())
@@ -242,6 +257,7 @@ pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
         );
     }
     if out.as_os_str().is_empty()
+        || out.is_dir()
         || out.file_name().is_none()
         || matches!(
             out.components().next_back(),
@@ -261,39 +277,57 @@ pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The outputs of a new run at `stem`, refused when a run is there already (unless `force`).
+/// The outputs of a new run at `stem`, refused when a run is there already (unless `force`),
+/// and always when one of its files is not a regular file (a directory, link or device:
+/// found only when the run saves, the training would be lost). With `force`, call
+/// [`replace`] once the new run is ready to start.
 pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
     let out = Outputs { stem };
-    let stages = out.stage_checkpoints();
-    let existing: Vec<String> = out
-        .all()
-        .into_iter()
-        .filter(|p| p.exists())
-        .chain(stages.iter().cloned())
-        .map(|p| p.display().to_string())
-        .collect();
-    if force {
-        // The new run writes every other file afresh; a stage checkpoint of the old one it
-        // might not (its stages may end elsewhere) would be left to be forked by mistake.
-        for p in &stages {
-            std::fs::remove_file(p).with_context(|| {
-                format!(
-                    "{}: cannot remove the replaced run's stage checkpoint",
-                    p.display()
-                )
-            })?;
-        }
+    let existing = run_files(&out);
+    for p in &existing {
+        crate::fsio::check_replaceable(p).map_err(|e| {
+            anyhow::anyhow!(
+                "{}: {e} (the run at --out {} could not save it)",
+                p.display(),
+                out.stem.display()
+            )
+        })?;
     }
     if !existing.is_empty() && !force {
         // A run can hold hours of training: never replace one unasked.
         bail!(
             "{}: a run with this stem exists ({}); continue it with --resume {} or replace it with --force",
             out.stem.display(),
-            existing.join(", "),
+            existing
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             out.checkpoint().display()
         );
     }
     Ok(out)
+}
+
+/// Removes the files of the run `--force` replaces, before the new one writes any: a new run
+/// killed early must not leave its first files beside the old run's checkpoint (a
+/// `--resume` of which would then go on with the other run's log), nor the old run's stage
+/// checkpoints to be forked by mistake.
+pub fn replace(out: &Outputs) -> anyhow::Result<()> {
+    for p in run_files(out) {
+        std::fs::remove_file(&p)
+            .with_context(|| format!("{}: cannot remove the replaced run's file", p.display()))?;
+    }
+    Ok(())
+}
+
+/// The files of the run at `out` that exist: its own and its stage checkpoints.
+fn run_files(out: &Outputs) -> Vec<PathBuf> {
+    out.all()
+        .into_iter()
+        .filter(|p| std::fs::symlink_metadata(p).is_ok())
+        .chain(out.stage_checkpoints())
+        .collect()
 }
 
 /// The `--precision` flag's value as the config's.

@@ -69,7 +69,7 @@ fn finish(res: anyhow::Result<()>, tmp: &Path, path: &Path) -> anyhow::Result<()
 }
 
 /// Refuses a picture path whose directory does not exist (the drawing backend's own error
-/// for it is an unreadable debug dump) or that names a directory.
+/// for it is an unreadable debug dump) or that names anything but a regular file.
 fn check_target(path: &Path) -> anyhow::Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -78,10 +78,7 @@ fn check_target(path: &Path) -> anyhow::Result<()> {
     if !dir.is_dir() {
         bail!("{}: no such directory {}", path.display(), dir.display());
     }
-    if path.is_dir() {
-        bail!("{}: is a directory", path.display());
-    }
-    Ok(())
+    crate::fsio::check_replaceable(path).map_err(|e| anyhow!("{}: {e}", path.display()))
 }
 
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {

@@ -195,7 +195,8 @@ impl TrainConfig {
         let avg = self.actor_average;
         if !(avg == 0.0 || (1e-6..=1.0).contains(&avg)) {
             return Err(format!(
-                "train.actor_average must be 0 (off) or in [1e-6, 1], got {avg}"
+                "train.actor_average must be 0 (off) or in [1e-6, 1], got {}",
+                crate::sim::config::num(avg)
             ));
         }
         if !(0.0..=1.0).contains(&self.demos) {
@@ -215,6 +216,13 @@ impl TrainConfig {
             return Err(format!(
                 "train.stages: at most 100 stages, got {}",
                 self.stages.len()
+            ));
+        }
+        if let Some(s) = self.stages.iter().find(|s| s.episodes == 0) {
+            // It would train nothing, and most likely is a value left out.
+            return Err(format!(
+                "train.stages: 0 episodes on {}, at least 1 a stage",
+                s.map
             ));
         }
         if let Some(s) = self.stages.iter().find(|s| s.episodes > MAX_EPISODES) {

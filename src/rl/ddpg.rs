@@ -185,7 +185,8 @@ impl DdpgConfig {
         let last = self.actor_lr_final;
         if !(last == 0.0 || (rate(last) && last >= MIN_ACTOR_LR_FINAL)) {
             return Err(format!(
-                "train.ddpg.actor_lr_final must be 0 (off) or in [{MIN_ACTOR_LR_FINAL:e}, 1], got {last}"
+                "train.ddpg.actor_lr_final must be 0 (off) or in [{MIN_ACTOR_LR_FINAL:e}, 1], got {}",
+                crate::sim::config::num(last)
             ));
         }
         if !(1..=MAX_N_STEP).contains(&self.n_step) {
@@ -237,7 +238,8 @@ impl DdpgConfig {
         {
             return Err(format!(
                 "train.ddpg.aux_clearance must be 0 or in [{MIN_AUX_CLEARANCE}, \
-                 {MAX_AUX_CLEARANCE}], got {aux}"
+                 {MAX_AUX_CLEARANCE}], got {}",
+                crate::sim::config::num(aux)
             ));
         }
         if !(self.demo_bc.is_finite() && (0.0..=MAX_DEMO_BC).contains(&self.demo_bc)) {

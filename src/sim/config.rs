@@ -90,6 +90,19 @@ pub struct RewardConfig {
     pub geodesic_margin: f64,
 }
 
+/// A value from the user as an error message shows it: `{}` of f64 writes 1e-300 as 300
+/// digits, so a value that small (or that large) is written with an exponent.
+pub fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// The most steps an episode may have (the paper's 500 × 200).
+pub const MAX_STEPS: u32 = 100_000;
+
 /// The largest `sim.reward.geodesic_margin`, in units (beyond the laser's 150 the agent could
 /// not see what the margin charges for).
 pub const MAX_GEODESIC_MARGIN: f64 = 100.0;
@@ -204,7 +217,10 @@ impl SimConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("sim.{name} must be finite and positive, got {v}"));
+                return Err(format!(
+                    "sim.{name} must be finite and positive, got {}",
+                    num(v)
+                ));
             }
         }
         // A turn past half a circle wraps the other way; a body past the largest map is no
@@ -221,8 +237,9 @@ impl SimConfig {
         ] {
             if v > crate::map::MAX_SIDE {
                 return Err(format!(
-                    "sim.{name} must be at most {} units (a map's largest side), got {v}",
-                    crate::map::MAX_SIDE
+                    "sim.{name} must be at most {} units (a map's largest side), got {}",
+                    crate::map::MAX_SIDE,
+                    num(v)
                 ));
             }
         }
@@ -324,6 +341,14 @@ impl SimConfig {
                     self.max_range
                 ));
             }
+        }
+        // An episode's steps are what an evaluation's time is counted in: 500 episodes of
+        // 4 billion steps each would not end in the user's lifetime.
+        if self.max_steps > MAX_STEPS {
+            return Err(format!(
+                "sim.max_steps must be at most {MAX_STEPS}, got {}",
+                self.max_steps
+            ));
         }
         // Each try is a path search on the grid: past a million, an impossible map would
         // take hours to be called impossible.

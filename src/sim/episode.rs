@@ -36,7 +36,9 @@ pub enum DrawError {
     #[error("{map}: no free space for the agent ({clearance:.1} units clearance) anywhere")]
     NoFreeSpace { map: String, clearance: f64 },
     #[error(
-        "{map}: its occupancy grid would have {cells} cells of {cell} units, over the budget of {budget}; raise sim.grid_cell or use a smaller map"
+        "{map}: its occupancy grid would have {} cells of {} units, over the budget of {budget}; raise sim.grid_cell or use a smaller map",
+        crate::sim::config::num(*.cells),
+        crate::sim::config::num(*.cell)
     )]
     GridTooLarge {
         map: String,
