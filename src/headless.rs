@@ -60,9 +60,6 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     {
         anyhow::bail!("--episodes must be between 1 and {MAX_EVAL_EPISODES} per map, not {n}");
     }
-    let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
-    let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
-    let ctrl = resolve_controller(session, &cfg)?;
     if let Some(key) = session
         .set
         .iter()
@@ -72,6 +69,9 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         // An evaluation trains nothing: the value would be read, checked and ignored.
         bail!("eval --no-ui does not use train.* (--set {key}): it evaluates, it does not train");
     }
+    let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
+    let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
+    let ctrl = resolve_controller(session, &cfg)?;
     let (mut trace, created) = match &args.trace {
         Some(p) => {
             let (file, created) = open_trace(p)?;
@@ -124,16 +124,43 @@ fn open_trace(p: &std::path::Path) -> anyhow::Result<(std::fs::File, bool)> {
             p.display()
         )
     };
+    let open = || {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(p)
+            .with_context(|| format!("{}: cannot open", p.display()))
+    };
+    // A descriptor the caller opened (`--trace /dev/fd/3 3>t.jsonl`, /dev/stdout
+    // redirected to a file) is written to whatever it leads to: the shell made it. The
+    // standard ones are shared, not opened again: a second opening of a file would write
+    // from its start, over what the command prints there.
+    use std::os::fd::AsFd;
+    let standard = match p.to_str() {
+        Some("/dev/stdout") => Some(std::io::stdout().as_fd().try_clone_to_owned()),
+        Some("/dev/stderr") => Some(std::io::stderr().as_fd().try_clone_to_owned()),
+        _ => None,
+    };
+    if let Some(fd) = standard {
+        let fd = fd.with_context(|| format!("{}: cannot open", p.display()))?;
+        return Ok((std::fs::File::from(fd), false));
+    }
+    if ["/dev/fd/", "/proc/self/fd/"]
+        .iter()
+        .any(|s| p.as_os_str().to_string_lossy().starts_with(s))
+    {
+        return Ok((open()?, false));
+    }
     match std::fs::metadata(p) {
         Ok(m) if m.is_file() => Err(exists()),
         Ok(m) if m.is_dir() => bail!("{}: is a directory", p.display()),
-        Ok(_) => Ok((
-            std::fs::OpenOptions::new()
-                .write(true)
-                .open(p)
-                .with_context(|| format!("{}: cannot open", p.display()))?,
-            false,
-        )),
+        Ok(_) => {
+            let f = open()?;
+            // A file put there since the check is not written over either.
+            if f.metadata().is_ok_and(|m| m.is_file()) {
+                return Err(exists());
+            }
+            Ok((f, false))
+        }
         Err(_) => match std::fs::OpenOptions::new()
             .write(true)
             .create_new(true)

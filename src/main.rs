@@ -92,6 +92,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         speed: Speed::RealTime,
         paused: false,
         out,
+        replace: train.is_some_and(|t| t.force),
     };
     // Checked last, after every flag and file, so that those errors come first. Exit 2: a
     // usage error, like clap's.
@@ -102,13 +103,6 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
             "error: the interactive session needs a terminal (stdin and stdout, TERM not dumb); for a headless run add --no-ui"
         );
         return Ok(2);
-    }
-    if let (Some(t), Some(stem)) = (train, &w.out)
-        && t.force
-    {
-        // Last, once nothing else can refuse the session: the replaced run's files go
-        // before the live run writes its first.
-        headless::train::replace(&headless::train::Outputs { stem: stem.clone() })?;
     }
     navtui::ui::run(w, s.mouse)?;
     Ok(0)

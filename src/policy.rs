@@ -192,19 +192,25 @@ fn meta_path(weights: &Path) -> PathBuf {
 impl Policy {
     /// Writes `STEM.safetensors` and `STEM.toml`, each atomically.
     pub fn save(&self, weights: &Path) -> Result<(), PolicyError> {
-        let io = |e| PolicyError::Io {
-            path: weights.display().to_string(),
-            err: e,
+        let io = |path: &Path| {
+            let path = path.display().to_string();
+            move |err| PolicyError::Io { path, err }
         };
+        // Both files or neither: a metadata file that cannot be replaced must not leave new
+        // weights beside the old metadata.
+        let meta = meta_path(weights);
+        for p in [weights, meta.as_path()] {
+            crate::fsio::check_replaceable(p).map_err(io(p))?;
+        }
         let mut md = BTreeMap::new();
         md.insert("format".to_string(), "navtui-policy".to_string());
         md.insert("format_version".to_string(), FORMAT_VERSION.to_string());
         md.insert("network".to_string(), self.meta.network.to_string());
         let bytes = serialize(&named("", &self.net.tensors(), &self.params), &md)
             .map_err(|e| invalid(weights, e))?;
-        write_atomic(weights, &bytes).map_err(io)?;
         let toml = toml::to_string(&self.meta).map_err(|e| invalid(weights, e.to_string()))?;
-        write_atomic(&meta_path(weights), toml.as_bytes()).map_err(io)
+        write_atomic(weights, &bytes).map_err(io(weights))?;
+        write_atomic(&meta, toml.as_bytes()).map_err(io(&meta))
     }
 
     /// Loads a policy by name (from `policies/`) or path, checking it against `sim`.

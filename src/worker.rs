@@ -211,6 +211,9 @@ pub struct WorkerConfig {
     /// The live run's output stem (`navtui train --out`): its log, policies and checkpoints,
     /// the same files `train --no-ui` writes.
     pub out: Option<PathBuf>,
+    /// `--force`: the run at `out` replaces the one there, whose files go once the new run
+    /// is made (a session that cannot start must not have deleted it).
+    pub replace: bool,
 }
 
 pub struct WorkerHandle {
@@ -269,6 +272,7 @@ struct Worker {
     evaluator: Evaluator,
     trainer: Option<Trainer>,
     out: Option<PathBuf>,
+    replace: bool,
     /// The live run's files, open while it trains with an output stem.
     log: Option<RunLog>,
     /// "training done — …" once the run has had all its episodes.
@@ -347,7 +351,11 @@ impl Worker {
             // The run's own schedule (stages, curriculum): the run `train --no-ui` makes.
             let t = Trainer::new(self.cfg.clone(), self.seed)?;
             if let Some(stem) = &self.out {
-                self.log = Some(RunLog::open(&t, Outputs { stem: stem.clone() })?);
+                let out = Outputs { stem: stem.clone() };
+                if std::mem::take(&mut self.replace) {
+                    out.remove_existing()?;
+                }
+                self.log = Some(RunLog::open(&t, out)?);
             }
             self.trainer = Some(t);
         }
@@ -914,6 +922,7 @@ pub fn spawn(w: WorkerConfig) -> anyhow::Result<WorkerHandle> {
         evaluator,
         trainer: None,
         out: w.out,
+        replace: w.replace,
         log: None,
         done: None,
         last_selection: None,

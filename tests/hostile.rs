@@ -881,6 +881,25 @@ fn saves_replace_only_regular_files_and_a_trace_never_writes_through_a_link() {
     assert_eq!(code, 1, "{err}");
     assert!(!dir.join("t.jsonl").exists(), "{err}");
     assert_eq!(eval(&t, &[]).0, 0);
+    // A descriptor the caller opened is written to, though it leads to a file.
+    let redirected = dir.join("redirected.jsonl");
+    let status = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args([
+            "eval",
+            "--no-ui",
+            "--episodes",
+            "1",
+            "--trace",
+            "/dev/stdout",
+            "--json",
+        ])
+        .stdout(std::fs::File::create(&redirected).unwrap())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let text = std::fs::read_to_string(&redirected).unwrap();
+    assert!(text.starts_with("{\"type\":\"episode\""), "{text}");
     // A picture the user names is not replaced unasked; --force replaces it.
     let png = at("p.png");
     let plot = |extra: &[&str]| navtui(&[&["plot", "trace", &t, "-o", &png][..], extra].concat());

@@ -863,8 +863,21 @@ fn an_existing_run_is_not_replaced_unless_forced() {
         stop_after: None,
         force: true,
     };
+    // Not before: a replacement that cannot start (its stage's map is missing, which only
+    // making the trainer finds) leaves the old run whole.
+    let before: Vec<_> = Outputs { stem: stem.clone() }.existing();
+    assert!(before.len() >= 7, "{before:?}");
+    let failing = navtui::cli::SessionArgs {
+        set: vec!["train.stages=[{map=\"nosuch.toml\", episodes=1}]".into()],
+        ..session.clone()
+    };
+    let e = navtui::headless::train::build(&failing, &args)
+        .err()
+        .unwrap();
+    assert!(format!("{e:#}").contains("nosuch.toml"), "{e:#}");
+    assert_eq!(Outputs { stem: stem.clone() }.existing(), before);
     let (_t, out) = navtui::headless::train::build(&session, &args).unwrap();
-    let left: Vec<_> = out.all().into_iter().filter(|p| p.exists()).collect();
+    let left = out.existing();
     assert!(left.is_empty(), "{left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

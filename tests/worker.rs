@@ -29,6 +29,7 @@ fn start(dir: &std::path::Path) -> WorkerHandle {
         speed: Speed::Max,
         paused: true,
         out: None,
+        replace: false,
     })
     .unwrap()
 }
@@ -197,6 +198,7 @@ fn the_live_run_is_the_headless_run() {
         speed: Speed::Max,
         paused: true,
         out: Some(dir.join("live")),
+        replace: false,
     })
     .unwrap();
     let first = wait_for(&h, "the first snapshot", |_| true);

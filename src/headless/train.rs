@@ -60,10 +60,18 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         let out = Outputs {
             stem: PathBuf::from(stem),
         };
+        // Its files are saved as the run goes: one that is not a regular file would be
+        // found at the first save, and the episodes since the checkpoint lost.
+        for p in out.existing() {
+            crate::fsio::check_replaceable(&p)
+                .map_err(|e| anyhow::anyhow!("{}: {e} (the run could not save it)", p.display()))?;
+        }
         let saved = || {
             crate::policy::PolicyMeta::read(&out.last())
                 .is_ok_and(|m| m.episodes_trained >= t.episode)
                 && crate::policy::PolicyMeta::read(&out.policy()).is_ok()
+                && out.last().is_file()
+                && out.policy().is_file()
         };
         // Going on would only write its files again (and its wall time). A run killed
         // between its last checkpoint and its policies does go on: that writes them.
@@ -107,7 +115,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     let out = claim(stem, args.force)?;
     let t = Trainer::new(cfg, args.seed.unwrap_or(1))?;
     if args.force {
-        replace(&out)?;
+        out.remove_existing()?;
     }
     Ok((t, out))
 }
@@ -210,7 +218,7 @@ fn fork(
     }
     let out = claim(stem.clone(), args.force)?;
     if args.force {
-        replace(&out)?;
+        out.remove_existing()?;
     }
     for (to, text) in [out.csv(), out.selections()].iter().zip(texts) {
         if let Some(text) = text {
@@ -280,10 +288,10 @@ pub fn check_stem(out: &std::path::Path) -> anyhow::Result<()> {
 /// The outputs of a new run at `stem`, refused when a run is there already (unless `force`),
 /// and always when one of its files is not a regular file (a directory, link or device:
 /// found only when the run saves, the training would be lost). With `force`, call
-/// [`replace`] once the new run is ready to start.
+/// [`Outputs::remove_existing`] once the new run is made.
 pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
     let out = Outputs { stem };
-    let existing = run_files(&out);
+    let existing = out.existing();
     for p in &existing {
         crate::fsio::check_replaceable(p).map_err(|e| {
             anyhow::anyhow!(
@@ -307,27 +315,6 @@ pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
         );
     }
     Ok(out)
-}
-
-/// Removes the files of the run `--force` replaces, before the new one writes any: a new run
-/// killed early must not leave its first files beside the old run's checkpoint (a
-/// `--resume` of which would then go on with the other run's log), nor the old run's stage
-/// checkpoints to be forked by mistake.
-pub fn replace(out: &Outputs) -> anyhow::Result<()> {
-    for p in run_files(out) {
-        std::fs::remove_file(&p)
-            .with_context(|| format!("{}: cannot remove the replaced run's file", p.display()))?;
-    }
-    Ok(())
-}
-
-/// The files of the run at `out` that exist: its own and its stage checkpoints.
-fn run_files(out: &Outputs) -> Vec<PathBuf> {
-    out.all()
-        .into_iter()
-        .filter(|p| std::fs::symlink_metadata(p).is_ok())
-        .chain(out.stage_checkpoints())
-        .collect()
 }
 
 /// The `--precision` flag's value as the config's.

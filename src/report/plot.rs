@@ -48,13 +48,24 @@ pub fn curves(series: &[Curve], path: &Path) -> anyhow::Result<()> {
     check_target(path)?;
     register_font();
     // The image encoder picks the format by extension, so the temporary name keeps it.
-    let tmp = crate::fsio::with_suffix(path, &format!(".tmp.{k}"));
+    let tmp = temp_for(path, k)?;
     let size = (900, 520);
     let res = match k {
         "png" => draw_curves(BitMapBackend::new(&tmp, size).into_drawing_area(), series),
         _ => draw_curves(SVGBackend::new(&tmp, size).into_drawing_area(), series),
     };
     finish(res, &tmp, path)
+}
+
+/// The drawing's temp file beside `path`: per process, so that two plots of one picture do
+/// not share it, and cleared first, so that the encoder (which opens it plainly) cannot
+/// write through a link left there.
+fn temp_for(path: &Path, ext: &str) -> anyhow::Result<std::path::PathBuf> {
+    let tmp = crate::fsio::with_suffix(path, &format!(".{}.tmp.{ext}", std::process::id()));
+    if std::fs::symlink_metadata(&tmp).is_ok() {
+        std::fs::remove_file(&tmp).map_err(|e| anyhow!("{}: cannot remove: {e}", tmp.display()))?;
+    }
+    Ok(tmp)
 }
 
 fn finish(res: anyhow::Result<()>, tmp: &Path, path: &Path) -> anyhow::Result<()> {
@@ -322,7 +333,7 @@ pub fn trajectories(episodes: &[TraceEpisode], title: &str, path: &Path) -> anyh
         ((ph as f64 * scale) as u32) * rows,
     );
     // The image encoder picks the format by extension, so the temporary name keeps it.
-    let tmp = crate::fsio::with_suffix(path, &format!(".tmp.{k}"));
+    let tmp = temp_for(path, k)?;
     let res = match k {
         "png" => draw_trajectories(
             BitMapBackend::new(&tmp, size).into_drawing_area(),

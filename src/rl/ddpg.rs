@@ -171,7 +171,10 @@ impl DdpgConfig {
     pub fn validate(&self) -> Result<(), String> {
         for (key, v) in [("gamma", self.gamma), ("tau", self.tau)] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(format!("train.ddpg.{key} must be in [0, 1], got {v}"));
+                return Err(format!(
+                    "train.ddpg.{key} must be in [0, 1], got {}",
+                    crate::sim::config::num(v)
+                ));
             }
         }
         // An infinite rate passes `> 0` and turns every weight into NaN in one step.
@@ -221,7 +224,10 @@ impl DdpgConfig {
             ("priority_beta", self.priority_beta),
         ] {
             if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
-                return Err(format!("train.ddpg.{key} must be in [0, 1], got {v}"));
+                return Err(format!(
+                    "train.ddpg.{key} must be in [0, 1], got {}",
+                    crate::sim::config::num(v)
+                ));
             }
         }
         if self.priority_alpha == 0.0 && self.priority_beta != DEFAULT_PRIORITY_BETA {
@@ -329,7 +335,10 @@ impl Td3Config {
             ("noise_clip", self.noise_clip),
         ] {
             if !(v.is_finite() && (0.0..=2.0).contains(&v)) {
-                return Err(format!("train.td3.{key} must be in [0, 2], got {v}"));
+                return Err(format!(
+                    "train.td3.{key} must be in [0, 2], got {}",
+                    crate::sim::config::num(v)
+                ));
             }
         }
         if !(1..=1000).contains(&self.policy_delay) {

@@ -58,7 +58,8 @@ impl NoiseConfig {
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!(
-                    "train.noise.{key} must be finite and >= 0, got {v}"
+                    "train.noise.{key} must be finite and >= 0, got {}",
+                    crate::sim::config::num(v)
                 ));
             }
         }

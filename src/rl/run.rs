@@ -86,6 +86,32 @@ impl Outputs {
     }
 }
 
+impl Outputs {
+    /// The files of the run here that exist: its stage checkpoints and checkpoint first, then
+    /// the others (the order [`Outputs::remove_existing`] removes them in).
+    pub fn existing(&self) -> Vec<PathBuf> {
+        let mut files = self.stage_checkpoints();
+        files.push(self.checkpoint());
+        files.extend(self.all().into_iter().filter(|p| *p != self.checkpoint()));
+        files.retain(|p| std::fs::symlink_metadata(p).is_ok());
+        files
+    }
+
+    /// Removes the files of the run `--force` replaces, once the new run is made and before
+    /// it writes any: a replacement killed early must not leave its first files beside the
+    /// old run's checkpoint (a `--resume` of which would go on with the other run's log), nor
+    /// the old run's stage checkpoints to be forked by mistake. The checkpoints go first, so
+    /// that a kill in the middle leaves no checkpoint without its log.
+    pub fn remove_existing(&self) -> anyhow::Result<()> {
+        for p in self.existing() {
+            std::fs::remove_file(&p).with_context(|| {
+                format!("{}: cannot remove the replaced run's file", p.display())
+            })?;
+        }
+        Ok(())
+    }
+}
+
 /// The run `STEM` of a stage checkpoint's stem `STEM.epE`. Run stems may not end so
 /// (`headless::train::check_stem`), so that the name is never another run's.
 pub fn run_of_stage_stem(stem: &str) -> Option<&str> {

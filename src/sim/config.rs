@@ -247,7 +247,8 @@ impl SimConfig {
         let d = self.min_start_target_distance;
         if !(d.is_finite() && d >= 0.0) {
             return Err(format!(
-                "sim.min_start_target_distance must be finite and >= 0, got {d}"
+                "sim.min_start_target_distance must be finite and >= 0, got {}",
+                num(d)
             ));
         }
         if !(0.0..=1.0).contains(&self.hard_starts) {
@@ -282,7 +283,8 @@ impl SimConfig {
             // Rewards are summed into returns and targets: one inf or NaN poisons a run.
             if !(v.is_finite() && v.abs() <= 1e6) {
                 return Err(format!(
-                    "sim.reward.{name} must be finite and within ±1e6, got {v}"
+                    "sim.reward.{name} must be finite and within ±1e6, got {}",
+                    num(v)
                 ));
             }
         }
@@ -304,7 +306,8 @@ impl SimConfig {
         let m = r.geodesic_margin;
         if !(m.is_finite() && (0.0..=MAX_GEODESIC_MARGIN).contains(&m)) {
             return Err(format!(
-                "sim.reward.geodesic_margin must be in [0, {MAX_GEODESIC_MARGIN}] (units), got {m}"
+                "sim.reward.geodesic_margin must be in [0, {MAX_GEODESIC_MARGIN}] (units), got {}",
+                num(m)
             ));
         }
         if m > 0.0 && r.distance.is_euclidean() {
