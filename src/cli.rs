@@ -166,8 +166,9 @@ pub struct TrainArgs {
     pub no_ui: bool,
     /// Preset: the paper's 1 flat+simple, 2 hierarchical+simple, 3 flat+curriculum,
     /// 4 hierarchical+curriculum; 5 navtui's recipe (4 with the changes the README's study
-    /// measured to help: egocentric observation, a larger replay memory, a generated-maps
-    /// stage with a new map every episode, γ 0.97, a collision reward of −5; see README).
+    /// measured to help: egocentric observation, a larger replay memory, a last stage of
+    /// Env-2 and generated maps taking turns, a new map every episode, γ 0.97, a collision
+    /// reward of −5, progress measured along the way round the obstacles; see README).
     #[arg(long, value_parser = clap::value_parser!(u8).range(1..=5))]
     pub experiment: Option<u8>,
     /// Seeds everything (default 1; at most 2^63 − 1, so that files can record it).

@@ -10,18 +10,20 @@ use std::path::Path;
 /// Experiment 5, navtui's recipe: what the study in the README measured to help, as the
 /// `--set` values it applies over experiment 4. Like every preset it replaces a config file's
 /// values for the keys it names; `--set` is applied after it and wins.
-pub const RECIPE: [&str; 11] = [
+pub const RECIPE: [&str; 13] = [
     "train.ddpg.actor_lr=3e-5",
     "train.ddpg.critic_lr=1e-4",
     "sim.observation=egocentric",
     "train.ddpg.replay_capacity=100000",
-    "train.schedule=generalize",
+    "train.schedule=rehearse",
     "train.ddpg.gamma=0.97",
     "sim.reward.r_collision=-5.0",
     "train.gen_every=1",
     "train.select_map=\"env2+gen:mixed\"",
     "train.select_episodes=500",
     "train.actor_average=1e-4",
+    "sim.reward.distance=geodesic",
+    "sim.reward.geodesic_margin=15.0",
 ];
 
 /// The keys `--experiment n` sets: the paper's presets the actor and the schedule, the
