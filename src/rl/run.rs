@@ -84,9 +84,7 @@ impl Outputs {
             self.config(),
         ]
     }
-}
 
-impl Outputs {
     /// The files of the run here that exist: its stage checkpoints and checkpoint first, then
     /// the others (the order [`Outputs::remove_existing`] removes them in).
     pub fn existing(&self) -> Vec<PathBuf> {
