@@ -384,6 +384,11 @@ fn apply_set(table: &mut toml::Table, set: &str) -> Result<(), String> {
         return Err(format!("`{set}`: the key before `=` is empty"));
     }
     let value = parse_value(value.trim());
+    if key.trim() == "train.stages" && value.as_array().is_some_and(|a| a.is_empty()) {
+        // Empty is what a config without stages holds (the schedule's, 40 000 episodes by
+        // default): given on the command line it reads as "no training", which it is not.
+        return Err("train.stages = [] names no stage (to train on the schedule's stages, leave train.stages out)".into());
+    }
     let path: Vec<&str> = key.trim().split('.').collect();
     let (last, parents) = path.split_last().expect("split yields one part");
     let mut at = table;

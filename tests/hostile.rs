@@ -1017,6 +1017,17 @@ fn endless_episodes_empty_stages_and_evaluations_given_training_values_are_refus
             "train.stages: 0 episodes on env1, at least 1 a stage",
         ),
         (
+            &[
+                "train",
+                "--no-ui",
+                "--out",
+                "/nonexistent/never",
+                "--set",
+                "train.stages=[]",
+            ],
+            "train.stages = [] names no stage",
+        ),
+        (
             &["eval", "--no-ui", "--set", "train.ddpg.gamma=0.5"],
             "eval --no-ui does not use train.* (--set train.ddpg.gamma)",
         ),
