@@ -16,33 +16,86 @@ pub struct Cli {
     pub session: SessionArgs,
 }
 
-/// Flags of the interactive session opened by a bare `navtui`.
+/// Flags of the interactive session (a bare `navtui`, `eval` and `train`). Only the commands
+/// that use them parse them, so each command's help lists its own flags; given before the
+/// subcommand (`navtui --map env2 eval`), they are the top level's, and [`Cli::session`]
+/// joins the two.
 #[derive(Debug, Args, Clone, Default)]
 pub struct SessionArgs {
     /// Map: env1..env4, random20, a map TOML file, gen:rooms|clutter|corridors|mixed (a
-    /// generated map each episode), or all (eval: the five bundled maps). Default env1. Used
-    /// by eval and the session; the other commands refuse it.
-    #[arg(long, global = true)]
+    /// generated map each episode), or all (eval: the five bundled maps). Default env1.
+    #[arg(long)]
     pub map: Option<String>,
-    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file
-    /// (eval and the session).
-    #[arg(long, global = true)]
+    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file.
+    #[arg(long)]
     pub policy: Option<String>,
     /// A classical controller: straight, apf (eval's default) or planner (privileged: it sees
-    /// the whole map) (eval and the session).
-    #[arg(long, global = true)]
+    /// the whole map).
+    #[arg(long)]
     pub controller: Option<String>,
-    /// A TOML config overriding [sim] and [train] defaults (eval, train, reproduce, the
-    /// session).
-    #[arg(long, global = true)]
+    #[command(flatten)]
+    pub files: ConfigArgs,
+    /// Enable the mouse (the interactive session): left click places the target, right click
+    /// the start.
+    #[arg(long)]
+    pub mouse: bool,
+}
+
+/// The config a command reads: a file, then single values.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ConfigArgs {
+    /// A TOML config overriding [sim] and [train] defaults.
+    #[arg(long)]
     pub config: Option<PathBuf>,
     /// Override one config value, applied after the file and the other flags, e.g.
     /// `--set train.ddpg.actor_lr=3e-5` (repeatable; the value is TOML, a bare word a string).
-    #[arg(long = "set", global = true, value_name = "KEY=VALUE")]
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// Enable the mouse: left click places the target, right click the start.
-    #[arg(long)]
-    pub mouse: bool,
+}
+
+impl Cli {
+    /// The session flags the command line gives, before the subcommand and after it (a flag
+    /// given in both places is refused: which one would win is a guess).
+    pub fn session(&self) -> Result<SessionArgs, String> {
+        let top = &self.session;
+        let sub = match &self.command {
+            Some(Command::Eval(a)) => a.session.clone(),
+            Some(Command::Train(a)) => a.session.clone(),
+            Some(Command::Reproduce(a)) => SessionArgs {
+                files: a.files.clone(),
+                ..SessionArgs::default()
+            },
+            _ => return Ok(top.clone()),
+        };
+        let twice = [
+            ("--map", top.map.is_some() && sub.map.is_some()),
+            ("--policy", top.policy.is_some() && sub.policy.is_some()),
+            (
+                "--controller",
+                top.controller.is_some() && sub.controller.is_some(),
+            ),
+            (
+                "--config",
+                top.files.config.is_some() && sub.files.config.is_some(),
+            ),
+        ];
+        if let Some((flag, _)) = twice.iter().find(|(_, both)| *both) {
+            return Err(format!(
+                "{flag} is given both before and after the subcommand: give it once"
+            ));
+        }
+        Ok(SessionArgs {
+            map: top.map.clone().or(sub.map),
+            policy: top.policy.clone().or(sub.policy),
+            controller: top.controller.clone().or(sub.controller),
+            files: ConfigArgs {
+                config: top.files.config.clone().or(sub.files.config),
+                // In the order they were typed: a later --set of a key wins.
+                set: top.files.set.iter().cloned().chain(sub.files.set).collect(),
+            },
+            mouse: top.mouse || sub.mouse,
+        })
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -99,6 +152,8 @@ pub struct ReproduceArgs {
     /// 0) as a column: maps no run trained or was selected on.
     #[arg(long)]
     pub held_out: bool,
+    #[command(flatten)]
+    pub files: ConfigArgs,
 }
 
 #[derive(Debug, Args, Clone)]
@@ -157,6 +212,9 @@ pub struct EvalArgs {
     /// Write every episode and step as JSON lines to this file.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Parsed here; the commands read them through [`Cli::session`].
+    #[command(flatten)]
+    pub session: SessionArgs,
 }
 
 #[derive(Debug, Args, Clone)]
@@ -201,6 +259,9 @@ pub struct TrainArgs {
     /// Replace an existing run with the same --out stem (without it, that is refused).
     #[arg(long)]
     pub force: bool,
+    /// Parsed here; the commands read them through [`Cli::session`].
+    #[command(flatten)]
+    pub session: SessionArgs,
 }
 
 #[derive(Debug, Args, Clone)]
@@ -239,15 +300,15 @@ pub struct GenerateArgs {
 }
 
 impl SessionArgs {
-    /// Refuses the session flags that `command` has no use for (they are global in clap, so
-    /// every subcommand parses them): given, they would be silently ignored.
+    /// Refuses the session flags that `command` has no use for (given before a subcommand,
+    /// they are parsed whatever it is): given, they would be silently ignored.
     pub fn refuse_unused(&self, command: &str, uses: &[&str]) -> Result<(), String> {
         let given = [
             ("--map", self.map.is_some()),
             ("--policy", self.policy.is_some()),
             ("--controller", self.controller.is_some()),
-            ("--config", self.config.is_some()),
-            ("--set", !self.set.is_empty()),
+            ("--config", self.files.config.is_some()),
+            ("--set", !self.files.set.is_empty()),
             ("--mouse", self.mouse),
         ];
         let unused: Vec<&str> = given

@@ -12,6 +12,7 @@ use crate::mapgen::MapSource;
 use crate::sim::{Vec2, world::World};
 use anyhow::{Context, bail};
 use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// The maps `--map` names, with their default episode counts. `all` is env1–env4 (500 each)
 /// and random20 (1000), the paper's Table 2 protocol; `gen:KIND` is 500 episodes, each on
@@ -61,6 +62,7 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         anyhow::bail!("--episodes must be between 1 and {MAX_EVAL_EPISODES} per map, not {n}");
     }
     if let Some(key) = session
+        .files
         .set
         .iter()
         .map(|kv| kv.split_once('=').map_or(kv.as_str(), |(k, _)| k).trim())
@@ -69,19 +71,20 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         // An evaluation trains nothing: the value would be read, checked and ignored.
         bail!("eval --no-ui does not use train.* (--set {key}): it evaluates, it does not train");
     }
-    let cfg = Config::load_with_overrides(session.config.as_deref(), &session.set)?;
+    let cfg = Config::load_with_overrides(session.files.config.as_deref(), &session.files.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
-    let (mut trace, created) = match &args.trace {
+    let (mut trace, created, whole) = match &args.trace {
         Some(p) => {
             let (file, created) = open_trace(p)?;
             let named = Named {
                 inner: std::io::BufWriter::new(file),
                 path: p.display().to_string(),
             };
-            (Some(named), created.then_some(p))
+            let whole = created.then(|| remove_on_interrupt(p.clone()));
+            (Some(named), created.then_some(p), whole)
         }
-        None => (None, None),
+        None => (None, None, None),
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
@@ -101,6 +104,9 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
             return Err(e);
         }
     };
+    if let Some(w) = whole {
+        w.store(true, Ordering::SeqCst);
+    }
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if args.json {
@@ -171,6 +177,24 @@ fn open_trace(p: &std::path::Path) -> anyhow::Result<(std::fs::File, bool)> {
             Err(e) => Err(e).with_context(|| format!("{}: cannot create", p.display())),
         },
     }
+}
+
+/// Ctrl-C during an evaluation removes the trace it was writing: a part of one would be taken
+/// for the whole (and refused by the same command run again).
+/// Set the returned flag once the trace is whole: from then on Ctrl-C leaves it.
+fn remove_on_interrupt(trace: std::path::PathBuf) -> std::sync::Arc<AtomicBool> {
+    let whole = std::sync::Arc::new(AtomicBool::new(false));
+    let flag = std::sync::Arc::clone(&whole);
+    // Fails only where a handler is set already (one process, one evaluation): the trace is
+    // then left as it is, as without one.
+    let _ = ctrlc::set_handler(move || {
+        if !flag.load(Ordering::SeqCst) {
+            let _ = std::fs::remove_file(&trace);
+            eprintln!("\ninterrupted: the unfinished trace is removed");
+        }
+        std::process::exit(130);
+    });
+    whole
 }
 
 /// A writer whose errors name its file (`--trace /dev/full` said only "No space left on

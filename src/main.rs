@@ -5,8 +5,9 @@ use navtui::headless;
 use navtui::worker::{Mode, Speed, WorkerConfig};
 
 fn run(cli: Cli) -> anyhow::Result<i32> {
+    let session = cli.session().map_err(anyhow::Error::msg)?;
     let unused = |command: &str, uses: &[&str]| {
-        cli.session
+        session
             .refuse_unused(command, uses)
             .map_err(anyhow::Error::msg)
     };
@@ -21,31 +22,29 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
         _ => {}
     }
     match &cli.command {
-        Some(Command::Eval(args)) if args.no_ui => headless::eval(&cli.session, args).map(|_| 0),
-        Some(Command::Train(args)) if args.no_ui => {
-            match headless::train::train(&cli.session, args)? {
-                headless::train::Ended::Interrupted => Ok(130),
-                _ => Ok(0),
-            }
-        }
+        Some(Command::Eval(args)) if args.no_ui => headless::eval(&session, args).map(|_| 0),
+        Some(Command::Train(args)) if args.no_ui => match headless::train::train(&session, args)? {
+            headless::train::Ended::Interrupted => Ok(130),
+            _ => Ok(0),
+        },
         Some(Command::Maps(args)) => headless::maps(args).map(|_| 0),
-        Some(Command::Reproduce(args)) => headless::reproduce::reproduce(&cli.session, args),
-        Some(Command::Plot(args)) => headless::reproduce::plot(&cli.session, args).map(|_| 0),
+        Some(Command::Reproduce(args)) => headless::reproduce::reproduce(&session, args),
+        Some(Command::Plot(args)) => headless::reproduce::plot(&session, args).map(|_| 0),
         Some(Command::Info) => {
             println!("navtui {}", env!("CARGO_PKG_VERSION"));
             println!("{}", navtui::nn::amx::describe());
             Ok(0)
         }
-        Some(Command::Train(args)) => session(&cli.session, Mode::Train, Some(args)),
-        Some(Command::Eval(_)) | None => session(&cli.session, Mode::Eval, None),
+        Some(Command::Train(args)) => open_session(&session, Mode::Train, Some(args)),
+        Some(Command::Eval(_)) | None => open_session(&session, Mode::Eval, None),
     }
 }
 
 /// Opens the interactive session: on Env-1 with the bundled default policy if there is
 /// one (else `apf`) unless the flags say otherwise.
-fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
+fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Result<i32> {
     let mut cfg =
-        Config::load_with_experiment(s.config.as_deref(), train.and_then(|t| t.experiment))?;
+        Config::load_with_experiment(s.files.config.as_deref(), train.and_then(|t| t.experiment))?;
     let mut seed = 0;
     let mut out = None;
     if let Some(t) = train {
@@ -68,7 +67,7 @@ fn session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyhow::Re
         }
         seed = t.seed.unwrap_or(1);
     }
-    let cfg = cfg.with_sets(&s.set)?;
+    let cfg = cfg.with_sets(&s.files.set)?;
     if mode == Mode::Train && cfg.train.precision == navtui::nn::Precision::Bf16 {
         // Refused here, before the terminal is taken over, not later in the worker.
         navtui::nn::amx::support()

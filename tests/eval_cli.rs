@@ -349,3 +349,39 @@ fn generated_maps_are_written_as_files_and_evaluated_one_map_per_episode() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("unknown map generator `maze`"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn ctrl_c_removes_the_trace_it_interrupts() {
+    let dir = std::env::temp_dir().join(format!("navtui-trace-int-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let trace = dir.join("t.jsonl");
+    let t = trace.to_str().unwrap();
+    // Long enough to be interrupted: minutes of episodes, stopped within a second.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_navtui"))
+        .args(straight_on_env2("1000000", t))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    // Written to once the handler is set.
+    while std::fs::metadata(&trace).map_or(0, |m| m.len()) == 0 {
+        assert!(started.elapsed().as_secs() < 20, "no trace written");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unfinished trace is removed"));
+    assert!(!trace.exists(), "the partial trace is gone");
+    let _ = std::fs::remove_dir_all(&dir);
+}

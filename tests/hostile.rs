@@ -121,7 +121,7 @@ fn a_policy_is_found_by_its_run_stem_and_a_missing_one_lists_the_choices() {
 
 #[test]
 fn flags_a_command_does_not_use_are_refused_not_ignored() {
-    // Parsed by every subcommand (they are the session's), used by only some.
+    // Parsed by eval and train (they are the session's), used by only some of their modes.
     refused(
         &[
             "train",
@@ -144,11 +144,42 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         ],
         "does not use --policy, --controller",
     );
+    // Given before the subcommand, they are the top level's and checked against it.
     refused(
-        &["maps", "env2", "--config", "c.toml"],
+        &["--config", "c.toml", "maps", "env2"],
         "maps does not use --config",
     );
-    refused(&["info", "--map", "env1"], "info does not use --map");
+    refused(&["--map", "env1", "info"], "info does not use --map");
+    refused(
+        &["--map", "env1", "eval", "--no-ui", "--map", "env2"],
+        "--map is given both before and after the subcommand",
+    );
+    // After it, a command that has no use for them does not parse them at all, and its help
+    // does not list them.
+    for args in [
+        &["maps", "env2", "--config", "c.toml"][..],
+        &["info", "--map", "env1"],
+        &[
+            "plot", "curves", "x.csv", "-o", "x.png", "--policy", "default",
+        ],
+    ] {
+        let (code, err) = navtui(args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains("unexpected argument '--"), "{args:?}: {err}");
+    }
+    for command in ["info", "maps", "plot curves", "reproduce"] {
+        let mut args: Vec<&str> = command.split(' ').collect();
+        args.push("--help");
+        let help = std::process::Command::new(env!("CARGO_BIN_EXE_navtui"))
+            .args(&args)
+            .output()
+            .unwrap();
+        let help = String::from_utf8_lossy(&help.stdout);
+        assert!(
+            !help.contains("--map") && !help.contains("--policy") && !help.contains("--mouse"),
+            "{command} --help: {help}"
+        );
+    }
     // --resume continues the checkpoint's own run: its seed and stem are not the flags'.
     for extra in [["--seed", "3"], ["--out", "elsewhere"]] {
         let mut args = vec!["train", "--no-ui", "--resume", "r.ckpt.safetensors"];

@@ -178,8 +178,11 @@ fn reproduce_refuses_what_it_cannot_use() {
     let out = root.join("s");
     let o = out.to_str().unwrap();
     for (args, want) in [
-        (vec!["--map", "env2"], "reproduce does not use --map"),
-        (vec!["--policy", "default"], "does not use --policy"),
+        (vec!["--map", "env2"], "unexpected argument '--map'"),
+        (
+            vec!["--policy", "default"],
+            "unexpected argument '--policy'",
+        ),
         (vec!["--experiments", "1,1"], "listed twice"),
         (vec!["--jobs", "0"], "--jobs must be between 1 and 64"),
         (vec!["--experiments", "6"], "6 is not in 1..=5"),
@@ -409,15 +412,15 @@ fn plot_draws_paths_where_the_trace_says_and_curves_as_svg() {
         ),
         (
             vec![
+                "--map",
+                "env1",
                 "plot",
                 "trace",
                 trace.to_str().unwrap(),
                 "-o",
                 "x.png",
-                "--map",
-                "env1",
             ],
-            "does not use --map",
+            "plot does not use --map",
         ),
     ] {
         let r = Command::new(BIN)

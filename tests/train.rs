@@ -803,9 +803,19 @@ fn an_existing_run_is_not_replaced_unless_forced() {
         csv,
         "left as it was"
     );
-    // Any one file of a run is enough to refuse.
+    // Any one file of a run is enough to refuse; without its checkpoint, there is nothing to
+    // resume, and the message does not offer it.
     std::fs::remove_file(dir.join("run.csv")).unwrap();
     assert_eq!(train(&["--seed", "9"]).status.code(), Some(1));
+    let ckpt = dir.join("run.ckpt.safetensors");
+    let aside = dir.join("aside.bin");
+    std::fs::rename(&ckpt, &aside).unwrap();
+    let err = String::from_utf8_lossy(&train(&["--seed", "9"]).stderr).to_string();
+    assert!(
+        err.contains("a run with this stem exists") && !err.contains("--resume"),
+        "{err}"
+    );
+    std::fs::rename(&aside, &ckpt).unwrap();
     let forced = train(&["--seed", "9", "--force"]);
     assert!(
         forced.status.success(),
@@ -847,7 +857,10 @@ fn an_existing_run_is_not_replaced_unless_forced() {
     // The files of a run --force replaces are gone before the new one writes any, so that
     // a replacement killed early leaves no checkpoint of the old run beside the new log.
     let session = navtui::cli::SessionArgs {
-        config: Some(cfg.clone()),
+        files: navtui::cli::ConfigArgs {
+            config: Some(cfg.clone()),
+            set: vec![],
+        },
         ..Default::default()
     };
     let args = navtui::cli::TrainArgs {
@@ -862,13 +875,17 @@ fn an_existing_run_is_not_replaced_unless_forced() {
         precision: None,
         stop_after: None,
         force: true,
+        session: navtui::cli::SessionArgs::default(),
     };
     // Not before: a replacement that cannot start (its stage's map is missing, which only
     // making the trainer finds) leaves the old run whole.
     let before: Vec<_> = Outputs { stem: stem.clone() }.existing();
     assert!(before.len() >= 7, "{before:?}");
     let failing = navtui::cli::SessionArgs {
-        set: vec!["train.stages=[{map=\"nosuch.toml\", episodes=1}]".into()],
+        files: navtui::cli::ConfigArgs {
+            set: vec!["train.stages=[{map=\"nosuch.toml\", episodes=1}]".into()],
+            ..session.files.clone()
+        },
         ..session.clone()
     };
     let e = navtui::headless::train::build(&failing, &args)

@@ -59,15 +59,15 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
         .map_err(anyhow::Error::msg)?;
     let runs = runs(args)?;
     let cfg_of = |e: u8| -> anyhow::Result<Config> {
-        let mut cfg = Config::load_with_experiment(session.config.as_deref(), Some(e))?;
+        let mut cfg = Config::load_with_experiment(session.files.config.as_deref(), Some(e))?;
         if let Some(n) = args.episodes {
             cfg.train.episodes = n;
         }
-        let cfg = cfg.with_sets(&session.set)?;
+        let cfg = cfg.with_sets(&session.files.set)?;
         cfg.validate().map_err(anyhow::Error::msg)?;
         Ok(cfg)
     };
-    if args.collect && (session.config.is_some() || !session.set.is_empty()) {
+    if args.collect && (session.files.config.is_some() || !session.files.set.is_empty()) {
         bail!(
             "--collect evaluates each run under its own recorded config: drop --config and --set"
         );
@@ -226,10 +226,10 @@ fn command_line(r: &RunSpec, args: &ReproduceArgs, session: &SessionArgs) -> Str
     if let Some(n) = args.episodes {
         words.extend(["--episodes".into(), n.to_string()]);
     }
-    if let Some(c) = &session.config {
+    if let Some(c) = &session.files.config {
         words.extend(["--config".into(), c.display().to_string()]);
     }
-    for s in &session.set {
+    for s in &session.files.set {
         words.extend(["--set".into(), s.clone()]);
     }
     words
@@ -313,6 +313,7 @@ fn train_one(
                 stop_after: None,
                 fork: None,
                 force: false,
+                session: SessionArgs::default(),
             },
         )?,
         _ => super::train::build(
@@ -362,6 +363,7 @@ fn train_args(r: &RunSpec, out: &Outputs, args: &ReproduceArgs) -> TrainArgs {
         stop_after: None,
         fork: None,
         force: false,
+        session: SessionArgs::default(),
     }
 }
 

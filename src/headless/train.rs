@@ -42,8 +42,8 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
             || args.episodes.is_some()
             || args.precision.is_some()
             || args.force
-            || session.config.is_some()
-            || !session.set.is_empty()
+            || session.files.config.is_some()
+            || !session.files.set.is_empty()
         {
             bail!(
                 "--resume continues the checkpoint's own run (its seed, stem and config): drop --experiment, --seed, --out, --episodes, --precision, --force, --config and --set"
@@ -87,7 +87,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
         }
         return Ok((t, out));
     }
-    let mut cfg = Config::load_with_experiment(session.config.as_deref(), args.experiment)?;
+    let mut cfg = Config::load_with_experiment(session.files.config.as_deref(), args.experiment)?;
     if let Some(e) = args.episodes {
         cfg.train.episodes = e;
     }
@@ -97,7 +97,7 @@ pub fn build(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<(Trainer
     if let Some(p) = &args.precision {
         cfg.train.precision = precision(p)?;
     }
-    let cfg = cfg.with_sets(&session.set)?;
+    let cfg = cfg.with_sets(&session.files.set)?;
     cfg.validate().map_err(anyhow::Error::msg)?;
     if args.episodes.is_some() && !cfg.train.stages.is_empty() {
         // Explicit stages set their own episodes; --episodes would be silently ignored.
@@ -133,7 +133,7 @@ fn fork(
         || args.experiment.is_some()
         || args.seed.is_some()
         || args.episodes.is_some()
-        || session.config.is_some()
+        || session.files.config.is_some()
     {
         bail!(
             "--fork continues the checkpoint's run (its seed and config) with --set's changes: drop --resume, --experiment, --seed, --episodes and --config"
@@ -162,7 +162,7 @@ fn fork(
         if let Some(p) = &args.precision {
             new.train.precision = precision(p)?;
         }
-        let new = new.with_sets(&session.set)?;
+        let new = new.with_sets(&session.files.set)?;
         let changes = crate::rl::fork::changes(&cfg, &new, episode)
             .map_err(|e| anyhow::anyhow!("--fork {name}: {e}"))?;
         reselect = crate::rl::fork::reselects(&cfg, &new);
@@ -302,16 +302,24 @@ pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
         })?;
     }
     if !existing.is_empty() && !force {
-        // A run can hold hours of training: never replace one unasked.
+        // A run can hold hours of training: never replace one unasked. Only a checkpoint can
+        // be resumed (and only while the run has episodes to go: --resume says so if not).
+        let resume = if out.checkpoint().is_file() {
+            format!(
+                "continue it with --resume {} (if it is unfinished), ",
+                out.checkpoint().display()
+            )
+        } else {
+            String::new()
+        };
         bail!(
-            "{}: a run with this stem exists ({}); continue it with --resume {} or replace it with --force",
+            "{}: a run with this stem exists ({}); {resume}give another --out, or replace it with --force",
             out.stem.display(),
             existing
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", "),
-            out.checkpoint().display()
         );
     }
     Ok(out)
