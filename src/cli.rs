@@ -7,7 +7,8 @@ use std::path::PathBuf;
 #[command(
     name = "navtui",
     version,
-    about = "Deep-RL navigation simulator and policy playground"
+    about = "Deep-RL navigation simulator and policy playground",
+    after_help = "Without a command, opens the interactive session. Its flags (--map, --policy, --controller, --config, --set, --mouse) may also come after `eval` or `train` (and --config, --set after `reproduce`); a flag given both before and after the command is refused."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -22,21 +23,23 @@ pub struct Cli {
 /// joins the two.
 #[derive(Debug, Args, Clone, Default)]
 pub struct SessionArgs {
-    /// Map: env1..env4, random20, a map TOML file, gen:rooms|clutter|corridors|mixed (a
-    /// generated map each episode), or all (eval: the five bundled maps). Default env1.
+    /// Map: env1..env4, random20 or a map TOML file (default env1); eval --no-ui also takes
+    /// gen:rooms|clutter|corridors|mixed (a generated map each episode) and all (the five
+    /// bundled maps). Not train's: its stages name its maps.
     #[arg(long)]
     pub map: Option<String>,
-    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file.
+    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file
+    /// (default: policies/default if there is one, else the apf controller). Not train's.
     #[arg(long)]
     pub policy: Option<String>,
-    /// A classical controller: straight, apf (eval's default) or planner (privileged: it sees
-    /// the whole map).
+    /// A classical controller: straight, apf (eval --no-ui's default) or planner (privileged:
+    /// it sees the whole map). Not with --policy; not train's.
     #[arg(long)]
     pub controller: Option<String>,
     #[command(flatten)]
     pub files: ConfigArgs,
-    /// Enable the mouse (the interactive session): left click places the target, right click
-    /// the start.
+    /// Enable the mouse in the interactive session (not with --no-ui): left click places the
+    /// target, right click the start.
     #[arg(long)]
     pub mouse: bool,
 }
@@ -78,6 +81,7 @@ impl Cli {
                 "--config",
                 top.files.config.is_some() && sub.files.config.is_some(),
             ),
+            ("--mouse", top.mouse && sub.mouse),
         ];
         if let Some((flag, _)) = twice.iter().find(|(_, both)| *both) {
             return Err(format!(
@@ -200,16 +204,17 @@ pub struct EvalArgs {
     /// Run headless and print a report instead of opening the session.
     #[arg(long)]
     pub no_ui: bool,
-    /// Episodes per map (default 500; 1000 for random20 under --map all).
+    /// Episodes per map (default 500; 1000 for random20 under --map all). With --no-ui.
     #[arg(long)]
     pub episodes: Option<u64>,
-    /// Seed of the episode sets (0: the protocol's, which the README's tables use).
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Print one JSON document instead of the table.
+    /// Seed of the episode sets (default 0: the protocol's, which the README's tables use).
+    /// With --no-ui.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Print one JSON document instead of the table. With --no-ui.
     #[arg(long)]
     pub json: bool,
-    /// Write every episode and step as JSON lines to this file.
+    /// Write every episode and step as JSON lines to this file. With --no-ui.
     #[arg(long)]
     pub trace: Option<PathBuf>,
     /// Parsed here; the commands read them through [`Cli::session`].
@@ -288,6 +293,7 @@ pub struct GenerateArgs {
     /// with gaps; mixed: one of the three, chosen by the seed.
     #[arg(long, value_enum)]
     pub kind: crate::mapgen::Kind,
+    /// Seed of the generator: the same kind and seed give the same map.
     #[arg(long, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seed: u64,
     /// The map file to write (refused if it exists, unless --force); without it, the map is

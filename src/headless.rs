@@ -88,11 +88,18 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
-    let reports = evaluate_maps(&maps, &cfg.sim, ctrl.as_ref(), args.episodes, args.seed, t)
-        .and_then(|r| match trace.take() {
-            Some(mut w) => w.flush().map(|()| r).map_err(Into::into),
-            None => Ok(r),
-        });
+    let reports = evaluate_maps(
+        &maps,
+        &cfg.sim,
+        ctrl.as_ref(),
+        args.episodes,
+        args.seed.unwrap_or(0),
+        t,
+    )
+    .and_then(|r| match trace.take() {
+        Some(mut w) => w.flush().map(|()| r).map_err(Into::into),
+        None => Ok(r),
+    });
     let reports = match reports {
         Ok(r) => r,
         Err(e) => {
@@ -110,7 +117,12 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
     if args.json {
-        let doc = report_json(&ctrl.name(), args.seed, &cfg.sim.reward, &reports);
+        let doc = report_json(
+            &ctrl.name(),
+            args.seed.unwrap_or(0),
+            &cfg.sim.reward,
+            &reports,
+        );
         writeln!(out, "{}", serde_json::to_string_pretty(&doc)?)?;
     } else {
         write!(out, "{}", table(&reports))?;

@@ -16,7 +16,29 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             "eval --no-ui",
             &["--map", "--policy", "--controller", "--config", "--set"],
         )?,
+        Some(Command::Eval(a)) => {
+            let headless_only: Vec<&str> = [
+                ("--episodes", a.episodes.is_some()),
+                ("--seed", a.seed.is_some()),
+                ("--json", a.json),
+                ("--trace", a.trace.is_some()),
+            ]
+            .iter()
+            .filter(|(_, given)| *given)
+            .map(|(flag, _)| *flag)
+            .collect();
+            if !headless_only.is_empty() {
+                anyhow::bail!(
+                    "eval without --no-ui (the interactive session, which runs until you quit) does not use {}: add --no-ui for a report",
+                    headless_only.join(", ")
+                );
+            }
+        }
         Some(Command::Train(a)) if a.no_ui => unused("train --no-ui", &["--config", "--set"])?,
+        // Its stages name its maps, and it drives its own actor.
+        Some(Command::Train(_)) => {
+            unused("train without --no-ui", &["--config", "--set", "--mouse"])?
+        }
         Some(Command::Maps(_)) => unused("maps", &[])?,
         Some(Command::Info) => unused("info", &[])?,
         _ => {}
@@ -68,6 +90,7 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
         seed = t.seed.unwrap_or(1);
     }
     let cfg = cfg.with_sets(&s.files.set)?;
+    check_session_flags(s, &cfg)?;
     if mode == Mode::Train && cfg.train.precision == navtui::nn::Precision::Bf16 {
         // Refused here, before the terminal is taken over, not later in the worker.
         navtui::nn::amx::support()
@@ -105,6 +128,34 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
     }
     navtui::ui::run(w, s.mouse)?;
     Ok(0)
+}
+
+/// The session's map, policy and controller, checked before the terminal is needed (the
+/// worker loads them again once it runs).
+fn check_session_flags(s: &SessionArgs, cfg: &Config) -> anyhow::Result<()> {
+    if s.policy.is_some() && s.controller.is_some() {
+        anyhow::bail!("give either --controller or --policy, not both");
+    }
+    if let Some(m) = &s.map {
+        if m == "all" || m.starts_with("gen:") {
+            anyhow::bail!(
+                "--map {m}: the session shows one map (env1..env4, random20 or a map file); `all` and `gen:KIND` are for eval --no-ui"
+            );
+        }
+        navtui::map::Map::resolve(m)?;
+    }
+    if let Some(p) = &s.policy {
+        navtui::policy::Policy::load(p, &cfg.sim)?;
+    }
+    if let Some(c) = &s.controller
+        && navtui::controller::classical(c, &cfg.sim).is_none()
+    {
+        anyhow::bail!(
+            "unknown controller `{c}` (known: {})",
+            navtui::controller::CLASSICAL.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// `text` with control characters (but line breaks and tabs) escaped: error messages quote

@@ -154,6 +154,30 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         &["--map", "env1", "eval", "--no-ui", "--map", "env2"],
         "--map is given both before and after the subcommand",
     );
+    // The interactive modes check theirs before they need the terminal (these tests have
+    // none: a flag that passed would end in exit 2, "needs a terminal").
+    refused(
+        &["eval", "--json", "--seed", "3"],
+        "does not use --seed, --json",
+    );
+    refused(
+        &["train", "--map", "env3", "--episodes", "2"],
+        "train without --no-ui does not use --map",
+    );
+    refused(
+        &["--controller", "apf", "--policy", "default"],
+        "give either --controller or --policy",
+    );
+    refused(&["--mouse", "eval", "--mouse"], "--mouse is given both");
+    refused(
+        &["--map", "all"],
+        "`all` and `gen:KIND` are for eval --no-ui",
+    );
+    refused(
+        &["eval", "--controller", "bogus"],
+        "unknown controller `bogus`",
+    );
+    refused(&["--map", "/nonexistent.toml"], "/nonexistent.toml");
     // After it, a command that has no use for them does not parse them at all, and its help
     // does not list them.
     for args in [

@@ -306,7 +306,7 @@ pub fn claim(stem: PathBuf, force: bool) -> anyhow::Result<Outputs> {
         // be resumed (and only while the run has episodes to go: --resume says so if not).
         let resume = if out.checkpoint().is_file() {
             format!(
-                "continue it with --resume {} (if it is unfinished), ",
+                "continue it with `navtui train --no-ui --resume {}` (if it is unfinished), ",
                 out.checkpoint().display()
             )
         } else {
