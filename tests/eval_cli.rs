@@ -357,7 +357,7 @@ fn ctrl_c_removes_the_trace_it_interrupts() {
     let trace = dir.join("t.jsonl");
     let t = trace.to_str().unwrap();
     // Long enough to be interrupted: minutes of episodes, stopped within a second.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_navtui"))
+    let child = Command::new(env!("CARGO_BIN_EXE_navtui"))
         .args(straight_on_env2("1000000", t))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
