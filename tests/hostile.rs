@@ -692,15 +692,21 @@ fn a_trace_or_a_picture_never_replaces_an_input_and_odd_stems_are_refused() {
         "give a file stem",
     );
     assert!(!dir.join("..csv").exists());
-    // A picture into a missing directory or onto a directory: plain words, no temp left.
+    // A picture into a directory that cannot be made or onto a directory: plain words, no
+    // temp left; a missing directory is made.
     let trace = dir.join("t.jsonl");
     let t = trace.to_str().unwrap();
     let (code, _) = navtui(&["eval", "--no-ui", "--episodes", "1", "--trace", t]);
     assert_eq!(code, 0);
+    let under_file = format!("{t}/p.png");
     refused(
-        &["plot", "trace", t, "-o", "/nonexistent/p.png"],
-        "/nonexistent/p.png: no such directory /nonexistent",
+        &["plot", "trace", t, "-o", &under_file],
+        "cannot create its directory",
     );
+    let made = dir.join("new/sub/p.png");
+    let (code, err) = navtui(&["plot", "trace", t, "-o", made.to_str().unwrap()]);
+    assert!(code == 0 && made.is_file(), "{err}");
+    std::fs::remove_dir_all(dir.join("new")).unwrap();
     let d = dir.join("d.png");
     std::fs::create_dir_all(&d).unwrap();
     refused(

@@ -79,15 +79,22 @@ fn finish(res: anyhow::Result<()>, tmp: &Path, path: &Path) -> anyhow::Result<()
     })
 }
 
-/// Refuses a picture path whose directory does not exist (the drawing backend's own error
-/// for it is an unreadable debug dump) or that names anything but a regular file.
+/// Makes a picture's directory, as `train --out` and `maps generate -o` do theirs (the
+/// drawing backend's own error for a missing one is an unreadable debug dump), and refuses a
+/// path that names anything but a regular file.
 fn check_target(path: &Path) -> anyhow::Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
     if !dir.is_dir() {
-        bail!("{}: no such directory {}", path.display(), dir.display());
+        std::fs::create_dir_all(dir).map_err(|e| {
+            anyhow!(
+                "{}: cannot create its directory {}: {e}",
+                path.display(),
+                dir.display()
+            )
+        })?;
     }
     crate::fsio::check_replaceable(path).map_err(|e| anyhow!("{}: {e}", path.display()))
 }
