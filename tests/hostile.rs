@@ -1110,4 +1110,29 @@ fn endless_episodes_empty_stages_and_evaluations_given_training_values_are_refus
     ] {
         refused(args, want);
     }
+    // Every range error writes a huge or tiny value with an exponent, not 300 digits.
+    for (set, want) in [
+        ("sim.max_turn_deg=1e300", "at most 180, got 1e300"),
+        ("sim.fov_deg=1e300", "at most 360, got 1e300"),
+        ("sim.hard_starts=1e300", "between 0 and 1, got 1e300"),
+        (
+            "sim.reward.geodesic_margin=1e-300",
+            "geodesic_margin = 1e-300 needs",
+        ),
+        ("train.demos=1e300", "between 0 and 1, got 1e300"),
+        ("train.ddpg.demo_bc=1e300", "got 1e300"),
+        ("train.ddpg.pre_tanh_cost=1e300", "got 1e300"),
+    ] {
+        refused(
+            &[
+                "train",
+                "--no-ui",
+                "--out",
+                "/nonexistent/never",
+                "--set",
+                set,
+            ],
+            want,
+        );
+    }
 }

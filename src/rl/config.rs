@@ -202,7 +202,7 @@ impl TrainConfig {
         if !(0.0..=1.0).contains(&self.demos) {
             return Err(format!(
                 "train.demos is a share of the training episodes: between 0 and 1, got {}",
-                self.demos
+                crate::sim::config::num(self.demos)
             ));
         }
         if self.select_seed > i64::MAX as u64 {

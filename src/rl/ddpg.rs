@@ -201,7 +201,7 @@ impl DdpgConfig {
         if !(self.pre_tanh_cost.is_finite() && (0.0..=1.0).contains(&self.pre_tanh_cost)) {
             return Err(format!(
                 "train.ddpg.pre_tanh_cost must be in [0, 1], got {}",
-                self.pre_tanh_cost
+                crate::sim::config::num(self.pre_tanh_cost)
             ));
         }
         if !(self.pre_tanh_free.is_finite()
@@ -209,7 +209,7 @@ impl DdpgConfig {
         {
             return Err(format!(
                 "train.ddpg.pre_tanh_free must be in [0, {MAX_PRE_TANH_FREE}], got {}",
-                self.pre_tanh_free
+                crate::sim::config::num(self.pre_tanh_free)
             ));
         }
         if self.pre_tanh_free > 0.0 && self.pre_tanh_cost == 0.0 {
@@ -251,7 +251,7 @@ impl DdpgConfig {
         if !(self.demo_bc.is_finite() && (0.0..=MAX_DEMO_BC).contains(&self.demo_bc)) {
             return Err(format!(
                 "train.ddpg.demo_bc must be in [0, {MAX_DEMO_BC}], got {}",
-                self.demo_bc
+                crate::sim::config::num(self.demo_bc)
             ));
         }
         if !(1..=MAX_UPDATES_PER_STEP).contains(&self.updates_per_step) {

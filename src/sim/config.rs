@@ -228,7 +228,7 @@ impl SimConfig {
         if self.max_turn_deg > 180.0 {
             return Err(format!(
                 "sim.max_turn_deg must be at most 180, got {}",
-                self.max_turn_deg
+                num(self.max_turn_deg)
             ));
         }
         for (name, v) in [
@@ -254,21 +254,23 @@ impl SimConfig {
         if !(0.0..=1.0).contains(&self.hard_starts) {
             return Err(format!(
                 "sim.hard_starts is a share of the training episodes: between 0 and 1, got {}",
-                self.hard_starts
+                num(self.hard_starts)
             ));
         }
         let gap = self.hard_start_gap;
         if !(gap.is_finite() && gap > 0.0 && gap <= crate::map::MAX_SIDE) {
             return Err(format!(
-                "sim.hard_start_gap must be positive and at most {} units, got {gap}",
-                crate::map::MAX_SIDE
+                "sim.hard_start_gap must be positive and at most {} units, got {}",
+                crate::map::MAX_SIDE,
+                num(gap)
             ));
         }
         // A gap without a share would change nothing but the file (and so the config studies
         // compare).
         if self.hard_starts == 0.0 && gap != HARD_START_GAP {
             return Err(format!(
-                "sim.hard_start_gap = {gap} does nothing without sim.hard_starts (a share above 0)"
+                "sim.hard_start_gap = {} does nothing without sim.hard_starts (a share above 0)",
+                num(gap)
             ));
         }
         let r = &self.reward;
@@ -291,7 +293,7 @@ impl SimConfig {
         if r.r_proximity > 0.0 {
             return Err(format!(
                 "sim.reward.r_proximity is a cost: at most 0 (e.g. -0.1), got {}",
-                r.r_proximity
+                num(r.r_proximity)
             ));
         }
         // The laser sees at most max_range from the centre, the body reaching length / 2 of
@@ -300,7 +302,9 @@ impl SimConfig {
         if r.r_proximity != 0.0 && !(range.is_finite() && range > 0.0 && range <= seen) {
             return Err(format!(
                 "sim.reward.proximity_range must be positive and at most sim.max_range less half \
-                 the agent's length ({seen}), got {range}"
+                 the agent's length ({}), got {}",
+                num(seen),
+                num(range)
             ));
         }
         let m = r.geodesic_margin;
@@ -312,8 +316,9 @@ impl SimConfig {
         }
         if m > 0.0 && r.distance.is_euclidean() {
             return Err(format!(
-                "sim.reward.geodesic_margin = {m} needs sim.reward.distance = \"geodesic\" (the \
-                 straight line has no way round to keep off the walls)"
+                "sim.reward.geodesic_margin = {} needs sim.reward.distance = \"geodesic\" (the \
+                 straight line has no way round to keep off the walls)",
+                num(m)
             ));
         }
         if !(2..=MAX_BEAMS).contains(&self.beams) {
@@ -326,7 +331,7 @@ impl SimConfig {
         if self.fov_deg > 360.0 {
             return Err(format!(
                 "sim.fov_deg must be at most 360, got {}",
-                self.fov_deg
+                num(self.fov_deg)
             ));
         }
         // The log scale runs from the body's edge to the laser's reach along every beam (the
@@ -339,9 +344,10 @@ impl SimConfig {
             if self.max_range <= widest {
                 return Err(format!(
                     "sim.range_inputs = \"{}\" needs sim.max_range above the body's reach \
-                     along its beams ({widest}), got {}",
+                     along its beams ({}), got {}",
                     self.range_inputs.name(),
-                    self.max_range
+                    num(widest),
+                    num(self.max_range)
                 ));
             }
         }
