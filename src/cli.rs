@@ -8,7 +8,7 @@ use std::path::PathBuf;
     name = "navtui",
     version,
     about = "Deep-RL navigation simulator and policy playground",
-    after_help = "Without a command, opens the interactive session. Its flags (--map, --policy, --controller, --config, --set, --mouse) may also come after `eval` or `train` (and --config, --set after `reproduce`); a flag given both before and after the command is refused."
+    after_help = "Without a command, opens the interactive session. Its flags (--map, --policy, --controller, --config, --set, --mouse) may also come after `eval` (--config, --set and --mouse after `train`, --config and --set after `reproduce`); a flag given both before and after the command is refused."
 )]
 pub struct Cli {
     #[command(subcommand)]
@@ -28,8 +28,9 @@ pub struct SessionArgs {
     /// bundled maps). Not train's: its stages name its maps.
     #[arg(long)]
     pub map: Option<String>,
-    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file
-    /// (default: policies/default if there is one, else the apf controller). Not train's.
+    /// A policy: a name in policies/, a run's --out stem, or a path to its .safetensors file.
+    /// Without it or --controller, the session runs policies/default if there is one (else
+    /// apf), and eval --no-ui runs apf. Not train's.
     #[arg(long)]
     pub policy: Option<String>,
     /// A classical controller: straight, apf (eval --no-ui's default) or planner (privileged:
@@ -63,7 +64,13 @@ impl Cli {
         let top = &self.session;
         let sub = match &self.command {
             Some(Command::Eval(a)) => a.session.clone(),
-            Some(Command::Train(a)) => a.session.clone(),
+            // Its stages name its maps and it drives its own actor: no --map, --policy,
+            // --controller after it (before it, they are refused by the mode's check).
+            Some(Command::Train(a)) => SessionArgs {
+                files: a.files.clone(),
+                mouse: a.mouse,
+                ..SessionArgs::default()
+            },
             Some(Command::Reproduce(a)) => SessionArgs {
                 files: a.files.clone(),
                 ..SessionArgs::default()
@@ -266,7 +273,10 @@ pub struct TrainArgs {
     pub force: bool,
     /// Parsed here; the commands read them through [`Cli::session`].
     #[command(flatten)]
-    pub session: SessionArgs,
+    pub files: ConfigArgs,
+    /// Enable the mouse in the live run (not with --no-ui).
+    #[arg(long)]
+    pub mouse: bool,
 }
 
 #[derive(Debug, Args, Clone)]

@@ -12,7 +12,8 @@ use crate::mapgen::MapSource;
 use crate::sim::{Vec2, world::World};
 use anyhow::{Context, bail};
 use std::io::Write;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, OnceLock};
 
 /// The maps `--map` names, with their default episode counts. `all` is env1–env4 (500 each)
 /// and random20 (1000), the paper's Table 2 protocol; `gen:KIND` is 500 episodes, each on
@@ -74,17 +75,21 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let cfg = Config::load_with_overrides(session.files.config.as_deref(), &session.files.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
-    let (mut trace, created, whole) = match &args.trace {
-        Some(p) => {
+    // Set before the trace is made, so that no Ctrl-C falls between the two.
+    let guard = args.trace.as_ref().map(|_| TraceGuard::install());
+    let (mut trace, created) = match (&args.trace, &guard) {
+        (Some(p), Some(g)) => {
             let (file, created) = open_trace(p)?;
+            if created {
+                g.writing(p);
+            }
             let named = Named {
                 inner: std::io::BufWriter::new(file),
                 path: p.display().to_string(),
             };
-            let whole = created.then(|| remove_on_interrupt(p.clone()));
-            (Some(named), created.then_some(p), whole)
+            (Some(named), created.then_some(p))
         }
-        None => (None, None, None),
+        _ => (None, None),
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
@@ -105,14 +110,15 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         Err(e) => {
             // A trace this command created and could not finish would be refused by the
             // same command run again: it goes with the failure.
-            if let Some(p) = created {
+            if let (Some(p), Some(g)) = (created, &guard) {
+                g.settle(TraceGuard::IDLE);
                 let _ = std::fs::remove_file(p);
             }
             return Err(e);
         }
     };
-    if let Some(w) = whole {
-        w.store(true, Ordering::SeqCst);
+    if let Some(g) = &guard {
+        g.settle(TraceGuard::WHOLE);
     }
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
@@ -192,21 +198,64 @@ fn open_trace(p: &std::path::Path) -> anyhow::Result<(std::fs::File, bool)> {
 }
 
 /// Ctrl-C during an evaluation removes the trace it was writing: a part of one would be taken
-/// for the whole (and refused by the same command run again).
-/// Set the returned flag once the trace is whole: from then on Ctrl-C leaves it.
-fn remove_on_interrupt(trace: std::path::PathBuf) -> std::sync::Arc<AtomicBool> {
-    let whole = std::sync::Arc::new(AtomicBool::new(false));
-    let flag = std::sync::Arc::clone(&whole);
-    // Fails only where a handler is set already (one process, one evaluation): the trace is
-    // then left as it is, as without one.
-    let _ = ctrlc::set_handler(move || {
-        if !flag.load(Ordering::SeqCst) {
-            let _ = std::fs::remove_file(&trace);
-            eprintln!("\ninterrupted: the unfinished trace is removed");
+/// for the whole (and refused by the same command run again). One state, changed only by
+/// compare-and-swap, so the handler and the finishing evaluation never both act: a whole
+/// trace is never removed, an interrupted one never reported.
+struct TraceGuard {
+    shared: Arc<(AtomicU8, OnceLock<std::path::PathBuf>)>,
+}
+
+impl TraceGuard {
+    /// No trace of ours (not made yet, or a device the shell opened).
+    const IDLE: u8 = 0;
+    const WRITING: u8 = 1;
+    const WHOLE: u8 = 2;
+    const INTERRUPTED: u8 = 3;
+
+    fn install() -> TraceGuard {
+        let shared = Arc::new((AtomicU8::new(Self::IDLE), OnceLock::new()));
+        let theirs = Arc::clone(&shared);
+        // Fails only where a handler is set already (one process, one evaluation): Ctrl-C
+        // then does what that one does.
+        let _ = ctrlc::set_handler(move || {
+            let (state, path) = &*theirs;
+            let ours = state.compare_exchange(
+                Self::WRITING,
+                Self::INTERRUPTED,
+                Ordering::SeqCst,
+                Ordering::SeqCst,
+            );
+            if let (Ok(_), Some(p)) = (ours, path.get()) {
+                let _ = std::fs::remove_file(p);
+                eprintln!("\ninterrupted: the unfinished trace is removed");
+            }
+            std::process::exit(130);
+        });
+        TraceGuard { shared }
+    }
+
+    /// The trace at `p` is this command's, being written.
+    fn writing(&self, p: &std::path::Path) {
+        let _ = self.shared.1.set(p.to_path_buf());
+        self.shared.0.store(Self::WRITING, Ordering::SeqCst);
+    }
+
+    /// The trace is whole (or, `IDLE`, is being removed by the failure): Ctrl-C leaves it.
+    /// If Ctrl-C came first, its handler is removing the trace and ends the process: wait.
+    fn settle(&self, to: u8) {
+        let state = &self.shared.0;
+        if state.load(Ordering::SeqCst) == Self::IDLE {
+            return;
         }
-        std::process::exit(130);
-    });
-    whole
+        if state
+            .compare_exchange(Self::WRITING, to, Ordering::SeqCst, Ordering::SeqCst)
+            .is_err()
+        {
+            loop {
+                std::thread::park();
+            }
+        }
+    }
 }
 
 /// A writer whose errors name its file (`--trace /dev/full` said only "No space left on

@@ -100,7 +100,11 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
         std::path::Path::new(navtui::policy::POLICY_DIR).join("default.safetensors");
     let policy = match (&s.policy, &s.controller) {
         (Some(p), _) => Some(p.clone()),
-        (None, None) if default_policy.exists() => Some("default".to_string()),
+        // A training run drives its own actor: the default policy (which might not fit
+        // the run's world) is not loaded for it.
+        (None, None) if mode == Mode::Eval && default_policy.exists() => {
+            Some("default".to_string())
+        }
         _ => None,
     };
     let w = WorkerConfig {

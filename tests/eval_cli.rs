@@ -3,6 +3,8 @@
 
 use std::process::Command;
 
+mod common;
+
 fn navtui(args: &[&str], threads: &str) -> std::process::Output {
     let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
         .args(args)
@@ -352,8 +354,7 @@ fn generated_maps_are_written_as_files_and_evaluated_one_map_per_episode() {
 
 #[test]
 fn ctrl_c_removes_the_trace_it_interrupts() {
-    let dir = std::env::temp_dir().join(format!("navtui-trace-int-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmp_dir("trace", "interrupt");
     let trace = dir.join("t.jsonl");
     let t = trace.to_str().unwrap();
     // Long enough to be interrupted: minutes of episodes, stopped within a second.
@@ -363,18 +364,27 @@ fn ctrl_c_removes_the_trace_it_interrupts() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
+    /// Kills the evaluation if the test fails before it ends (it would run for minutes).
+    struct Reap(Option<std::process::Child>);
+    impl Drop for Reap {
+        fn drop(&mut self) {
+            if let Some(c) = &mut self.0 {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+    let mut child = Reap(Some(child));
     let started = std::time::Instant::now();
     // Written to once the handler is set.
     while std::fs::metadata(&trace).map_or(0, |m| m.len()) == 0 {
         assert!(started.elapsed().as_secs() < 20, "no trace written");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let kill = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
+    let id = child.0.as_ref().unwrap().id().to_string();
+    let kill = Command::new("kill").args(["-INT", &id]).status().unwrap();
     assert!(kill.success());
-    let out = child.wait_with_output().unwrap();
+    let out = child.0.take().unwrap().wait_with_output().unwrap();
     assert_eq!(
         out.status.code(),
         Some(130),

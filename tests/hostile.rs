@@ -124,10 +124,10 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
     // Parsed by eval and train (they are the session's), used by only some of their modes.
     refused(
         &[
-            "train",
-            "--no-ui",
             "--map",
             "/nonexistent.toml",
+            "train",
+            "--no-ui",
             "--episodes",
             "1",
         ],
@@ -135,15 +135,16 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
     );
     refused(
         &[
-            "train",
-            "--no-ui",
             "--policy",
             "default",
             "--controller",
             "apf",
+            "train",
+            "--no-ui",
         ],
         "does not use --policy, --controller",
     );
+    refused(&["eval", "--no-ui", "--mouse"], "eval --no-ui does not use --mouse");
     // Given before the subcommand, they are the top level's and checked against it.
     refused(
         &["--config", "c.toml", "maps", "env2"],
@@ -159,10 +160,6 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
     refused(
         &["eval", "--json", "--seed", "3"],
         "does not use --seed, --json",
-    );
-    refused(
-        &["train", "--map", "env3", "--episodes", "2"],
-        "train without --no-ui does not use --map",
     );
     refused(
         &["--controller", "apf", "--policy", "default"],
@@ -191,19 +188,52 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         assert_eq!(code, 2, "{args:?}: {err}");
         assert!(err.contains("unexpected argument '--"), "{args:?}: {err}");
     }
-    for command in ["info", "maps", "plot curves", "reproduce"] {
+    for (command, not_listed) in [
+        (
+            "info",
+            &["--map", "--policy", "--controller", "--set", "--mouse"][..],
+        ),
+        (
+            "maps",
+            &["--map", "--policy", "--controller", "--set", "--mouse"],
+        ),
+        (
+            "plot curves",
+            &["--map", "--policy", "--controller", "--set", "--mouse"],
+        ),
+        (
+            "reproduce",
+            &["--map", "--policy", "--controller", "--mouse"],
+        ),
+        ("train", &["--map", "--policy", "--controller"]),
+    ] {
         let mut args: Vec<&str> = command.split(' ').collect();
         args.push("--help");
-        let help = std::process::Command::new(env!("CARGO_BIN_EXE_navtui"))
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_navtui"))
             .args(&args)
             .output()
             .unwrap();
-        let help = String::from_utf8_lossy(&help.stdout);
+        let help = String::from_utf8_lossy(&out.stdout);
         assert!(
-            !help.contains("--map") && !help.contains("--policy") && !help.contains("--mouse"),
-            "{command} --help: {help}"
+            out.status.success() && help.contains("Usage: navtui"),
+            "{command}: {help}"
         );
+        for flag in not_listed {
+            assert!(
+                !help.contains(flag),
+                "{command} --help lists {flag}: {help}"
+            );
+        }
     }
+    refused(
+        &["--map", "env3", "train", "--episodes", "2"],
+        "train without --no-ui does not use --map",
+    );
+    let (code, err) = navtui(&["train", "--policy", "default", "--episodes", "2"]);
+    assert!(
+        code == 2 && err.contains("unexpected argument '--policy'"),
+        "{err}"
+    );
     // --resume continues the checkpoint's own run: its seed and stem are not the flags'.
     for extra in [["--seed", "3"], ["--out", "elsewhere"]] {
         let mut args = vec!["train", "--no-ui", "--resume", "r.ckpt.safetensors"];
@@ -1122,17 +1152,24 @@ fn endless_episodes_empty_stages_and_evaluations_given_training_values_are_refus
         ("train.demos=1e300", "between 0 and 1, got 1e300"),
         ("train.ddpg.demo_bc=1e300", "got 1e300"),
         ("train.ddpg.pre_tanh_cost=1e300", "got 1e300"),
+        ("train.ddpg.actor_lr=1e300", "got actor_lr 1e300"),
+        ("train.ddpg.priority_beta=1e-300", "priority_beta (1e-300)"),
     ] {
+        // One episode into a temp stem, should a value ever pass.
+        let out = std::env::temp_dir().join(format!("navtui-range-{}", std::process::id()));
         refused(
             &[
                 "train",
                 "--no-ui",
+                "--episodes",
+                "1",
                 "--out",
-                "/nonexistent/never",
+                out.join("x").to_str().unwrap(),
                 "--set",
                 set,
             ],
             want,
         );
+        assert!(!out.exists(), "{set}: nothing written");
     }
 }

@@ -875,7 +875,8 @@ fn an_existing_run_is_not_replaced_unless_forced() {
         precision: None,
         stop_after: None,
         force: true,
-        session: navtui::cli::SessionArgs::default(),
+        files: navtui::cli::ConfigArgs::default(),
+        mouse: false,
     };
     // Not before: a replacement that cannot start (its stage's map is missing, which only
     // making the trainer finds) leaves the old run whole.

@@ -8,7 +8,7 @@
 //! files a user already has.
 
 use super::train::{Outputs, Progress, run_with};
-use crate::cli::{PlotArgs, PlotWhat, ReproduceArgs, SessionArgs, TrainArgs};
+use crate::cli::{ConfigArgs, PlotArgs, PlotWhat, ReproduceArgs, SessionArgs, TrainArgs};
 use crate::config::Config;
 use crate::controller::Controller;
 use crate::eval::MapReport;
@@ -313,7 +313,8 @@ fn train_one(
                 stop_after: None,
                 fork: None,
                 force: false,
-                session: SessionArgs::default(),
+                files: ConfigArgs::default(),
+                mouse: false,
             },
         )?,
         _ => super::train::build(
@@ -363,7 +364,8 @@ fn train_args(r: &RunSpec, out: &Outputs, args: &ReproduceArgs) -> TrainArgs {
         stop_after: None,
         fork: None,
         force: false,
-        session: SessionArgs::default(),
+        files: ConfigArgs::default(),
+        mouse: false,
     }
 }
 

@@ -182,7 +182,8 @@ impl DdpgConfig {
         if !(rate(self.actor_lr) && rate(self.critic_lr)) {
             return Err(format!(
                 "train.ddpg learning rates must be in (0, 1], got actor_lr {} and critic_lr {}",
-                self.actor_lr, self.critic_lr
+                crate::sim::config::num(self.actor_lr),
+                crate::sim::config::num(self.critic_lr)
             ));
         }
         let last = self.actor_lr_final;
@@ -234,7 +235,7 @@ impl DdpgConfig {
             return Err(format!(
                 "train.ddpg.priority_beta ({}) weighs prioritised replay, which is off: set \
                  train.ddpg.priority_alpha too",
-                self.priority_beta
+                crate::sim::config::num(self.priority_beta)
             ));
         }
         // A weight below f32's range would add the head and never train it.
