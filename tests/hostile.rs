@@ -144,7 +144,10 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         ],
         "does not use --policy, --controller",
     );
-    refused(&["eval", "--no-ui", "--mouse"], "eval --no-ui does not use --mouse");
+    refused(
+        &["eval", "--no-ui", "--mouse"],
+        "eval --no-ui does not use --mouse",
+    );
     // Given before the subcommand, they are the top level's and checked against it.
     refused(
         &["--config", "c.toml", "maps", "env2"],
