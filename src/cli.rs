@@ -315,6 +315,20 @@ pub struct GenerateArgs {
     pub force: bool,
 }
 
+/// "`command` does not use …" for the flags `given` (flag, whether it was) outside `uses`.
+fn refuse(command: &str, given: &[(&str, bool)], uses: &[&str]) -> Result<(), String> {
+    let unused: Vec<&str> = given
+        .iter()
+        .filter(|(flag, on)| *on && !uses.contains(flag))
+        .map(|(flag, _)| *flag)
+        .collect();
+    if unused.is_empty() {
+        Ok(())
+    } else {
+        Err(format!("{command} does not use {}", unused.join(", ")))
+    }
+}
+
 impl SessionArgs {
     /// Refuses the session flags that `command` has no use for (given before a subcommand,
     /// they are parsed whatever it is): given, they would be silently ignored.
@@ -327,15 +341,25 @@ impl SessionArgs {
             ("--set", !self.files.set.is_empty()),
             ("--mouse", self.mouse),
         ];
-        let unused: Vec<&str> = given
-            .iter()
-            .filter(|(flag, on)| *on && !uses.contains(flag))
-            .map(|(flag, _)| *flag)
-            .collect();
-        if unused.is_empty() {
-            Ok(())
-        } else {
-            Err(format!("{command} does not use {}", unused.join(", ")))
-        }
+        refuse(command, &given, uses)
+    }
+}
+
+impl EvalArgs {
+    /// Refuses the report's flags, which only `--no-ui` uses: the interactive session would
+    /// ignore them.
+    pub fn refuse_report_flags(&self) -> Result<(), String> {
+        let given = [
+            ("--episodes", self.episodes.is_some()),
+            ("--seed", self.seed.is_some()),
+            ("--json", self.json),
+            ("--trace", self.trace.is_some()),
+        ];
+        refuse(
+            "eval without --no-ui (the interactive session, which runs until you quit)",
+            &given,
+            &[],
+        )
+        .map_err(|e| format!("{e}: add --no-ui for a report"))
     }
 }

@@ -77,19 +77,18 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let ctrl = resolve_controller(session, &cfg)?;
     // Set before the trace is made, so that no Ctrl-C falls between the two.
     let guard = args.trace.as_ref().map(|_| TraceGuard::install());
-    let (mut trace, created) = match (&args.trace, &guard) {
+    let mut trace = match (&args.trace, &guard) {
         (Some(p), Some(g)) => {
             let (file, created) = open_trace(p)?;
             if created {
                 g.writing(p);
             }
-            let named = Named {
+            Some(Named {
                 inner: std::io::BufWriter::new(file),
                 path: p.display().to_string(),
-            };
-            (Some(named), created.then_some(p))
+            })
         }
-        _ => (None, None),
+        _ => None,
     };
     let started = std::time::Instant::now();
     let t: Option<&mut dyn Write> = trace.as_mut().map(|w| w as &mut dyn Write);
@@ -110,15 +109,14 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
         Err(e) => {
             // A trace this command created and could not finish would be refused by the
             // same command run again: it goes with the failure.
-            if let (Some(p), Some(g)) = (created, &guard) {
-                g.settle(TraceGuard::IDLE);
-                let _ = std::fs::remove_file(p);
+            if let Some(g) = &guard {
+                g.finish(false);
             }
             return Err(e);
         }
     };
     if let Some(g) = &guard {
-        g.settle(TraceGuard::WHOLE);
+        g.finish(true);
     }
     let elapsed = started.elapsed().as_secs_f64();
     let mut out = std::io::stdout().lock();
@@ -240,20 +238,22 @@ impl TraceGuard {
         self.shared.0.store(Self::WRITING, Ordering::SeqCst);
     }
 
-    /// The trace is whole (or, `IDLE`, is being removed by the failure): Ctrl-C leaves it.
-    /// If Ctrl-C came first, its handler is removing the trace and ends the process: wait.
-    fn settle(&self, to: u8) {
-        let state = &self.shared.0;
-        if state.load(Ordering::SeqCst) == Self::IDLE {
-            return;
-        }
-        if state
-            .compare_exchange(Self::WRITING, to, Ordering::SeqCst, Ordering::SeqCst)
-            .is_err()
-        {
-            loop {
-                std::thread::park();
+    /// The evaluation is over: a `whole` trace is left to the user (Ctrl-C no longer touches
+    /// it), an unfinished one of ours removed. If Ctrl-C came first, its handler is removing
+    /// the trace and ends the process: wait.
+    fn finish(&self, whole: bool) {
+        let (state, path) = &*self.shared;
+        let to = if whole { Self::WHOLE } else { Self::IDLE };
+        match state.compare_exchange(Self::WRITING, to, Ordering::SeqCst, Ordering::SeqCst) {
+            Ok(_) if !whole => {
+                if let Some(p) = path.get() {
+                    let _ = std::fs::remove_file(p);
+                }
             }
+            Ok(_) | Err(Self::IDLE) => {}
+            Err(_) => loop {
+                std::thread::park();
+            },
         }
     }
 }

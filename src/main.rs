@@ -16,24 +16,7 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
             "eval --no-ui",
             &["--map", "--policy", "--controller", "--config", "--set"],
         )?,
-        Some(Command::Eval(a)) => {
-            let headless_only: Vec<&str> = [
-                ("--episodes", a.episodes.is_some()),
-                ("--seed", a.seed.is_some()),
-                ("--json", a.json),
-                ("--trace", a.trace.is_some()),
-            ]
-            .iter()
-            .filter(|(_, given)| *given)
-            .map(|(flag, _)| *flag)
-            .collect();
-            if !headless_only.is_empty() {
-                anyhow::bail!(
-                    "eval without --no-ui (the interactive session, which runs until you quit) does not use {}: add --no-ui for a report",
-                    headless_only.join(", ")
-                );
-            }
-        }
+        Some(Command::Eval(a)) => a.refuse_report_flags().map_err(anyhow::Error::msg)?,
         Some(Command::Train(a)) if a.no_ui => unused("train --no-ui", &["--config", "--set"])?,
         // Its stages name its maps, and it drives its own actor.
         Some(Command::Train(_)) => {
@@ -137,9 +120,6 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
 /// The session's map, policy and controller, checked before the terminal is needed (the
 /// worker loads them again once it runs).
 fn check_session_flags(s: &SessionArgs, cfg: &Config) -> anyhow::Result<()> {
-    if s.policy.is_some() && s.controller.is_some() {
-        anyhow::bail!("give either --controller or --policy, not both");
-    }
     if let Some(m) = &s.map {
         if m == "all" || m.starts_with("gen:") {
             anyhow::bail!(
@@ -148,17 +128,9 @@ fn check_session_flags(s: &SessionArgs, cfg: &Config) -> anyhow::Result<()> {
         }
         navtui::map::Map::resolve(m)?;
     }
-    if let Some(p) = &s.policy {
-        navtui::policy::Policy::load(p, &cfg.sim)?;
-    }
-    if let Some(c) = &s.controller
-        && navtui::controller::classical(c, &cfg.sim).is_none()
-    {
-        anyhow::bail!(
-            "unknown controller `{c}` (known: {})",
-            navtui::controller::CLASSICAL.join(", ")
-        );
-    }
+    // The headless evaluation's own check: both given, an unknown name, a policy that
+    // does not load.
+    headless::resolve_controller(s, cfg)?;
     Ok(())
 }
 
