@@ -76,7 +76,11 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
     // Set before the trace is made, so that no Ctrl-C falls between the two.
-    let guard = args.trace.as_ref().map(|_| TraceGuard::install());
+    let guard = args
+        .trace
+        .as_ref()
+        .map(|_| TraceGuard::install())
+        .transpose()?;
     let mut trace = match (&args.trace, &guard) {
         (Some(p), Some(g)) => {
             let (file, created) = open_trace(p)?;
@@ -195,7 +199,7 @@ fn open_trace(p: &std::path::Path) -> anyhow::Result<(std::fs::File, bool)> {
     }
 }
 
-/// Ctrl-C during an evaluation removes the trace it was writing: a part of one would be taken
+/// A stop signal during an evaluation (Ctrl-C, SIGTERM, SIGHUP: `crate::signals`) removes the trace it was writing: a part of one would be taken
 /// for the whole (and refused by the same command run again). One state, changed only by
 /// compare-and-swap, so the handler and the finishing evaluation never both act: a whole
 /// trace is never removed, an interrupted one never reported.
@@ -210,12 +214,11 @@ impl TraceGuard {
     const WHOLE: u8 = 2;
     const INTERRUPTED: u8 = 3;
 
-    fn install() -> TraceGuard {
+    fn install() -> anyhow::Result<TraceGuard> {
         let shared = Arc::new((AtomicU8::new(Self::IDLE), OnceLock::new()));
         let theirs = Arc::clone(&shared);
-        // Fails only where a handler is set already (one process, one evaluation): Ctrl-C
-        // then does what that one does.
-        let _ = ctrlc::set_handler(move || {
+        // The eval takes no other watch: what fails here is the process, not a second handler.
+        let installed = crate::signals::watch(move |stop| {
             let (state, path) = &*theirs;
             let ours = state.compare_exchange(
                 Self::WRITING,
@@ -225,11 +228,16 @@ impl TraceGuard {
             );
             if let (Ok(_), Some(p)) = (ours, path.get()) {
                 let _ = std::fs::remove_file(p);
-                eprintln!("\ninterrupted: the unfinished trace is removed");
+                let by = match stop {
+                    crate::signals::Stop::Interrupt => String::new(),
+                    other => format!(" by {}", other.name()),
+                };
+                eprintln!("\ninterrupted{by}: the unfinished trace is removed");
             }
-            std::process::exit(130);
+            std::process::exit(stop.exit_code());
         });
-        TraceGuard { shared }
+        installed?;
+        Ok(TraceGuard { shared })
     }
 
     /// The trace at `p` is this command's, being written.

@@ -19,7 +19,8 @@
 //! - [`worker`]: the thread that owns env + agent: commands in, reports and snapshots out.
 //! - [`ui`]: the interactive session (app state, keymap, views), drawn from snapshots only.
 //! - [`report`]: Table 2 over seeds, training curves, and the pictures (plotters).
-//! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands.
+//! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands; [`signals`]: stopping on
+//!   SIGINT, SIGTERM and SIGHUP.
 
 pub mod cli;
 pub mod config;
@@ -37,6 +38,7 @@ pub mod policy;
 pub mod report;
 pub mod rl;
 pub mod seed;
+pub mod signals;
 pub mod sim;
 pub mod ui;
 pub mod worker;

@@ -29,7 +29,7 @@ fn run(cli: Cli) -> anyhow::Result<i32> {
     match &cli.command {
         Some(Command::Eval(args)) if args.no_ui => headless::eval(&session, args).map(|_| 0),
         Some(Command::Train(args)) if args.no_ui => match headless::train::train(&session, args)? {
-            headless::train::Ended::Interrupted => Ok(130),
+            headless::train::Ended::Interrupted => Ok(navtui::signals::exit_code()),
             _ => Ok(0),
         },
         Some(Command::Maps(args)) => headless::maps(args).map(|_| 0),
@@ -114,7 +114,7 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
         return Ok(2);
     }
     navtui::ui::run(w, s.mouse)?;
-    Ok(0)
+    Ok(navtui::signals::received().map_or(0, navtui::signals::Stop::exit_code))
 }
 
 /// The session's map, policy and controller, checked before the terminal is needed (the

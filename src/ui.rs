@@ -17,6 +17,8 @@ use crossterm::terminal::{
 use ratatui::Terminal;
 use ratatui::backend::CrosstermBackend;
 use std::io::Stdout;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// UI frames are drawn at most this often (30 per second).
@@ -66,13 +68,25 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let color = std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     let mut app = App::new(w.policies_dir.clone(), mouse, color);
     let handle = worker::spawn(w)?;
+    // SIGTERM or SIGHUP (or a SIGINT from `kill`: in raw mode Ctrl-C is a key) quits as `q`
+    // does, so the terminal is put back; the process's status then names the signal.
+    let signalled = Arc::new(AtomicBool::new(false));
+    let raise = Arc::clone(&signalled);
+    crate::signals::watch(move |stop| {
+        raise.store(true, Ordering::SeqCst);
+        // On a terminal that has gone (SIGHUP), crossterm's read spins inside its poll and
+        // the loop never sees the flag; the session ends anyway, as the signal's default
+        // would have ended it.
+        std::thread::sleep(Duration::from_secs(2));
+        std::process::exit(stop.exit_code());
+    })?;
     let (guard, mut terminal) = setup(mouse)?;
     let size = terminal.size()?;
     app.update(Msg::Resize(size.width, size.height));
     let mut last_draw = Instant::now() - FRAME;
     let mut dirty = true;
     let mut fatal = None;
-    while !app.quit {
+    while !app.quit && !signalled.load(Ordering::SeqCst) {
         let timeout = FRAME.saturating_sub(last_draw.elapsed());
         // Every event waiting is handled before the next frame (four quick `+` are four
         // steps of speed, not one per frame).
@@ -92,7 +106,9 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
                 }
                 dirty = true;
             }
-            if app.quit {
+            // A closed terminal can keep the poll answering at once: the signal it sent
+            // (SIGHUP) has to be able to end this loop too.
+            if app.quit || signalled.load(Ordering::SeqCst) {
                 break;
             }
         }
@@ -114,10 +130,11 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
             dirty = false;
         }
     }
-    let _ = handle.commands.send(Command::Quit);
-    let _ = handle.thread.join();
+    // The terminal first: the worker may be in the middle of a selection's evaluation.
     drop(terminal);
     drop(guard);
+    let _ = handle.commands.send(Command::Quit);
+    let _ = handle.thread.join();
     match fatal {
         Some(m) => Err(anyhow::anyhow!("{m}")),
         None => Ok(()),

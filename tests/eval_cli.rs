@@ -354,16 +354,30 @@ fn generated_maps_are_written_as_files_and_evaluated_one_map_per_episode() {
 
 #[test]
 fn ctrl_c_removes_the_trace_it_interrupts() {
-    let dir = common::tmp_dir("trace", "interrupt");
+    interrupted_trace("interrupt", "INT", 130, "interrupted: the unfinished trace");
+}
+
+#[test]
+fn sigterm_removes_the_trace_it_interrupts() {
+    interrupted_trace(
+        "term",
+        "TERM",
+        143,
+        "interrupted by SIGTERM: the unfinished trace",
+    );
+}
+
+/// `signal` during `eval --trace` removes the trace and exits with `code`, saying `says`.
+fn interrupted_trace(name: &str, signal: &str, code: i32, says: &str) {
+    let dir = common::tmp_dir("trace", name);
     let trace = dir.join("t.jsonl");
     let t = trace.to_str().unwrap();
     // Long enough to be interrupted: minutes of episodes, stopped within a second.
-    let child = Command::new(env!("CARGO_BIN_EXE_navtui"))
-        .args(straight_on_env2("1000000", t))
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_navtui"));
+    cmd.args(straight_on_env2("1000000", t))
         .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+        .stderr(std::process::Stdio::piped());
+    let child = common::with_stop_signals(&mut cmd, &[]).spawn().unwrap();
     /// Kills the evaluation if the test fails before it ends (it would run for minutes).
     struct Reap(Option<std::process::Child>);
     impl Drop for Reap {
@@ -381,17 +395,11 @@ fn ctrl_c_removes_the_trace_it_interrupts() {
         assert!(started.elapsed().as_secs() < 20, "no trace written");
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let id = child.0.as_ref().unwrap().id().to_string();
-    let kill = Command::new("kill").args(["-INT", &id]).status().unwrap();
-    assert!(kill.success());
+    common::send(child.0.as_ref().unwrap().id(), signal);
     let out = child.0.take().unwrap().wait_with_output().unwrap();
-    assert_eq!(
-        out.status.code(),
-        Some(130),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unfinished trace is removed"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(code), "{err}");
+    assert!(err.contains(says), "{err}");
     assert!(!trace.exists(), "the partial trace is gone");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -417,18 +417,45 @@ fn policy_files_refused_with_reasons() {
 
 #[test]
 fn ctrl_c_saves_a_checkpoint_and_exits_130() {
-    let dir = tmp("sigint");
+    stops_with_a_checkpoint("sigint", "INT", 130);
+}
+
+#[test]
+fn sigterm_saves_a_checkpoint_and_exits_143() {
+    stops_with_a_checkpoint("sigterm", "TERM", 143);
+}
+
+#[test]
+fn sighup_saves_a_checkpoint_and_exits_129() {
+    stops_with_a_checkpoint("sighup", "HUP", 129);
+}
+
+/// Kills its child if the test fails before it ends (it would train for minutes).
+struct Reap(std::process::Child);
+
+impl Drop for Reap {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A long run in `dir`, started with `ignored` signals ignored, once its log has three
+/// episodes.
+fn long_run(dir: &Path, ignored: &'static [i32]) -> Reap {
     let cfg = dir.join("cfg.toml");
     std::fs::write(&cfg, small(100_000).to_toml()).unwrap();
-    let stem = dir.join("run");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_navtui"))
-        .args(["train", "--no-ui", "--seed", "1", "--config"])
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_navtui"));
+    cmd.args(["train", "--no-ui", "--seed", "1", "--config"])
         .arg(&cfg)
         .arg("--out")
-        .arg(&stem)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+        .arg(dir.join("run"))
+        .stderr(std::process::Stdio::piped());
+    let child = Reap(
+        common::with_stop_signals(&mut cmd, ignored)
+            .spawn()
+            .unwrap(),
+    );
     let csv = dir.join("run.csv");
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
     while std::fs::read_to_string(&csv).map_or(0, |s| s.lines().count()) < 4 {
@@ -438,19 +465,40 @@ fn ctrl_c_saves_a_checkpoint_and_exits_130() {
         );
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
-    let killed = Command::new("kill")
-        .arg("-INT")
-        .arg(child.id().to_string())
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
+    child
+}
+
+/// `signal` stops a run after its episode, with a checkpoint the log agrees with, and `code`.
+fn stops_with_a_checkpoint(name: &str, signal: &str, code: i32) {
+    let dir = tmp(name);
+    let mut child = long_run(&dir, &[]);
+    common::send(child.0.id(), signal);
+    let status = child.0.wait().unwrap();
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(code), "{err}");
+    assert!(err.contains("saving a checkpoint"), "{err}");
     let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
     assert!(t.episode >= 3);
+    let csv = dir.join("run.csv");
     let rows = std::fs::read_to_string(&csv).unwrap().lines().count() as u64 - 1;
     assert_eq!(rows, t.episode, "the log matches the checkpoint");
     assert!(dir.join("run.safetensors").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_signal_started_ignored_stays_ignored() {
+    // `nohup navtui train ...` ignores SIGHUP; a script's `navtui train ... &` SIGINT.
+    let dir = tmp("nohup");
+    let mut child = long_run(&dir, &[libc::SIGHUP, libc::SIGINT]);
+    common::send(child.0.id(), "HUP");
+    common::send(child.0.id(), "INT");
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    assert!(child.0.try_wait().unwrap().is_none(), "the run stopped");
+    common::send(child.0.id(), "TERM");
+    assert_eq!(child.0.wait().unwrap().code(), Some(143));
+    assert!(dir.join("run.ckpt.safetensors").exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # End-to-end check of the interactive session as a person would do it: the release binary
 # under tmux at 120 x 40; keys 2, space, ., ?, Esc, q; the pane captured after each and checked;
-# the process must exit with 0. Run by .ci/run after `cargo test --release`.
+# the process must exit with 0; then live training, and the session ended by SIGTERM and by its
+# terminal closing. Run by .ci/run after `cargo test --release`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # The binary `cargo test --release` built, wherever CARGO_TARGET_DIR puts it (relative to
@@ -104,6 +105,38 @@ else
   failed=$((failed + 1))
 fi
 tmux send-keys -t "$S" q
+
+# A signal ends the session as q does: SIGTERM puts the terminal back (canonical mode again)
+# and the status names it (143); a terminal that closes (SIGHUP) takes the session with it.
+tmux kill-session -t "$S" 2>/dev/null || true
+rm -f "$OUT/exit"
+tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && '$BIN' --controller apf; echo \$? > '$OUT/exit'; stty -a > '$OUT/stty'; sleep 30"
+wait_for "a session to signal opens" "map +Env-1"
+pid=$(pgrep -P "$(tmux display -p -t "$S" '#{pane_pid}')" -x navtui || true)
+kill -TERM "$pid" 2>/dev/null || true
+for _ in $(seq 1 50); do [ -s "$OUT/stty" ] && break; sleep 0.1; done
+code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+if [ "$code" = 143 ] && grep -Eq '(^| )icanon' "$OUT/stty"; then
+  echo "ok: SIGTERM quits with 143 and the terminal restored"
+  passed=$((passed + 1))
+else
+  echo "FAILED: after SIGTERM, exit code $code, terminal: $(grep -Eo -- '-?icanon' "$OUT/stty" 2>/dev/null)"
+  failed=$((failed + 1))
+fi
+tmux kill-session -t "$S" 2>/dev/null || true
+tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && exec '$BIN' --controller apf"
+wait_for "a session to close opens" "map +Env-1"
+pid=$(tmux display -p -t "$S" '#{pane_pid}')
+tmux kill-session -t "$S"
+for _ in $(seq 1 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+if kill -0 "$pid" 2>/dev/null; then
+  echo "FAILED: the session outlived its terminal (pid $pid)"
+  kill -KILL "$pid" 2>/dev/null || true
+  failed=$((failed + 1))
+else
+  echo "ok: the session ends with its terminal"
+  passed=$((passed + 1))
+fi
 
 echo "tui smoke: $passed passed, $failed failed"
 [ "$failed" = 0 ]

@@ -182,7 +182,7 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
     });
     if interrupted.load(Ordering::SeqCst) {
         eprintln!("interrupted: checkpoints saved; run the same command again to go on");
-        return Ok(130);
+        return Ok(crate::signals::exit_code());
     }
     let errors = errors.into_inner().expect("errors");
     if !errors.is_empty() {

@@ -1,5 +1,5 @@
 //! `navtui train --no-ui`: the training loop with its logs, progress bar, selection, policy
-//! files and checkpoints, stoppable with Ctrl-C (checkpoint saved, exit 130).
+//! files and checkpoints, stoppable with Ctrl-C, SIGTERM or SIGHUP (checkpoint saved, exit 130, 143, 129).
 
 use crate::cli::{SessionArgs, TrainArgs};
 use crate::config::Config;
@@ -365,21 +365,24 @@ impl Progress {
     }
 }
 
-/// A flag Ctrl-C raises: runs finish their episode, save a checkpoint and stop. A second
-/// Ctrl-C exits at once (130) without one.
+/// A flag a stop signal raises (Ctrl-C, SIGTERM, SIGHUP: `crate::signals`): runs finish their
+/// episode, save a checkpoint and stop. A second signal exits at once without one.
 pub fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = Arc::clone(&interrupted);
-    ctrlc::set_handler(move || {
+    crate::signals::watch(move |stop| {
+        let by = match stop {
+            crate::signals::Stop::Interrupt => String::new(),
+            other => format!(" by {}", other.name()),
+        };
         if flag.swap(true, Ordering::SeqCst) {
-            eprintln!("\ninterrupted twice: exiting without a checkpoint");
-            std::process::exit(130);
+            eprintln!("\ninterrupted twice{by}: exiting without a checkpoint");
+            std::process::exit(crate::signals::exit_code());
         }
         eprintln!(
-            "\ninterrupted: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)"
+            "\ninterrupted{by}: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)"
         );
-    })
-    .context("installing the Ctrl-C handler")?;
+    })?;
     Ok(interrupted)
 }
 

@@ -37,3 +37,36 @@ pub fn same_files(dir: &Path, a: &str, b: &str, exts: &[&str], what: &str) {
         );
     }
 }
+
+/// Starts `cmd` with SIGINT, SIGTERM and SIGHUP at their defaults but for those in `ignored`,
+/// which it starts ignored (as `nohup` and a script's `&` do). navtui leaves an ignored
+/// signal ignored, so a test run as a background job, whose SIGINT is ignored from the start,
+/// would otherwise pass that on to the command it tests.
+pub fn with_stop_signals<'a>(cmd: &'a mut Command, ignored: &'static [i32]) -> &'a mut Command {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure calls only signal(2), which is async-signal-safe, between fork and
+    // exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            for s in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
+                let to = if ignored.contains(&s) {
+                    libc::SIG_IGN
+                } else {
+                    libc::SIG_DFL
+                };
+                libc::signal(s, to);
+            }
+            Ok(())
+        })
+    }
+}
+
+/// Sends `signal` (`INT`, `TERM`, `HUP`) to `pid`.
+pub fn send(pid: u32, signal: &str) {
+    let sent = Command::new("kill")
+        .arg(format!("-{signal}"))
+        .arg(pid.to_string())
+        .status()
+        .unwrap();
+    assert!(sent.success(), "kill -{signal} {pid}");
+}
