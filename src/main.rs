@@ -90,6 +90,15 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
         }
         _ => None,
     };
+    if s.policy.is_none() && policy.is_some() {
+        // Checked here, as a named one is, so that a world it does not fit (`--set
+        // sim.beams=30`) is said before the terminal is taken over, with the way round.
+        navtui::policy::load_controller("default", &cfg.sim).map_err(|e| {
+            anyhow::anyhow!(
+                "{e:#}\n(policies/default is the session's policy when none is named: name another with --policy, or a controller with --controller)"
+            )
+        })?;
+    }
     let w = WorkerConfig {
         cfg,
         seed,

@@ -178,6 +178,12 @@ fn flags_a_command_does_not_use_are_refused_not_ignored() {
         "unknown controller `bogus`",
     );
     refused(&["--map", "/nonexistent.toml"], "/nonexistent.toml");
+    // The default policy, taken when none is named, is checked against the world as a
+    // named one is; a controller or a training run does not load it.
+    refused(
+        &["--set", "sim.beams=30"],
+        "trained with 20 beams, the simulator has 30\n(policies/default is the session's policy when none is named",
+    );
     // After it, a command that has no use for them does not parse them at all, and its help
     // does not list them.
     for args in [
@@ -434,6 +440,8 @@ fn a_policy_refuses_a_simulator_it_was_not_trained_for_and_the_session_needs_a_t
         &["eval"][..],
         &["--map", "env2"],
         &["train", "--experiment", "4"],
+        &["--controller", "apf", "--set", "sim.beams=30"],
+        &["train", "--set", "sim.beams=30"],
     ] {
         let (code, err) = navtui(args);
         assert_eq!(code, 2, "{args:?}: {err}");
