@@ -135,7 +135,7 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     } else {
         write!(out, "{}", table(&reports))?;
     }
-    eprintln!("evaluated in {elapsed:.2} s");
+    crate::say!("evaluated in {elapsed:.2} s");
     Ok(())
 }
 
@@ -232,7 +232,7 @@ impl TraceGuard {
                     crate::signals::Stop::Interrupt => String::new(),
                     other => format!(" by {}", other.name()),
                 };
-                eprintln!("\ninterrupted{by}: the unfinished trace is removed");
+                crate::say!("\ninterrupted{by}: the unfinished trace is removed");
             }
             std::process::exit(stop.exit_code());
         });
@@ -247,8 +247,8 @@ impl TraceGuard {
     }
 
     /// The evaluation is over: a `whole` trace is left to the user (Ctrl-C no longer touches
-    /// it), an unfinished one of ours removed. If Ctrl-C came first, its handler is removing
-    /// the trace and ends the process: wait.
+    /// it), an unfinished one of ours removed. If a signal came first, its handler is
+    /// removing the trace and ends the process: wait.
     fn finish(&self, whole: bool) {
         let (state, path) = &*self.shared;
         let to = if whole { Self::WHOLE } else { Self::IDLE };
@@ -259,9 +259,12 @@ impl TraceGuard {
                 }
             }
             Ok(_) | Err(Self::IDLE) => {}
-            Err(_) => loop {
-                std::thread::park();
-            },
+            Err(_) => {
+                // Bounded: should that thread have died, the process still ends as the
+                // signal asked.
+                std::thread::sleep(std::time::Duration::from_secs(5));
+                std::process::exit(crate::signals::exit_code());
+            }
         }
     }
 }
@@ -435,7 +438,7 @@ pub fn maps(args: &MapsArgs) -> anyhow::Result<()> {
                 }
                 crate::fsio::write_atomic(path, text.as_bytes())
                     .with_context(|| format!("{}: cannot write", path.display()))?;
-                eprintln!(
+                crate::say!(
                     "wrote {} ({} obstacles)",
                     path.display(),
                     map.obstacles.len()

@@ -22,6 +22,17 @@
 //! - [`cli`]: clap types; [`headless`]: the `--no-ui` commands; [`signals`]: stopping on
 //!   SIGINT, SIGTERM and SIGHUP.
 
+/// `eprintln!` that a closed stderr does not panic: after SIGHUP (the terminal gone), or with
+/// the reader of `2>&1 | tee` dead, a command still has a checkpoint to save, a trace to
+/// remove and a status to exit with.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod cli;
 pub mod config;
 pub mod controller;

@@ -117,7 +117,7 @@ fn open_session(s: &SessionArgs, mode: Mode, train: Option<&TrainArgs>) -> anyho
     use std::io::IsTerminal;
     let dumb = std::env::var("TERM").is_ok_and(|t| t == "dumb");
     if dumb || !(std::io::stdout().is_terminal() && std::io::stdin().is_terminal()) {
-        eprintln!(
+        navtui::say!(
             "error: the interactive session needs a terminal (stdin and stdout, TERM not dumb); for a headless run add --no-ui"
         );
         return Ok(2);
@@ -172,7 +172,7 @@ fn main() {
             std::process::exit(0)
         }
         Err(e) => {
-            eprintln!("error: {}", printable(&format!("{e:#}")));
+            navtui::say!("error: {}", printable(&format!("{e:#}")));
             std::process::exit(1);
         }
     }

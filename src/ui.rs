@@ -69,16 +69,26 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let mut app = App::new(w.policies_dir.clone(), mouse, color);
     let handle = worker::spawn(w)?;
     // SIGTERM or SIGHUP (or a SIGINT from `kill`: in raw mode Ctrl-C is a key) quits as `q`
-    // does, so the terminal is put back; the process's status then names the signal.
+    // does, so the terminal is put back; the process's status then names the signal. A
+    // signal once the loop has ended (the worker finishing a step), or a second one, exits at
+    // once.
     let signalled = Arc::new(AtomicBool::new(false));
-    let raise = Arc::clone(&signalled);
+    let ended = Arc::new(AtomicBool::new(false));
+    let (raise, loop_ended) = (Arc::clone(&signalled), Arc::clone(&ended));
     crate::signals::watch(move |stop| {
-        raise.store(true, Ordering::SeqCst);
+        if loop_ended.load(Ordering::SeqCst) || raise.swap(true, Ordering::SeqCst) {
+            std::process::exit(stop.exit_code());
+        }
         // On a terminal that has gone (SIGHUP), crossterm's read spins inside its poll and
         // the loop never sees the flag; the session ends anyway, as the signal's default
         // would have ended it.
-        std::thread::sleep(Duration::from_secs(2));
-        std::process::exit(stop.exit_code());
+        let loop_ended = Arc::clone(&loop_ended);
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_secs(2));
+            if !loop_ended.load(Ordering::SeqCst) {
+                std::process::exit(stop.exit_code());
+            }
+        });
     })?;
     let (guard, mut terminal) = setup(mouse)?;
     let size = terminal.size()?;
@@ -130,10 +140,20 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
             dirty = false;
         }
     }
+    ended.store(true, Ordering::SeqCst);
     // The terminal first: the worker may be in the middle of a selection's evaluation.
     drop(terminal);
     drop(guard);
     let _ = handle.commands.send(Command::Quit);
+    let busy = Instant::now() + Duration::from_millis(300);
+    while !handle.thread.is_finished() && Instant::now() < busy {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if !handle.thread.is_finished() {
+        crate::say!(
+            "navtui: the worker is finishing its step (a selection's evaluation takes a while); Ctrl-C stops it at once"
+        );
+    }
     let _ = handle.thread.join();
     match fatal {
         Some(m) => Err(anyhow::anyhow!("{m}")),

@@ -367,7 +367,13 @@ fn sigterm_removes_the_trace_it_interrupts() {
     );
 }
 
-/// `signal` during `eval --trace` removes the trace and exits with `code`, saying `says`.
+#[test]
+fn sighup_with_stderr_gone_removes_the_trace() {
+    interrupted_trace("hup", "HUP", 129, "");
+}
+
+/// `signal` during `eval --trace` removes the trace and exits with `code`, saying `says`
+/// (or, if `says` is empty, with its stderr closed: as on a terminal that has gone).
 fn interrupted_trace(name: &str, signal: &str, code: i32, says: &str) {
     let dir = common::tmp_dir("trace", name);
     let trace = dir.join("t.jsonl");
@@ -394,6 +400,9 @@ fn interrupted_trace(name: &str, signal: &str, code: i32, says: &str) {
     while std::fs::metadata(&trace).map_or(0, |m| m.len()) == 0 {
         assert!(started.elapsed().as_secs() < 20, "no trace written");
         std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    if says.is_empty() {
+        drop(child.0.as_mut().unwrap().stderr.take());
     }
     common::send(child.0.as_ref().unwrap().id(), signal);
     let out = child.0.take().unwrap().wait_with_output().unwrap();

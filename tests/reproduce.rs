@@ -436,3 +436,58 @@ fn plot_draws_paths_where_the_trace_says_and_curves_as_svg() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_signal_once_the_runs_are_trained_ends_the_study_at_once() {
+    // Nothing is left to save: the evaluations and tables are made again by the same command.
+    let root = tmp("signal");
+    let cfg = tiny_config(&root);
+    let out = root.join("s");
+    let mut cmd = Command::new(BIN);
+    cmd.args([
+        "reproduce",
+        "--no-ui",
+        "--out",
+        out.to_str().unwrap(),
+        "--experiments",
+        "1",
+        "--seeds",
+        "1",
+        "--episodes",
+        "10",
+        // Evaluations of minutes.
+        "--eval-episodes",
+        "1000000",
+        "--config",
+        cfg.to_str().unwrap(),
+    ])
+    .stderr(Stdio::piped());
+    let mut child = common::with_stop_signals(&mut cmd, &[]).spawn().unwrap();
+    let err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut said = Vec::new();
+    for line in std::io::BufRead::lines(err) {
+        let line = line.unwrap();
+        let trained = line.contains("exp1-seed1: finished");
+        said.push(line);
+        if trained {
+            break;
+        }
+    }
+    common::send(child.id(), "TERM");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(20);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("still evaluating 20 s after SIGTERM: {said:?}");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(143), "{said:?}");
+    assert!(out.join("exp1-seed1.safetensors").is_file());
+    assert!(!out.join("table2.md").exists());
+    let _ = std::fs::remove_dir_all(&root);
+}

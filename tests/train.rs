@@ -488,6 +488,24 @@ fn stops_with_a_checkpoint(name: &str, signal: &str, code: i32) {
 }
 
 #[test]
+fn a_signal_with_stderr_gone_still_saves_and_exits_with_its_status() {
+    // SIGHUP's case: the terminal has gone, and every message to it fails.
+    let dir = tmp("sighup-gone");
+    let mut child = long_run(&dir, &[]);
+    drop(child.0.stderr.take());
+    common::send(child.0.id(), "HUP");
+    assert_eq!(child.0.wait().unwrap().code(), Some(129));
+    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
+    let rows = std::fs::read_to_string(dir.join("run.csv"))
+        .unwrap()
+        .lines()
+        .count() as u64
+        - 1;
+    assert_eq!(rows, t.episode, "the log matches the checkpoint");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_signal_started_ignored_stays_ignored() {
     // `nohup navtui train ...` ignores SIGHUP; a script's `navtui train ... &` SIGINT.
     let dir = tmp("nohup");

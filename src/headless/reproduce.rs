@@ -124,7 +124,8 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
         }
     }
     let threads2 = jobs.min(todo.len().max(1)) < cores;
-    let interrupted = super::train::interrupt_flag()?;
+    let stop = super::train::interrupt_flag()?;
+    let interrupted = stop.raised();
     let terminal = std::io::stderr().is_terminal();
     let multi = indicatif::MultiProgress::new();
     if !terminal {
@@ -158,7 +159,7 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
                         session,
                         args,
                         threads2,
-                        &interrupted,
+                        interrupted,
                         &progress,
                     ) {
                         Ok(Some(line)) => {
@@ -166,13 +167,13 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
                             if terminal {
                                 let _ = multi.println(&line);
                             } else {
-                                eprintln!("{line}");
+                                crate::say!("{line}");
                             }
                         }
                         Ok(None) => multi.remove(&progress.bar),
                         Err(e) => {
                             multi.remove(&progress.bar);
-                            eprintln!("{}: {e:#}", r.name());
+                            crate::say!("{}: {e:#}", r.name());
                             errors.lock().expect("errors").push(r.name());
                         }
                     }
@@ -181,9 +182,11 @@ pub fn reproduce(session: &SessionArgs, args: &ReproduceArgs) -> anyhow::Result<
         }
     });
     if interrupted.load(Ordering::SeqCst) {
-        eprintln!("interrupted: checkpoints saved; run the same command again to go on");
+        crate::say!("interrupted: checkpoints saved; run the same command again to go on");
         return Ok(crate::signals::exit_code());
     }
+    // The evaluations and tables that follow are made again by the same command.
+    stop.nothing_to_save();
     let errors = errors.into_inner().expect("errors");
     if !errors.is_empty() {
         bail!("{} run(s) failed: {}", errors.len(), errors.join(", "));
@@ -389,7 +392,7 @@ fn finished_runs(dir: &Path) -> anyhow::Result<Vec<RunSpec>> {
         if matches!(status(&out, &cfg)?, Status::Finished) {
             found.push(r);
         } else {
-            eprintln!("{}: not finished, left out", out.stem.display());
+            crate::say!("{}: not finished, left out", out.stem.display());
         }
     }
     found.sort_by_key(|r| (r.experiment, r.seed));
@@ -492,7 +495,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
             )?;
         }
     }
-    eprintln!(
+    crate::say!(
         "wrote {}, {}, {} and the trajectory pictures",
         dir.join("table2.md").display(),
         dir.join("table2.json").display(),

@@ -336,8 +336,10 @@ pub fn precision(flag: &str) -> anyhow::Result<crate::nn::Precision> {
 
 pub fn train(session: &SessionArgs, args: &TrainArgs) -> anyhow::Result<Ended> {
     let (mut t, out) = build(session, args)?;
-    let interrupted = interrupt_flag()?;
-    run(&mut t, &out, args.stop_after, &interrupted, true)
+    let stop = interrupt_flag()?;
+    let ended = run(&mut t, &out, args.stop_after, stop.raised(), true);
+    stop.nothing_to_save();
+    ended
 }
 
 /// How a run shows itself: its progress bar (hidden, alone, or one line of `reproduce`'s
@@ -365,25 +367,49 @@ impl Progress {
     }
 }
 
-/// A flag a stop signal raises (Ctrl-C, SIGTERM, SIGHUP: `crate::signals`): runs finish their
-/// episode, save a checkpoint and stop. A second signal exits at once without one.
-pub fn interrupt_flag() -> anyhow::Result<Arc<AtomicBool>> {
-    let interrupted = Arc::new(AtomicBool::new(false));
-    let flag = Arc::clone(&interrupted);
+/// What a stop signal (Ctrl-C, SIGTERM, SIGHUP: `crate::signals`) does to a command that
+/// trains: while it trains, the first raises [`StopFlag::raised`] (runs finish their episode,
+/// save a checkpoint and stop) and a second exits at once without one; once
+/// [`StopFlag::nothing_to_save`] says the training is over, any signal exits at once.
+pub struct StopFlag {
+    raised: Arc<AtomicBool>,
+    training: Arc<AtomicBool>,
+}
+
+impl StopFlag {
+    pub fn raised(&self) -> &AtomicBool {
+        &self.raised
+    }
+
+    pub fn nothing_to_save(&self) {
+        self.training.store(false, Ordering::SeqCst);
+    }
+}
+
+pub fn interrupt_flag() -> anyhow::Result<StopFlag> {
+    let flag = StopFlag {
+        raised: Arc::new(AtomicBool::new(false)),
+        training: Arc::new(AtomicBool::new(true)),
+    };
+    let (raised, training) = (Arc::clone(&flag.raised), Arc::clone(&flag.training));
     crate::signals::watch(move |stop| {
         let by = match stop {
             crate::signals::Stop::Interrupt => String::new(),
             other => format!(" by {}", other.name()),
         };
-        if flag.swap(true, Ordering::SeqCst) {
-            eprintln!("\ninterrupted twice{by}: exiting without a checkpoint");
+        if !training.load(Ordering::SeqCst) {
+            crate::say!("\ninterrupted{by}");
             std::process::exit(crate::signals::exit_code());
         }
-        eprintln!(
-            "\ninterrupted{by}: finishing the episode, then saving a checkpoint (Ctrl-C again to abort)"
+        if raised.swap(true, Ordering::SeqCst) {
+            crate::say!("\ninterrupted again{by}: exiting without a checkpoint");
+            std::process::exit(crate::signals::exit_code());
+        }
+        crate::say!(
+            "\ninterrupted{by}: finishing the episode, then saving a checkpoint (a second signal exits at once, without one)"
         );
     })?;
-    Ok(interrupted)
+    Ok(flag)
 }
 
 /// The loop, shared by the command and the tests.
@@ -437,12 +463,13 @@ pub fn run_with(
             // A hidden bar (stderr not a terminal) drops `println`; logs still want the line.
             if !progress.lines {
             } else if pb.is_hidden() {
-                eprintln!("{line}");
+                crate::say!("{line}");
             } else {
                 pb.println(line);
             }
         }
-        if interrupted.load(Ordering::SeqCst) {
+        // A signal during the last episode (or its selection) stops nothing: the run is whole.
+        if interrupted.load(Ordering::SeqCst) && !t.finished() {
             ended = Ended::Interrupted;
             break;
         }
@@ -456,7 +483,7 @@ pub fn run_with(
     if !progress.lines {
         return Ok(ended);
     }
-    eprintln!(
+    crate::say!(
         "{} after {} episodes ({} steps, {} updates, {:.0} s); policy {}, log {}, checkpoint {}",
         match ended {
             Ended::Finished => "finished",
