@@ -70,11 +70,16 @@ pub fn check_replaceable(path: &Path) -> std::io::Result<()> {
 /// (`.NAME.PID.tmp` whose process is gone), so that a kill during a save of a 16 MB
 /// checkpoint does not leave 16 MB behind for good. A live process's temp file is left alone.
 fn remove_stale_temps(dir: &Path, name: &str) {
+    remove_stale(dir, &format!(".{name}."), ".tmp");
+}
+
+/// Removes the files `PREFIX PID SUFFIX` in `dir` whose process PID is gone (not this one):
+/// the temp files of saves that were killed.
+pub fn remove_stale(dir: &Path, prefix: &str, suffix: &str) {
     // Without /proc there is no telling a dead writer from a live one: leave them.
     if !Path::new("/proc/self").exists() {
         return;
     }
-    let prefix = format!(".{name}.");
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;
     };
@@ -82,8 +87,8 @@ fn remove_stale_temps(dir: &Path, name: &str) {
         let file = e.file_name();
         let Some(pid) = file
             .to_str()
-            .and_then(|f| f.strip_prefix(&prefix))
-            .and_then(|f| f.strip_suffix(".tmp"))
+            .and_then(|f| f.strip_prefix(prefix))
+            .and_then(|f| f.strip_suffix(suffix))
             .and_then(|p| p.parse::<u32>().ok())
         else {
             continue;

@@ -75,7 +75,8 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     let cfg = Config::load_with_overrides(session.files.config.as_deref(), &session.files.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
     let ctrl = resolve_controller(session, &cfg)?;
-    // Set before the trace is made, so that no Ctrl-C falls between the two.
+    // Set before the trace is made, so that a signal after that finds it (one in the
+    // microseconds between its creation and `writing` leaves it, empty).
     let guard = args
         .trace
         .as_ref()

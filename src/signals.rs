@@ -41,6 +41,13 @@ impl Stop {
         }
     }
 
+    /// Whether the signal comes more than once for one event: a terminal that closes sends
+    /// SIGHUP from the shell (to its jobs) and again from the kernel (to the session), a
+    /// fraction of a millisecond apart. Such a repeat is not the user's second signal.
+    pub fn repeats(self) -> bool {
+        self == Stop::Hangup
+    }
+
     /// The shell's status for a command the signal ended: 130, 143, 129.
     pub fn exit_code(self) -> i32 {
         128 + self.number()

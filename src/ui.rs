@@ -70,23 +70,31 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let handle = worker::spawn(w)?;
     // SIGTERM or SIGHUP (or a SIGINT from `kill`: in raw mode Ctrl-C is a key) quits as `q`
     // does, so the terminal is put back; the process's status then names the signal. A
-    // signal once the loop has ended (the worker finishing a step), or a second one, exits at
-    // once.
+    // signal once the terminal is back (the worker finishing a step), or a second one,
+    // exits at once, putting the terminal back itself should the loop not have yet.
     let signalled = Arc::new(AtomicBool::new(false));
-    let ended = Arc::new(AtomicBool::new(false));
-    let (raise, loop_ended) = (Arc::clone(&signalled), Arc::clone(&ended));
+    let restored = Arc::new(AtomicBool::new(false));
+    let (raise, back) = (Arc::clone(&signalled), Arc::clone(&restored));
+    let exit_now = || {
+        restore_terminal();
+        std::process::exit(crate::signals::exit_code());
+    };
     crate::signals::watch(move |stop| {
-        if loop_ended.load(Ordering::SeqCst) || raise.swap(true, Ordering::SeqCst) {
-            std::process::exit(stop.exit_code());
+        let again = raise.swap(true, Ordering::SeqCst);
+        if back.load(Ordering::SeqCst) || (again && !stop.repeats()) {
+            exit_now();
+        }
+        if again {
+            return;
         }
         // On a terminal that has gone (SIGHUP), crossterm's read spins inside its poll and
         // the loop never sees the flag; the session ends anyway, as the signal's default
         // would have ended it.
-        let loop_ended = Arc::clone(&loop_ended);
+        let back = Arc::clone(&back);
         std::thread::spawn(move || {
             std::thread::sleep(Duration::from_secs(2));
-            if !loop_ended.load(Ordering::SeqCst) {
-                std::process::exit(stop.exit_code());
+            if !back.load(Ordering::SeqCst) {
+                exit_now();
             }
         });
     })?;
@@ -140,10 +148,10 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
             dirty = false;
         }
     }
-    ended.store(true, Ordering::SeqCst);
     // The terminal first: the worker may be in the middle of a selection's evaluation.
     drop(terminal);
     drop(guard);
+    restored.store(true, Ordering::SeqCst);
     let _ = handle.commands.send(Command::Quit);
     let busy = Instant::now() + Duration::from_millis(300);
     while !handle.thread.is_finished() && Instant::now() < busy {

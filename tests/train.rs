@@ -506,6 +506,39 @@ fn a_signal_with_stderr_gone_still_saves_and_exits_with_its_status() {
 }
 
 #[test]
+fn a_terminal_closing_sends_sighup_twice_and_the_run_still_saves() {
+    // The shell's SIGHUP to its jobs, then the kernel's as the session ends: one event, not
+    // the user's second signal.
+    let dir = tmp("sighup-twice");
+    let mut child = long_run(&dir, &[]);
+    common::send(child.0.id(), "HUP");
+    common::send(child.0.id(), "HUP");
+    assert_eq!(child.0.wait().unwrap().code(), Some(129));
+    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
+    let rows = std::fs::read_to_string(dir.join("run.csv"))
+        .unwrap()
+        .lines()
+        .count() as u64
+        - 1;
+    assert_eq!(rows, t.episode, "the log matches the checkpoint");
+    assert!(
+        dir.join("run.last.toml").exists(),
+        "the run's files are all saved"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_second_sigterm_exits_at_once_without_a_checkpoint() {
+    let dir = tmp("sigterm-twice");
+    let mut child = long_run(&dir, &[]);
+    common::send(child.0.id(), "TERM");
+    common::send(child.0.id(), "TERM");
+    assert_eq!(child.0.wait().unwrap().code(), Some(143));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_signal_started_ignored_stays_ignored() {
     // `nohup navtui train ...` ignores SIGHUP; a script's `navtui train ... &` SIGINT.
     let dir = tmp("nohup");

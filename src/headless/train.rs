@@ -369,7 +369,7 @@ impl Progress {
 
 /// What a stop signal (Ctrl-C, SIGTERM, SIGHUP: `crate::signals`) does to a command that
 /// trains: while it trains, the first raises [`StopFlag::raised`] (runs finish their episode,
-/// save a checkpoint and stop) and a second exits at once without one; once
+/// save a checkpoint and stop) and a second SIGINT or SIGTERM exits at once without one; once
 /// [`StopFlag::nothing_to_save`] says the training is over, any signal exits at once.
 pub struct StopFlag {
     raised: Arc<AtomicBool>,
@@ -402,11 +402,14 @@ pub fn interrupt_flag() -> anyhow::Result<StopFlag> {
             std::process::exit(crate::signals::exit_code());
         }
         if raised.swap(true, Ordering::SeqCst) {
+            if stop.repeats() {
+                return;
+            }
             crate::say!("\ninterrupted again{by}: exiting without a checkpoint");
             std::process::exit(crate::signals::exit_code());
         }
         crate::say!(
-            "\ninterrupted{by}: finishing the episode, then saving a checkpoint (a second signal exits at once, without one)"
+            "\ninterrupted{by}: finishing the episode, then saving a checkpoint (a second Ctrl-C or SIGTERM exits at once, without one)"
         );
     })?;
     Ok(flag)

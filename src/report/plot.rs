@@ -61,6 +61,16 @@ pub fn curves(series: &[Curve], path: &Path) -> anyhow::Result<()> {
 /// not share it, and cleared first, so that the encoder (which opens it plainly) cannot
 /// write through a link left there.
 fn temp_for(path: &Path, ext: &str) -> anyhow::Result<std::path::PathBuf> {
+    // Those of drawings that were killed (a signal ends `reproduce` at once while it draws).
+    if let (Some(dir), Some(name)) = (path.parent(), path.file_name()) {
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
+        let name = name.to_string_lossy();
+        crate::fsio::remove_stale(dir, &format!("{name}."), &format!(".tmp.{ext}"));
+    }
     let tmp = crate::fsio::with_suffix(path, &format!(".{}.tmp.{ext}", std::process::id()));
     if std::fs::symlink_metadata(&tmp).is_ok() {
         std::fs::remove_file(&tmp).map_err(|e| anyhow!("{}: cannot remove: {e}", tmp.display()))?;
@@ -489,4 +499,27 @@ fn draw_trajectories<DB: DrawingBackend>(
     }
     root.present().map_err(err)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_killed_drawings_temp_file_goes_at_the_next_drawing_a_live_ones_stays() {
+        let dir = std::env::temp_dir().join(format!("navtui-plot-stale-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // No process has pid 4294967295; pid 1 is always alive.
+        let dead = dir.join("c.png.4294967295.tmp.png");
+        let live = dir.join("c.png.1.tmp.png");
+        let other = dir.join("d.png.4294967295.tmp.png");
+        for p in [&dead, &live, &other] {
+            std::fs::write(p, b"partial").unwrap();
+        }
+        let tmp = temp_for(&dir.join("c.png"), "png").unwrap();
+        assert!(!dead.exists() && live.exists() && other.exists());
+        assert!(!tmp.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
