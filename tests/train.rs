@@ -468,6 +468,22 @@ fn long_run(dir: &Path, ignored: &'static [i32]) -> Reap {
     child
 }
 
+/// A stopped run's files in `dir`: a checkpoint past its first episodes that the log agrees
+/// with, the policy and the last actor.
+fn assert_saved(dir: &Path) {
+    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
+    assert!(t.episode >= 3);
+    let csv = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+    assert_eq!(
+        csv.lines().count() as u64 - 1,
+        t.episode,
+        "the log matches the checkpoint"
+    );
+    for f in ["run.safetensors", "run.last.toml"] {
+        assert!(dir.join(f).exists(), "{f}: the run's files are all saved");
+    }
+}
+
 /// `signal` stops a run after its episode, with a checkpoint the log agrees with, and `code`.
 fn stops_with_a_checkpoint(name: &str, signal: &str, code: i32) {
     let dir = tmp(name);
@@ -478,12 +494,7 @@ fn stops_with_a_checkpoint(name: &str, signal: &str, code: i32) {
     std::io::Read::read_to_string(child.0.stderr.as_mut().unwrap(), &mut err).unwrap();
     assert_eq!(status.code(), Some(code), "{err}");
     assert!(err.contains("saving a checkpoint"), "{err}");
-    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
-    assert!(t.episode >= 3);
-    let csv = dir.join("run.csv");
-    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() as u64 - 1;
-    assert_eq!(rows, t.episode, "the log matches the checkpoint");
-    assert!(dir.join("run.safetensors").exists());
+    assert_saved(&dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -495,13 +506,7 @@ fn a_signal_with_stderr_gone_still_saves_and_exits_with_its_status() {
     drop(child.0.stderr.take());
     common::send(child.0.id(), "HUP");
     assert_eq!(child.0.wait().unwrap().code(), Some(129));
-    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
-    let rows = std::fs::read_to_string(dir.join("run.csv"))
-        .unwrap()
-        .lines()
-        .count() as u64
-        - 1;
-    assert_eq!(rows, t.episode, "the log matches the checkpoint");
+    assert_saved(&dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -514,17 +519,7 @@ fn a_terminal_closing_sends_sighup_twice_and_the_run_still_saves() {
     common::send(child.0.id(), "HUP");
     common::send(child.0.id(), "HUP");
     assert_eq!(child.0.wait().unwrap().code(), Some(129));
-    let t = checkpoint::load(&dir.join("run.ckpt.safetensors")).unwrap();
-    let rows = std::fs::read_to_string(dir.join("run.csv"))
-        .unwrap()
-        .lines()
-        .count() as u64
-        - 1;
-    assert_eq!(rows, t.episode, "the log matches the checkpoint");
-    assert!(
-        dir.join("run.last.toml").exists(),
-        "the run's files are all saved"
-    );
+    assert_saved(&dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -549,7 +544,7 @@ fn a_signal_started_ignored_stays_ignored() {
     assert!(child.0.try_wait().unwrap().is_none(), "the run stopped");
     common::send(child.0.id(), "TERM");
     assert_eq!(child.0.wait().unwrap().code(), Some(143));
-    assert!(dir.join("run.ckpt.safetensors").exists());
+    assert_saved(&dir);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
