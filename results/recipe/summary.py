@@ -40,6 +40,8 @@ def experiments(paths, only):
                 continue
             for seed in e["seeds"]:
                 cfg = open(f"{path}/exp{e['experiment']}-seed{seed['seed']}.config.toml").read()
+                # --threads2 changes no result (tests/train.rs): a run on two threads is the same run.
+                cfg = cfg.replace("parallel_update = true", "parallel_update = false")
                 first = configs.setdefault(e["experiment"], (path, cfg))
                 if cfg != first[1]:
                     sys.exit(f"{path}: seed {seed['seed']}'s config differs from {first[0]}'s")
