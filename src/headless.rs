@@ -229,11 +229,10 @@ impl TraceGuard {
             );
             if let (Ok(_), Some(p)) = (ours, path.get()) {
                 let _ = std::fs::remove_file(p);
-                let by = match stop {
-                    crate::signals::Stop::Interrupt => String::new(),
-                    other => format!(" by {}", other.name()),
-                };
-                crate::say!("\ninterrupted{by}: the unfinished trace is removed");
+                crate::say!(
+                    "\ninterrupted{}: the unfinished trace is removed",
+                    stop.by()
+                );
             }
             std::process::exit(stop.exit_code());
         });

@@ -41,9 +41,18 @@ impl Stop {
         }
     }
 
+    /// How a message names it after "interrupted": Ctrl-C needs no name, the others do.
+    pub fn by(self) -> &'static str {
+        match self {
+            Stop::Interrupt => "",
+            Stop::Terminate => " by SIGTERM",
+            Stop::Hangup => " by SIGHUP",
+        }
+    }
+
     /// Whether the signal comes more than once for one event: a terminal that closes sends
     /// SIGHUP from the shell (to its jobs) and again from the kernel (to the session), a
-    /// fraction of a millisecond apart. Such a repeat is not the user's second signal.
+    /// fraction of a millisecond apart (0.3 ms under strace here). Such a repeat is not the user's second signal.
     pub fn repeats(self) -> bool {
         self == Stop::Hangup
     }

@@ -239,10 +239,7 @@ fn checkpoint_stem(name: &str) -> anyhow::Result<&str> {
 /// yet is no other's).
 fn same_file_stem(a: &std::path::Path, b: &std::path::Path) -> bool {
     let resolved = |p: &std::path::Path| {
-        let dir = p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(std::path::Path::new("."));
+        let dir = crate::fsio::dir_of(p);
         Some(dir.canonicalize().ok()?.join(p.file_name()?))
     };
     match (resolved(a), resolved(b)) {
@@ -393,10 +390,7 @@ pub fn interrupt_flag() -> anyhow::Result<StopFlag> {
     };
     let (raised, training) = (Arc::clone(&flag.raised), Arc::clone(&flag.training));
     crate::signals::watch(move |stop| {
-        let by = match stop {
-            crate::signals::Stop::Interrupt => String::new(),
-            other => format!(" by {}", other.name()),
-        };
+        let by = stop.by();
         if !training.load(Ordering::SeqCst) {
             crate::say!("\ninterrupted{by}");
             std::process::exit(crate::signals::exit_code());

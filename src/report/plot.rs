@@ -62,14 +62,13 @@ pub fn curves(series: &[Curve], path: &Path) -> anyhow::Result<()> {
 /// write through a link left there.
 fn temp_for(path: &Path, ext: &str) -> anyhow::Result<std::path::PathBuf> {
     // Those of drawings that were killed (a signal ends `reproduce` at once while it draws).
-    if let (Some(dir), Some(name)) = (path.parent(), path.file_name()) {
-        let dir = if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        };
+    if let Some(name) = path.file_name() {
         let name = name.to_string_lossy();
-        crate::fsio::remove_stale(dir, &format!("{name}."), &format!(".tmp.{ext}"));
+        crate::fsio::remove_stale(
+            crate::fsio::dir_of(path),
+            &format!("{name}."),
+            &format!(".tmp.{ext}"),
+        );
     }
     let tmp = crate::fsio::with_suffix(path, &format!(".{}.tmp.{ext}", std::process::id()));
     if std::fs::symlink_metadata(&tmp).is_ok() {
@@ -93,10 +92,7 @@ fn finish(res: anyhow::Result<()>, tmp: &Path, path: &Path) -> anyhow::Result<()
 /// drawing backend's own error for a missing one is an unreadable debug dump), and refuses a
 /// path that names anything but a regular file.
 fn check_target(path: &Path) -> anyhow::Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
+    let dir = crate::fsio::dir_of(path);
     if !dir.is_dir() {
         std::fs::create_dir_all(dir).map_err(|e| {
             anyhow!(

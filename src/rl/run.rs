@@ -37,14 +37,10 @@ impl Outputs {
     }
     /// The stage checkpoints on disk (a directory that cannot be read has none).
     pub fn stage_checkpoints(&self) -> Vec<PathBuf> {
-        let (Some(dir), Some(name)) = (self.stem.parent(), self.stem.file_name()) else {
+        let Some(name) = self.stem.file_name() else {
             return Vec::new();
         };
-        let dir = if dir.as_os_str().is_empty() {
-            Path::new(".")
-        } else {
-            dir
-        };
+        let dir = crate::fsio::dir_of(&self.stem);
         let name = name.to_string_lossy();
         let Ok(entries) = std::fs::read_dir(dir) else {
             return Vec::new();
