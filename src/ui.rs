@@ -62,6 +62,56 @@ fn setup(mouse: bool) -> anyhow::Result<(TerminalGuard, Terminal<CrosstermBacken
     Ok((guard, terminal))
 }
 
+/// Whether the terminal the session reads has hung up (its window closed, its ssh link
+/// dropped) while the process lives on: started under `nohup`, or its SIGHUP gone elsewhere.
+fn terminal_gone() -> bool {
+    // Standard input: what crossterm reads (main has checked it is a terminal; once hung up,
+    // isatty says it is not).
+    let mut p = libc::pollfd {
+        fd: libc::STDIN_FILENO,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd and a zero timeout: reads the descriptor's state, waits for
+    // nothing.
+    let n = unsafe { libc::poll(&mut p, 1, 0) };
+    n == 1 && p.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0
+}
+
+/// What the session says when its terminal hung up under it.
+const HUNG_UP: &str = "the terminal hung up; the session ended";
+
+/// Ends the session if its terminal hangs up with no SIGHUP to say so. crossterm's reader
+/// then loops on the dead terminal (its read loop takes neither end-of-file nor EIO for an
+/// answer) at half a core for as long as the process lives, and the event loop, inside it,
+/// never gets control back: so the end comes from this thread.
+fn watch_terminal(hung_up: Arc<AtomicBool>, restored: Arc<AtomicBool>) -> anyhow::Result<()> {
+    std::thread::Builder::new()
+        .name("terminal".into())
+        .spawn(move || {
+            while !restored.load(Ordering::SeqCst) {
+                if terminal_gone() {
+                    hung_up.store(true, Ordering::SeqCst);
+                    std::thread::sleep(Duration::from_millis(500));
+                    if !restored.load(Ordering::SeqCst) {
+                        // With its SIGHUP, the status names the signal, as ever.
+                        let code = match crate::signals::received() {
+                            Some(stop) => stop.exit_code(),
+                            None => {
+                                crate::say!("navtui: {HUNG_UP}");
+                                1
+                            }
+                        };
+                        std::process::exit(code);
+                    }
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })?;
+    Ok(())
+}
+
 /// Runs the session until the user quits. An error the worker hit is returned after the
 /// terminal is restored.
 pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
@@ -99,12 +149,15 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
         });
     })?;
     let (guard, mut terminal) = setup(mouse)?;
+    let hung_up = Arc::new(AtomicBool::new(false));
+    watch_terminal(Arc::clone(&hung_up), Arc::clone(&restored))?;
     let size = terminal.size()?;
     app.update(Msg::Resize(size.width, size.height));
     let mut last_draw = Instant::now() - FRAME;
     let mut dirty = true;
     let mut fatal = None;
-    while !app.quit && !signalled.load(Ordering::SeqCst) {
+    let ending = || signalled.load(Ordering::SeqCst) || hung_up.load(Ordering::SeqCst);
+    while !app.quit && !ending() {
         let timeout = FRAME.saturating_sub(last_draw.elapsed());
         // Every event waiting is handled before the next frame (four quick `+` are four
         // steps of speed, not one per frame).
@@ -126,7 +179,7 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
             }
             // A closed terminal can keep the poll answering at once: the signal it sent
             // (SIGHUP) has to be able to end this loop too.
-            if app.quit || signalled.load(Ordering::SeqCst) {
+            if app.quit || ending() {
                 break;
             }
         }
@@ -149,7 +202,14 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
         }
     }
     // The terminal first: the worker may be in the middle of a selection's evaluation.
-    drop(terminal);
+    let hung_up = hung_up.load(Ordering::SeqCst);
+    if hung_up {
+        // Nothing to put back on a terminal that is gone, and ratatui's drop would report
+        // failing to on the dead stderr, where eprintln! panics.
+        std::mem::forget(terminal);
+    } else {
+        drop(terminal);
+    }
     drop(guard);
     restored.store(true, Ordering::SeqCst);
     let _ = handle.commands.send(Command::Quit);
@@ -165,6 +225,9 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let _ = handle.thread.join();
     match fatal {
         Some(m) => Err(anyhow::anyhow!("{m}")),
+        None if hung_up && crate::signals::received().is_none() => {
+            Err(anyhow::anyhow!("{HUNG_UP}"))
+        }
         None => Ok(()),
     }
 }

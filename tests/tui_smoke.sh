@@ -138,5 +138,25 @@ else
   passed=$((passed + 1))
 fi
 
+# A terminal that closes with its SIGHUP ignored (nohup), the session paused: crossterm's
+# reader would spin on the dead terminal forever; the session ends, saying why, with 1.
+rm -f "$OUT/exit" "$OUT/err"
+tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && sh -c \"trap '' HUP; '$BIN' --controller apf 2>'$OUT/err'; echo \\\$? > '$OUT/exit'\""
+wait_for "a session under nohup opens" "map +Env-1"
+tmux send-keys -t "$S" Space
+wait_for "it pauses" "eval +paused"
+pid=$(pgrep -P "$(pgrep -P "$(tmux display -p -t "$S" '#{pane_pid}')" -x sh || echo 0)" -x navtui || true)
+tmux kill-session -t "$S"
+for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
+code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+if [ "$code" = 1 ] && grep -q "the terminal hung up" "$OUT/err"; then
+  echo "ok: a hung-up terminal ends a session that ignores SIGHUP"
+  passed=$((passed + 1))
+else
+  echo "FAILED: after the terminal closed under nohup: exit $code, stderr: $(cat "$OUT/err" 2>/dev/null)"
+  [ -n "$pid" ] && kill -KILL "$pid" 2>/dev/null || true
+  failed=$((failed + 1))
+fi
+
 echo "tui smoke: $passed passed, $failed failed"
 [ "$failed" = 0 ]
