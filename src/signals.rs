@@ -105,6 +105,11 @@ pub fn watch(mut on_stop: impl FnMut(Stop) + Send + 'static) -> anyhow::Result<(
     Ok(())
 }
 
+/// Whether `stop` can stop this process: a [`watch`] takes it unless it was started ignored.
+pub fn heeded(stop: Stop) -> bool {
+    !ignored(stop.number())
+}
+
 /// Whether `signal`'s disposition is "ignore" (inherited through exec, as `nohup` and shells
 /// arrange it).
 fn ignored(signal: i32) -> bool {

@@ -218,8 +218,16 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
         std::thread::sleep(Duration::from_millis(10));
     }
     if !handle.thread.is_finished() {
+        use crate::signals::{Stop, heeded};
+        let how = if heeded(Stop::Interrupt) {
+            "; Ctrl-C stops it at once"
+        } else if heeded(Stop::Terminate) {
+            "; SIGTERM stops it at once"
+        } else {
+            ""
+        };
         crate::say!(
-            "navtui: the worker is finishing its step (a selection's evaluation takes a while); Ctrl-C stops it at once"
+            "navtui: the worker is finishing its step (a selection's evaluation takes a while){how}"
         );
     }
     let _ = handle.thread.join();
