@@ -21,6 +21,9 @@ trap cleanup EXIT
 passed=0
 failed=0
 
+pass() { echo "ok: $1"; passed=$((passed + 1)); }
+fail() { echo "FAILED: $1"; failed=$((failed + 1)); }
+
 capture() { tmux capture-pane -p -t "$S" > "$OUT/pane" 2>/dev/null || true; }
 
 # wait_for LABEL PATTERN: waits up to 5 s for PATTERN (grep -E) on the pane.
@@ -28,15 +31,13 @@ wait_for() {
   for _ in $(seq 1 50); do
     capture
     if grep -Eq -- "$2" "$OUT/pane"; then
-      echo "ok: $1"
-      passed=$((passed + 1))
+      pass "$1"
       return 0
     fi
     sleep 0.1
   done
-  echo "FAILED: $1 (no /$2/ on screen):"
+  fail "$1 (no /$2/ on screen):"
   cat "$OUT/pane"
-  failed=$((failed + 1))
   return 1
 }
 
@@ -65,19 +66,16 @@ sleep 0.5
 wait_for "Esc closes the help, the session runs on" "q:quit"
 capture
 if [ -s "$OUT/exit" ] || grep -q "show or hide this help" "$OUT/pane"; then
-  echo "FAILED: Esc in the help quit the session or left the help open"
-  failed=$((failed + 1))
+  fail "Esc in the help quit the session or left the help open"
 fi
 
 tmux send-keys -t "$S" q
 for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
 code=$(cat "$OUT/exit" 2>/dev/null || echo none)
 if [ "$code" = 0 ]; then
-  echo "ok: q quits with exit code 0"
-  passed=$((passed + 1))
+  pass "q quits with exit code 0"
 else
-  echo "FAILED: exit code $code"
-  failed=$((failed + 1))
+  fail "exit code $code"
 fi
 
 # Live training is the headless run: a 6-episode curriculum (3 on Env-1, then 3 on Env-2) at
@@ -89,20 +87,16 @@ wait_for "live training opens on stage 1, Env-1" "stage +1/2 Env-1"
 tmux send-keys -t "$S" + + + +
 for _ in $(seq 1 60); do capture; grep -q "training done" "$OUT/pane" && break; sleep 1; done
 if grep -q "stage +2/2 Env-2" "$OUT/pane" || grep -q "2/2 Env-2" "$OUT/pane"; then
-  echo "ok: live training reaches the Env-2 stage"
-  passed=$((passed + 1))
+  pass "live training reaches the Env-2 stage"
 else
-  echo "FAILED: live training never showed stage 2/2 Env-2:"; cat "$OUT/pane"
-  failed=$((failed + 1))
+  fail "live training never showed stage 2/2 Env-2:"; cat "$OUT/pane"
 fi
 wait_for "live training ends with 'training done'" "training done"
 wait_for "the live run wrote its log" "episode 6/6"
 if [ "$(($(wc -l < "$OUT/live.csv") - 1))" = 6 ]; then
-  echo "ok: live.csv holds the 6 episodes"
-  passed=$((passed + 1))
+  pass "live.csv holds the 6 episodes"
 else
-  echo "FAILED: live.csv: $(wc -l < "$OUT/live.csv" 2>/dev/null) lines"
-  failed=$((failed + 1))
+  fail "live.csv: $(wc -l < "$OUT/live.csv" 2>/dev/null) lines"
 fi
 tmux send-keys -t "$S" q
 
@@ -117,11 +111,9 @@ kill -TERM "$pid" 2>/dev/null || true
 for _ in $(seq 1 50); do [ -s "$OUT/stty" ] && break; sleep 0.1; done
 code=$(cat "$OUT/exit" 2>/dev/null || echo none)
 if [ "$code" = 143 ] && grep -Eq '(^| )icanon' "$OUT/stty"; then
-  echo "ok: SIGTERM quits with 143 and the terminal restored"
-  passed=$((passed + 1))
+  pass "SIGTERM quits with 143 and the terminal restored"
 else
-  echo "FAILED: after SIGTERM, exit code $code, terminal: $(grep -Eo -- '-?icanon' "$OUT/stty" 2>/dev/null)"
-  failed=$((failed + 1))
+  fail "after SIGTERM, exit code $code, terminal: $(grep -Eo -- '-?icanon' "$OUT/stty" 2>/dev/null)"
 fi
 tmux kill-session -t "$S" 2>/dev/null || true
 tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && exec '$BIN' --controller apf"
@@ -130,12 +122,10 @@ pid=$(tmux display -p -t "$S" '#{pane_pid}')
 tmux kill-session -t "$S"
 for _ in $(seq 1 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
 if kill -0 "$pid" 2>/dev/null; then
-  echo "FAILED: the session outlived its terminal (pid $pid)"
+  fail "the session outlived its terminal (pid $pid)"
   kill -KILL "$pid" 2>/dev/null || true
-  failed=$((failed + 1))
 else
-  echo "ok: the session ends with its terminal"
-  passed=$((passed + 1))
+  pass "the session ends with its terminal"
 fi
 
 # A terminal that closes with its SIGHUP ignored (nohup), the session paused: crossterm's
@@ -150,12 +140,10 @@ tmux kill-session -t "$S"
 for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
 code=$(cat "$OUT/exit" 2>/dev/null || echo none)
 if [ "$code" = 1 ] && grep -q "the terminal hung up" "$OUT/err"; then
-  echo "ok: a hung-up terminal ends a session that ignores SIGHUP"
-  passed=$((passed + 1))
+  pass "a hung-up terminal ends a session that ignores SIGHUP"
 else
-  echo "FAILED: after the terminal closed under nohup: exit $code, stderr: $(cat "$OUT/err" 2>/dev/null)"
+  fail "after the terminal closed under nohup: exit $code, stderr: $(cat "$OUT/err" 2>/dev/null)"
   [ -n "$pid" ] && kill -KILL "$pid" 2>/dev/null || true
-  failed=$((failed + 1))
 fi
 
 echo "tui smoke: $passed passed, $failed failed"
