@@ -151,17 +151,75 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     let (guard, mut terminal) = setup(mouse)?;
     let hung_up = Arc::new(AtomicBool::new(false));
     watch_terminal(Arc::clone(&hung_up), Arc::clone(&restored))?;
+    let looped = event_loop(&mut app, &mut terminal, &handle, &|| {
+        signalled.load(Ordering::SeqCst) || hung_up.load(Ordering::SeqCst)
+    });
+    // The terminal first: the worker may be in the middle of a selection's evaluation. The
+    // hang-up is asked of the terminal too: the kernel marks it before its SIGHUP arrives,
+    // which may end the loop before the watching thread has looked.
+    let gone = hung_up.load(Ordering::SeqCst) || terminal_gone();
+    if gone {
+        // Nothing to put back on a terminal that is gone, and ratatui's drop would report
+        // failing to on the dead stderr, where eprintln! panics.
+        std::mem::forget(terminal);
+    } else {
+        drop(terminal);
+    }
+    drop(guard);
+    restored.store(true, Ordering::SeqCst);
+    let _ = handle.commands.send(Command::Quit);
+    let busy = Instant::now() + Duration::from_millis(300);
+    while !handle.thread.is_finished() && Instant::now() < busy {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    if !handle.thread.is_finished() {
+        use crate::signals::{Stop, heeded};
+        let how = if heeded(Stop::Interrupt) {
+            "; Ctrl-C stops it at once"
+        } else if heeded(Stop::Terminate) {
+            "; SIGTERM stops it at once"
+        } else {
+            ""
+        };
+        crate::say!(
+            "navtui: the worker is finishing its step (a selection's evaluation takes a while){how}"
+        );
+    }
+    let _ = handle.thread.join();
+    // A terminal that went is why drawing or reading failed, if it did: said as such.
+    let hung_up = gone && crate::signals::received().is_none();
+    match looped {
+        Ok(Some(fatal)) => Err(anyhow::anyhow!("{fatal}")),
+        Ok(None) | Err(_) if hung_up => Err(anyhow::anyhow!("{HUNG_UP}")),
+        Ok(None) => Ok(()),
+        Err(_) if gone => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// Reads keys, the worker's reports and its snapshots, and draws, until the user quits or
+/// `ending` says so. Returns the worker's fatal error, if it reported one.
+fn event_loop(
+    app: &mut App,
+    terminal: &mut Terminal<CrosstermBackend<Stdout>>,
+    handle: &worker::WorkerHandle,
+    ending: &dyn Fn() -> bool,
+) -> anyhow::Result<Option<String>> {
     let size = terminal.size()?;
     app.update(Msg::Resize(size.width, size.height));
     let mut last_draw = Instant::now() - FRAME;
     let mut dirty = true;
     let mut fatal = None;
-    let ending = || signalled.load(Ordering::SeqCst) || hung_up.load(Ordering::SeqCst);
     while !app.quit && !ending() {
-        let timeout = FRAME.saturating_sub(last_draw.elapsed());
+        // Until the next frame is due; with nothing to draw, a whole frame (a wait of 0
+        // would spin the loop at a core's worth of polls).
+        let mut wait = if dirty {
+            FRAME.saturating_sub(last_draw.elapsed())
+        } else {
+            FRAME
+        };
         // Every event waiting is handled before the next frame (four quick `+` are four
         // steps of speed, not one per frame).
-        let mut wait = timeout;
         while event::poll(wait)? {
             wait = Duration::ZERO;
             let msg = match event::read()? {
@@ -196,46 +254,10 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
             dirty = true;
         }
         if dirty && last_draw.elapsed() >= FRAME {
-            terminal.draw(|f| view::render(f, &app))?;
+            terminal.draw(|f| view::render(f, app))?;
             last_draw = Instant::now();
             dirty = false;
         }
     }
-    // The terminal first: the worker may be in the middle of a selection's evaluation.
-    let hung_up = hung_up.load(Ordering::SeqCst);
-    if hung_up {
-        // Nothing to put back on a terminal that is gone, and ratatui's drop would report
-        // failing to on the dead stderr, where eprintln! panics.
-        std::mem::forget(terminal);
-    } else {
-        drop(terminal);
-    }
-    drop(guard);
-    restored.store(true, Ordering::SeqCst);
-    let _ = handle.commands.send(Command::Quit);
-    let busy = Instant::now() + Duration::from_millis(300);
-    while !handle.thread.is_finished() && Instant::now() < busy {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    if !handle.thread.is_finished() {
-        use crate::signals::{Stop, heeded};
-        let how = if heeded(Stop::Interrupt) {
-            "; Ctrl-C stops it at once"
-        } else if heeded(Stop::Terminate) {
-            "; SIGTERM stops it at once"
-        } else {
-            ""
-        };
-        crate::say!(
-            "navtui: the worker is finishing its step (a selection's evaluation takes a while){how}"
-        );
-    }
-    let _ = handle.thread.join();
-    match fatal {
-        Some(m) => Err(anyhow::anyhow!("{m}")),
-        None if hung_up && crate::signals::received().is_none() => {
-            Err(anyhow::anyhow!("{HUNG_UP}"))
-        }
-        None => Ok(()),
-    }
+    Ok(fatal)
 }

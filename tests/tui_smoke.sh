@@ -16,8 +16,15 @@ command -v tmux >/dev/null || { echo "tui smoke: tmux is not installed"; exit 1;
 
 S="navtui-smoke-$$"
 OUT="$(mktemp -d)"
-cleanup() { tmux kill-session -t "$S" 2>/dev/null || true; rm -rf "$OUT"; }
+cleanup() {
+  tmux kill-session -t "$S" 2>/dev/null || true
+  tmux kill-session -t "$S-keep" 2>/dev/null || true
+  rm -rf "$OUT"
+}
 trap cleanup EXIT
+# A session that outlives the checks' own: tmux's server exits with its last session, and a
+# new-session right after a kill-session can reach it exiting ("server exited unexpectedly").
+tmux new-session -d -s "$S-keep" "sleep 3600"
 passed=0
 failed=0
 
