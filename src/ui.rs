@@ -158,13 +158,10 @@ pub fn run(w: WorkerConfig, mouse: bool) -> anyhow::Result<()> {
     // hang-up is asked of the terminal too: the kernel marks it before its SIGHUP arrives,
     // which may end the loop before the watching thread has looked.
     let gone = hung_up.load(Ordering::SeqCst) || terminal_gone();
-    if gone {
-        // Nothing to put back on a terminal that is gone, and ratatui's drop would report
-        // failing to on the dead stderr, where eprintln! panics.
-        std::mem::forget(terminal);
-    } else {
-        drop(terminal);
-    }
+    // Never dropped: ratatui's drop only shows the cursor, which the guard does too, and on a
+    // terminal that hangs up meanwhile it reports failing on the dead stderr, where eprintln!
+    // panics.
+    std::mem::forget(terminal);
     drop(guard);
     restored.store(true, Ordering::SeqCst);
     let _ = handle.commands.send(Command::Quit);
