@@ -224,6 +224,11 @@ pub struct EvalArgs {
     /// Write every episode and step as JSON lines to this file. With --no-ui.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Steer by the mean of several policies' actions: 2 to 16 of them, comma-separated,
+    /// each as --policy takes it (`default,runs/a,runs/b.safetensors`). With --no-ui; not
+    /// with --policy or --controller.
+    #[arg(long, value_name = "P1,P2,...")]
+    pub ensemble: Option<String>,
     /// Parsed here; the commands read them through [`Cli::session`].
     #[command(flatten)]
     pub session: SessionArgs,
@@ -354,6 +359,7 @@ impl EvalArgs {
             ("--seed", self.seed.is_some()),
             ("--json", self.json),
             ("--trace", self.trace.is_some()),
+            ("--ensemble", self.ensemble.is_some()),
         ];
         refuse(
             "eval without --no-ui (the interactive session, which runs until you quit)",

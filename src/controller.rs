@@ -154,6 +154,45 @@ pub fn classical(name: &str, cfg: &SimConfig) -> Option<Box<dyn Controller>> {
     }
 }
 
+/// Several controllers steering as one: the mean of their actions (`eval --ensemble`).
+/// Each keeps its own state (a policy's memory of past scans), fed every observation.
+pub struct Ensemble {
+    members: Vec<Box<dyn Controller>>,
+}
+
+impl Ensemble {
+    pub fn new(members: Vec<Box<dyn Controller>>) -> Ensemble {
+        assert!(!members.is_empty(), "an ensemble of no controllers");
+        Ensemble { members }
+    }
+}
+
+impl Controller for Ensemble {
+    fn name(&self) -> String {
+        let names: Vec<String> = self.members.iter().map(|m| m.name()).collect();
+        format!("ensemble({})", names.join(", "))
+    }
+    fn act(&mut self, obs: &[f32]) -> f64 {
+        let sum: f64 = self.members.iter_mut().map(|m| m.act(obs)).sum();
+        sum / self.members.len() as f64
+    }
+    fn begin(&mut self, env: &Env) {
+        for m in &mut self.members {
+            m.begin(env);
+        }
+    }
+    fn forget(&mut self) {
+        for m in &mut self.members {
+            m.forget();
+        }
+    }
+    fn clone_box(&self) -> Box<dyn Controller> {
+        Box::new(Ensemble {
+            members: self.members.iter().map(|m| m.clone_box()).collect(),
+        })
+    }
+}
+
 pub const CLASSICAL: [&str; 3] = [
     "straight",
     "apf",
@@ -168,6 +207,70 @@ mod tests {
         let mut o = vec![1.0; 20];
         o.extend([dx, dy, heading]);
         o
+    }
+
+    /// Steers by a fixed amount, and counts the episodes and forgettings it is told of.
+    #[derive(Clone)]
+    struct Fixed {
+        a: f64,
+        told: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    }
+
+    fn fixed(a: f64) -> Fixed {
+        Fixed {
+            a,
+            told: Default::default(),
+        }
+    }
+
+    impl Controller for Fixed {
+        fn name(&self) -> String {
+            format!("fixed:{}", self.a)
+        }
+        fn act(&mut self, _obs: &[f32]) -> f64 {
+            self.a
+        }
+        fn begin(&mut self, _env: &Env) {
+            self.told.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+        fn forget(&mut self) {
+            self.told.fetch_add(10, std::sync::atomic::Ordering::SeqCst);
+        }
+        fn clone_box(&self) -> Box<dyn Controller> {
+            Box::new(self.clone())
+        }
+    }
+
+    #[test]
+    fn an_ensemble_steers_by_the_mean_of_its_members() {
+        let members = |a: &[f64]| -> Vec<Box<dyn Controller>> {
+            a.iter()
+                .map(|&a| Box::new(fixed(a)) as Box<dyn Controller>)
+                .collect()
+        };
+        let mut e = Ensemble::new(members(&[0.2, 0.6, -1.0]));
+        let o = obs(10.0, 0.0, 0.0);
+        assert!((e.act(&o) - (-0.2 / 3.0)).abs() < 1e-12);
+        assert_eq!(e.name(), "ensemble(fixed:0.2, fixed:0.6, fixed:-1)");
+        // Its copy for another thread steers the same.
+        assert!((e.clone_box().act(&o) - e.act(&o)).abs() < 1e-15);
+        // One member: that member.
+        assert_eq!(Ensemble::new(members(&[0.35])).act(&o), 0.35);
+    }
+
+    #[test]
+    fn an_ensemble_tells_every_member_of_an_episode() {
+        let cfg = SimConfig::default();
+        let map = crate::map::Map::resolve("env1").unwrap();
+        let env = Env::new(&map, &cfg);
+        let (a, b) = (fixed(0.0), fixed(0.5));
+        let (ta, tb) = (a.told.clone(), b.told.clone());
+        let mut e = Ensemble::new(vec![Box::new(a), Box::new(b)]);
+        e.begin(&env);
+        e.forget();
+        e.forget();
+        use std::sync::atomic::Ordering::SeqCst;
+        assert_eq!((ta.load(SeqCst), tb.load(SeqCst)), (21, 21));
     }
 
     #[test]

@@ -52,6 +52,35 @@ pub fn resolve_controller(
     }
 }
 
+/// Members an ensemble takes at most: each is a whole actor evaluated every step.
+pub const MAX_ENSEMBLE: usize = 16;
+
+/// The controller `--ensemble P1,P2,...` names: the mean of the policies' actions.
+fn ensemble(
+    list: &str,
+    session: &SessionArgs,
+    cfg: &Config,
+) -> anyhow::Result<Box<dyn Controller>> {
+    if session.policy.is_some() || session.controller.is_some() {
+        bail!("give --ensemble alone: it names its policies, --policy and --controller name one");
+    }
+    let names: Vec<&str> = list.split(',').map(str::trim).collect();
+    if let Some(i) = names.iter().position(|n| n.is_empty()) {
+        bail!("--ensemble {list}: policy {} of the list is empty", i + 1);
+    }
+    if !(2..=MAX_ENSEMBLE).contains(&names.len()) {
+        bail!(
+            "--ensemble takes 2 to {MAX_ENSEMBLE} policies, got {} ({list})",
+            names.len()
+        );
+    }
+    let members = names
+        .iter()
+        .map(|n| crate::policy::load_controller(n, &cfg.sim))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    Ok(Box::new(controller::Ensemble::new(members)))
+}
+
 /// Episodes per map an evaluation takes at most: each keeps a small result for the report
 /// (tens of bytes), so this bounds its memory to a few hundred MB.
 pub const MAX_EVAL_EPISODES: u64 = 10_000_000;
@@ -74,7 +103,10 @@ pub fn eval(session: &SessionArgs, args: &EvalArgs) -> anyhow::Result<()> {
     }
     let cfg = Config::load_with_overrides(session.files.config.as_deref(), &session.files.set)?;
     let maps = resolve_maps(session.map.as_deref().unwrap_or("env1"))?;
-    let ctrl = resolve_controller(session, &cfg)?;
+    let ctrl = match &args.ensemble {
+        Some(list) => ensemble(list, session, &cfg)?,
+        None => resolve_controller(session, &cfg)?,
+    };
     // Set before the trace is made, so that a signal after that finds it (one in the
     // microseconds between its creation and `writing` leaves it, empty).
     let guard = args

@@ -412,3 +412,87 @@ fn interrupted_trace(name: &str, signal: &str, code: i32, says: &str) {
     assert!(!trace.exists(), "the partial trace is gone");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `eval --no-ui ARGS --json` on Env-1's first 30 episodes: each map's numbers, without the
+/// controller's name.
+fn env1_report(args: &[&str]) -> Vec<serde_json::Value> {
+    let base = [
+        "eval",
+        "--no-ui",
+        "--map",
+        "env1",
+        "--episodes",
+        "30",
+        "--json",
+    ];
+    let out = navtui(&[&base[..], args].concat(), "2");
+    let mut doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let maps = doc["maps"].as_array_mut().unwrap();
+    for m in maps.iter_mut() {
+        m.as_object_mut().unwrap().remove("controller");
+    }
+    maps.clone()
+}
+
+#[test]
+fn an_ensemble_of_one_policy_twice_drives_as_that_policy() {
+    let alone = env1_report(&["--policy", "default"]);
+    let twice = env1_report(&["--ensemble", "default,default"]);
+    assert_eq!(alone, twice);
+    // Another member changes the steering, so the episodes (the check is not vacuous).
+    let mixed = env1_report(&["--ensemble", "default,exp4"]);
+    assert_ne!(alone, mixed);
+}
+
+#[test]
+fn an_ensemble_is_refused_where_it_cannot_be_one() {
+    let many = vec!["default"; 17].join(",");
+    for (args, says) in [
+        (
+            vec!["--no-ui", "--ensemble", "default"],
+            "2 to 16 policies, got 1",
+        ),
+        (
+            vec!["--no-ui", "--ensemble", &many],
+            "2 to 16 policies, got 17",
+        ),
+        (
+            vec!["--no-ui", "--ensemble", "default,,exp4"],
+            "policy 2 of the list is empty",
+        ),
+        (
+            vec![
+                "--no-ui",
+                "--ensemble",
+                "default,exp4",
+                "--policy",
+                "default",
+            ],
+            "give --ensemble alone",
+        ),
+        (
+            vec![
+                "--no-ui",
+                "--ensemble",
+                "default,exp4",
+                "--controller",
+                "apf",
+            ],
+            "give --ensemble alone",
+        ),
+        (
+            vec!["--no-ui", "--ensemble", "default,nosuch"],
+            "nosuch: no such policy",
+        ),
+        (vec!["--ensemble", "default,exp4"], "--ensemble"),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_navtui"))
+            .arg("eval")
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} was accepted");
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+}
