@@ -31,6 +31,13 @@ failed=0
 pass() { echo "ok: $1"; passed=$((passed + 1)); }
 fail() { echo "FAILED: $1"; failed=$((failed + 1)); }
 
+# status_after FILE: waits up to 5 s for FILE to be written, then prints the status the
+# session's shell saved in $OUT/exit (or "none").
+status_after() {
+  for _ in $(seq 1 50); do [ -s "$1" ] && break; sleep 0.1; done
+  cat "$OUT/exit" 2>/dev/null || echo none
+}
+
 capture() { tmux capture-pane -p -t "$S" > "$OUT/pane" 2>/dev/null || true; }
 
 # wait_for LABEL PATTERN: waits up to 5 s for PATTERN (grep -E) on the pane.
@@ -77,8 +84,7 @@ if [ -s "$OUT/exit" ] || grep -q "show or hide this help" "$OUT/pane"; then
 fi
 
 tmux send-keys -t "$S" q
-for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
-code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+code=$(status_after "$OUT/exit")
 if [ "$code" = 0 ]; then
   pass "q quits with exit code 0"
 else
@@ -115,8 +121,7 @@ tmux new-session -d -s "$S" -x 120 -y 40 "cd '$PWD' && '$BIN' --controller apf; 
 wait_for "a session to signal opens" "map +Env-1"
 pid=$(pgrep -P "$(tmux display -p -t "$S" '#{pane_pid}')" -x navtui || true)
 kill -TERM "$pid" 2>/dev/null || true
-for _ in $(seq 1 50); do [ -s "$OUT/stty" ] && break; sleep 0.1; done
-code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+code=$(status_after "$OUT/stty")
 if [ "$code" = 143 ] && grep -Eq '(^| )icanon' "$OUT/stty"; then
   pass "SIGTERM quits with 143 and the terminal restored"
 else
@@ -144,8 +149,7 @@ tmux send-keys -t "$S" Space
 wait_for "it pauses" "eval +paused"
 pid=$(pgrep -P "$(pgrep -P "$(tmux display -p -t "$S" '#{pane_pid}')" -x sh || echo 0)" -x navtui || true)
 tmux kill-session -t "$S"
-for _ in $(seq 1 50); do [ -s "$OUT/exit" ] && break; sleep 0.1; done
-code=$(cat "$OUT/exit" 2>/dev/null || echo none)
+code=$(status_after "$OUT/exit")
 if [ "$code" = 1 ] && grep -q "the terminal hung up" "$OUT/err"; then
   pass "a hung-up terminal ends a session that ignores SIGHUP"
 else
