@@ -65,14 +65,14 @@ fn ensemble(
         bail!("give --ensemble alone: it names its policies, --policy and --controller name one");
     }
     let names: Vec<&str> = list.split(',').map(str::trim).collect();
-    if let Some(i) = names.iter().position(|n| n.is_empty()) {
-        bail!("--ensemble {list}: policy {} of the list is empty", i + 1);
-    }
     if !(2..=MAX_ENSEMBLE).contains(&names.len()) {
         bail!(
-            "--ensemble takes 2 to {MAX_ENSEMBLE} policies, got {} ({list})",
+            "--ensemble takes 2 to {MAX_ENSEMBLE} policies, comma-separated; got {}",
             names.len()
         );
+    }
+    if let Some(i) = names.iter().position(|n| n.is_empty()) {
+        bail!("--ensemble: policy {} of the list is empty", i + 1);
     }
     let members = names
         .iter()

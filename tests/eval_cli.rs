@@ -450,11 +450,11 @@ fn an_ensemble_is_refused_where_it_cannot_be_one() {
     for (args, says) in [
         (
             vec!["--no-ui", "--ensemble", "default"],
-            "2 to 16 policies, got 1",
+            "2 to 16 policies, comma-separated; got 1",
         ),
         (
             vec!["--no-ui", "--ensemble", &many],
-            "2 to 16 policies, got 17",
+            "2 to 16 policies, comma-separated; got 17",
         ),
         (
             vec!["--no-ui", "--ensemble", "default,,exp4"],
