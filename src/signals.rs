@@ -83,8 +83,8 @@ pub fn exit_code() -> i32 {
 pub fn watch(mut on_stop: impl FnMut(Stop) + Send + 'static) -> anyhow::Result<()> {
     let watched: Vec<i32> = Stop::ALL
         .into_iter()
+        .filter(|&s| heeded(s))
         .map(Stop::number)
-        .filter(|&n| !ignored(n))
         .collect();
     if watched.is_empty() {
         return Ok(());
