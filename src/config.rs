@@ -290,6 +290,8 @@ impl Config {
             t.entry("actor_average")
                 .or_insert_with(|| self.train.actor_average.into());
             t.entry("demos").or_insert_with(|| self.train.demos.into());
+            t.entry("shadow_actors")
+                .or_insert_with(|| (self.train.shadow_actors as i64).into());
             t.entry("stage_checkpoints")
                 .or_insert_with(|| self.train.stage_checkpoints.into());
             if let Some(toml::Value::Table(net)) = t.get_mut("net") {

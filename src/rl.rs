@@ -10,4 +10,5 @@ pub mod nstep;
 pub mod priority;
 pub mod replay;
 pub mod run;
+pub mod shadow;
 pub mod train;

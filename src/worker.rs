@@ -8,7 +8,7 @@ use crate::controller::{self, Controller};
 use crate::map::{self, Map, Obstacle};
 use crate::memory::ScanMemory;
 use crate::policy::Policy;
-use crate::rl::run::{Outputs, RunLog, selection_line};
+use crate::rl::run::{Outputs, RunLog, selection_lines};
 use crate::rl::train::{EpisodeSummary, Trainer};
 use crate::sim::{Drawer, Env, EpisodeSpec, Event, Pose, Vec2};
 use std::collections::VecDeque;
@@ -464,13 +464,15 @@ impl Worker {
         let t = self.trainer.as_mut().expect("training");
         let selection = match self.log.as_mut() {
             Some(log) => log.episode_done(t, s, seconds)?,
-            None if t.selection_due() => t.select(seconds).map(|s| Some((s.report, s.better)))?,
+            None if t.selection_due() => Some(t.select(seconds)?),
             None => None,
         };
-        if let Some((r, better)) = selection {
-            let line = selection_line(t.episode, &r, better);
+        if let Some(sel) = selection {
+            let r = &sel.report;
             self.last_selection = Some((t.episode, r.success, r.map.clone()));
-            self.report(Report::Info(line));
+            for line in selection_lines(t.episode, &sel) {
+                self.report(Report::Info(line));
+            }
         }
         let t = self.trainer.as_ref().expect("training");
         if t.finished() {

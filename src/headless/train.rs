@@ -4,7 +4,7 @@
 use crate::cli::{SessionArgs, TrainArgs};
 use crate::config::Config;
 use crate::rl::checkpoint;
-pub use crate::rl::run::{Outputs, RunLog, save_policies, selection_line};
+pub use crate::rl::run::{Outputs, RunLog, save_policies, selection_line, selection_lines};
 use crate::rl::train::Trainer;
 use crate::sim::Event;
 use anyhow::{Context, bail};
@@ -185,6 +185,7 @@ fn fork(
     if reselect {
         // The parent's best was scored on another set: the fork chooses afresh.
         t.best = None;
+        t.best_ensemble = None;
         t.last_selection = None;
     }
     t.forks.extend(record);
@@ -192,10 +193,17 @@ fn fork(
     let logs = [
         (parent.csv(), true, "training log"),
         (parent.selections(), false, "selections log"),
+        (
+            parent.ensemble_selections(),
+            false,
+            "ensemble's selections log",
+        ),
     ];
     let mut texts = Vec::new();
-    for (path, needed, what) in &logs {
-        if !needed && !path.exists() {
+    for (i, (path, needed, what)) in logs.iter().enumerate() {
+        // The ensemble's log goes on only where the fork trains shadows too.
+        let unused = i == 2 && t.agent.shadows.is_empty();
+        if unused || (!needed && !path.exists()) {
             texts.push(None);
             continue;
         }
@@ -220,7 +228,8 @@ fn fork(
     if args.force {
         out.remove_existing()?;
     }
-    for (to, text) in [out.csv(), out.selections()].iter().zip(texts) {
+    let logs = [out.csv(), out.selections(), out.ensemble_selections()];
+    for (to, text) in logs.iter().zip(texts) {
         if let Some(text) = text {
             crate::fsio::write_atomic(to, text.as_bytes())
                 .with_context(|| format!("{}: cannot write", to.display()))?;
@@ -455,14 +464,15 @@ pub fn run_with(
             100.0 * success,
             sps
         ));
-        if let Some((r, better)) = log.episode_done(t, &s, seconds(t))? {
-            let line = selection_line(t.episode, &r, better);
-            // A hidden bar (stderr not a terminal) drops `println`; logs still want the line.
-            if !progress.lines {
-            } else if pb.is_hidden() {
-                crate::say!("{line}");
-            } else {
-                pb.println(line);
+        if let Some(sel) = log.episode_done(t, &s, seconds(t))? {
+            for line in selection_lines(t.episode, &sel) {
+                // A hidden bar (stderr not a terminal) drops `println`; logs still want it.
+                if !progress.lines {
+                } else if pb.is_hidden() {
+                    crate::say!("{line}");
+                } else {
+                    pb.println(line);
+                }
             }
         }
         // A signal during the last episode (or its selection) stops nothing: the run is whole.

@@ -3,6 +3,8 @@
 //! config), in one safetensors file written atomically. Taken between episodes only, where
 //! every random stream restarts from its episode key, so no RNG state needs saving.
 
+use super::config::MAX_SHADOW_ACTORS;
+use super::shadow::Shadow;
 use super::train::{Best, Trainer};
 use crate::config::Config;
 use crate::eval::MapReport;
@@ -44,6 +46,22 @@ struct State {
     /// The run's branch points (`train --fork`); none for a run that is no fork.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     forks: Vec<super::fork::Fork>,
+    /// Each shadow actor's Adam step count (`train.shadow_actors`), in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    shadow_adam_t: Vec<u64>,
+    /// When the best ensemble was taken and its score (its weights: `best.ensemble`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    best_ensemble: Option<Taken>,
+}
+
+/// A best actor's or ensemble's record beside its weights.
+#[derive(Debug, Serialize, Deserialize)]
+struct Taken {
+    episode: u64,
+    steps: u64,
+    updates: u64,
+    wall_time_s: f64,
+    report: MapReport,
 }
 
 fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
@@ -54,8 +72,42 @@ fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
     }
 }
 
-/// Every tensor a checkpoint holds, in the order it is written.
+/// Every tensor a checkpoint holds, in the order it is written: the run's, then its shadow
+/// actors' and best ensemble's (last, so that a run without them writes the file, and the
+/// checksum, it always did).
 fn tensors(t: &Trainer) -> Vec<Out<'_>> {
+    let mut out = run_tensors(t);
+    out.extend(ensemble_tensors(
+        t,
+        &t.agent.shadows,
+        t.best_ensemble.as_ref(),
+    ));
+    out
+}
+
+/// The shadow actors' tensors (weights and Adam moments) and the best ensemble's weights.
+fn ensemble_tensors<'a>(
+    t: &Trainer,
+    shadows: &'a [Shadow],
+    best: Option<&'a Best>,
+) -> Vec<Out<'a>> {
+    let al = t.agent.actor.tensors();
+    let mut out = Vec::new();
+    for (i, s) in shadows.iter().enumerate() {
+        out.extend(named(&format!("shadow{i}."), &al, &s.p));
+        out.push(flat(&format!("adam.shadow{i}.m"), &s.adam.m));
+        out.push(flat(&format!("adam.shadow{i}.v"), &s.adam.v));
+        if let Some(avg) = &s.avg {
+            out.push(flat(&format!("shadow{i}.average"), avg));
+        }
+    }
+    if let Some(b) = best {
+        out.push(flat("best.ensemble", &b.params));
+    }
+    out
+}
+
+fn run_tensors(t: &Trainer) -> Vec<Out<'_>> {
     let a = &t.agent;
     let (al, cl) = (a.actor.tensors(), a.critic.tensors());
     let mut out = named("", &al, &a.actor_p);
@@ -148,6 +200,14 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         last_selection: t.last_selection.clone(),
         elapsed_s,
         forks: t.forks.clone(),
+        shadow_adam_t: a.shadows.iter().map(|s| s.adam.t).collect(),
+        best_ensemble: t.best_ensemble.as_ref().map(|b| Taken {
+            episode: b.episode,
+            steps: b.steps,
+            updates: b.updates,
+            wall_time_s: b.wall_time_s,
+            report: b.report.clone(),
+        }),
     };
     let mut md = BTreeMap::new();
     md.insert("format".into(), "navtui-checkpoint".into());
@@ -201,6 +261,7 @@ pub fn load_as(
             .ok_or_else(|| anyhow!("{shown}: no config"))?,
         &format!("{shown} (embedded config)"),
     )?;
+    let shadows_then = cfg.train.shadow_actors;
     let mut t = Trainer::new(config(cfg, state.episode)?, state.seed)?;
     let err = |e: String| anyhow!("{shown}: {e}");
     {
@@ -335,14 +396,77 @@ pub fn load_as(
         ),
         None => {}
     }
+    // The shadows and the best ensemble as the checkpoint has them: a fork may train more
+    // or fewer (the first ones go on, new ones start from their own initialisation).
+    let k = state.shadow_adam_t.len();
+    if k > MAX_SHADOW_ACTORS || k != shadows_then {
+        bail!(
+            "{shown}: it holds {k} shadow actors' states, and its embedded config has \
+             train.shadow_actors = {shadows_then}"
+        );
+    }
+    let (batch, seed) = (t.cfg.train.ddpg.batch, t.seed);
+    let mut shadows: Vec<Shadow> = (0..k)
+        .map(|i| {
+            let (a, c) = (&t.agent.actor, &t.agent.critic);
+            Shadow::new(a, c, batch, 0.0, 0.0, seed, i, t.actor_avg.is_some())
+        })
+        .collect();
+    let (al, na) = (t.agent.actor.tensors(), t.agent.actor_p.len());
+    for (i, (s, &steps)) in shadows.iter_mut().zip(&state.shadow_adam_t).enumerate() {
+        file.read_layout(&format!("shadow{i}."), &al, &mut s.p)
+            .map_err(err)?;
+        file.read_into(&format!("adam.shadow{i}.m"), &[na], &mut s.adam.m)
+            .map_err(err)?;
+        file.read_into(&format!("adam.shadow{i}.v"), &[na], &mut s.adam.v)
+            .map_err(err)?;
+        s.adam.t = steps;
+        if let Some(avg) = &mut s.avg {
+            file.read_into(&format!("shadow{i}.average"), &[na], avg)
+                .map_err(err)?;
+        }
+    }
+    let best_ensemble = match state.best_ensemble {
+        Some(b) if k > 0 => {
+            let mut params = vec![0.0; (k + 1) * na];
+            file.read_into("best.ensemble", &[params.len()], &mut params)
+                .map_err(err)?;
+            Some(Best {
+                params,
+                episode: b.episode,
+                steps: b.steps,
+                updates: b.updates,
+                wall_time_s: b.wall_time_s,
+                report: b.report,
+            })
+        }
+        None if !file.holds("best.ensemble") => None,
+        _ => bail!("{shown}: a best ensemble is recorded without shadow actors or its weights"),
+    };
     let want = md
         .get("checksum")
         .ok_or_else(|| anyhow!("{shown}: no checksum of its tensor data"))?;
-    let got = format!("{:016x}", checksum(&tensors(&t)));
+    let mut all = run_tensors(&t);
+    all.extend(ensemble_tensors(&t, &shadows, best_ensemble.as_ref()));
+    let got = format!("{:016x}", checksum(&all));
+    drop(all);
     if *want != got {
         bail!(
             "{shown}: the tensor data does not match its checksum ({got}, recorded {want}): the file is damaged"
         );
+    }
+    for (to, from) in t.agent.shadows.iter_mut().zip(&shadows) {
+        to.p.copy_from_slice(&from.p);
+        to.adam.m.copy_from_slice(&from.adam.m);
+        to.adam.v.copy_from_slice(&from.adam.v);
+        to.adam.t = from.adam.t;
+        if let (Some(to), Some(from)) = (&mut to.avg, &from.avg) {
+            to.copy_from_slice(from);
+        }
+    }
+    // An ensemble of another size is not the one this run would choose from.
+    if t.agent.shadows.len() == k {
+        t.best_ensemble = best_ensemble;
     }
     t.last_selection = state.last_selection;
     t.prior_seconds = state.elapsed_s;

@@ -97,7 +97,23 @@ pub struct TrainConfig {
     /// finds no plan for is the actor's as usual.
     #[serde(skip_serializing_if = "crate::sim::config::is_zero")]
     pub demos: f64,
+    /// Not in the paper (its 0: none, and not written to files): this many more actors, each
+    /// from its own initialisation, trained on every update's sample against the one critic
+    /// as the actor is, but never acting: the run's own episodes, critic and actor are what
+    /// they are without them. Each selection also scores the ensemble (the actor and these,
+    /// steering by the mean of their actions) and keeps its best as the run's
+    /// `STEM.ensemble-K` policy files.
+    #[serde(skip_serializing_if = "is_zero_usize")]
+    pub shadow_actors: usize,
 }
+
+fn is_zero_usize(n: &usize) -> bool {
+    *n == 0
+}
+
+/// The most `train.shadow_actors` a run may train: an ensemble of the actor and these is at
+/// most `eval --ensemble`'s 16 members.
+pub const MAX_SHADOW_ACTORS: usize = 15;
 
 impl Default for TrainConfig {
     fn default() -> Self {
@@ -122,6 +138,7 @@ impl Default for TrainConfig {
             noise: NoiseConfig::default(),
             actor_average: 0.0,
             demos: 0.0,
+            shadow_actors: 0,
         }
     }
 }
@@ -248,6 +265,29 @@ impl TrainConfig {
                  set train.demos too",
                 self.ddpg.demo_bc
             ));
+        }
+        if self.shadow_actors > MAX_SHADOW_ACTORS {
+            return Err(format!(
+                "train.shadow_actors must be at most {MAX_SHADOW_ACTORS}, got {}",
+                self.shadow_actors
+            ));
+        }
+        if self.shadow_actors > 0 {
+            // Each of these changes what the actor is trained towards or how; the shadows
+            // follow the critic's gradient alone, in f32.
+            let clash = [
+                (
+                    self.precision == Precision::Bf16,
+                    "train.precision = \"bf16\"",
+                ),
+                (self.ddpg.demo_bc > 0.0, "train.ddpg.demo_bc > 0"),
+            ];
+            if let Some((_, what)) = clash.iter().find(|(on, _)| *on) {
+                return Err(format!(
+                    "train.shadow_actors = {} is not made to work with {what}",
+                    self.shadow_actors
+                ));
+            }
         }
         self.td3.validate()?;
         self.noise.validate()?;

@@ -431,6 +431,8 @@ pub struct Ddpg {
     /// Present exactly when the learner is TD3.
     pub twin: Option<Twin>,
     pub td3: Td3Config,
+    /// `train.shadow_actors`: stepped with the actor, never acting (`rl::shadow`).
+    pub shadows: Vec<super::shadow::Shadow>,
     buf: Buffers,
     /// Present exactly when the update runs in bf16.
     w16: Option<Box<W16>>,
@@ -507,6 +509,7 @@ impl Ddpg {
             critic_p,
             twin: None,
             td3: Td3Config::default(),
+            shadows: Vec::new(),
             buf,
             w16: None,
         }
@@ -662,6 +665,7 @@ impl Ddpg {
             actor_adam,
             critic_adam,
             twin,
+            shadows,
             buf,
             w16,
             ..
@@ -766,6 +770,10 @@ impl Ddpg {
                     }
                     // Ascending J = mean Q(s, μ(s)): each sample's loss gradient is −1/N.
                     critic.backward_action_with(critic_p, wc, ascend, n, critic_ac, da);
+                    // Their whole step here: they write only their own state.
+                    for s in shadows.iter_mut() {
+                        s.step(actor, critic, critic_p, &b.obs, ascend, n);
+                    }
                 }
             };
             // rayon::join runs its first half here and offers the second to the other

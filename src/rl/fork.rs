@@ -36,6 +36,7 @@ const MAY_CHANGE: &[&str] = &[
     "train.stage_checkpoints",
     "train.parallel_update",
     "train.precision",
+    "train.shadow_actors",
     "sim.reward.",
 ];
 

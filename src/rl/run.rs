@@ -3,7 +3,7 @@
 //! evaluations (the best actor saved as the policy), checkpoints, and the final saves.
 
 use super::checkpoint;
-use super::train::{CSV_HEADER, EpisodeSummary, Trainer};
+use super::train::{CSV_HEADER, EpisodeSummary, Selection, Trainer};
 use crate::eval::MapReport;
 use crate::fsio::{with_suffix, write_atomic};
 use crate::sim::Event;
@@ -66,10 +66,23 @@ impl Outputs {
         with_suffix(&self.stem, ".selections.csv")
     }
 
+    /// Member `i` (from 1: the actor, then the shadows) of the best ensemble
+    /// (`train.shadow_actors`).
+    pub fn member(&self, i: usize) -> PathBuf {
+        with_suffix(&self.stem, &format!(".ensemble-{i}.safetensors"))
+    }
+    /// Every selection evaluation of the ensemble (`train.shadow_actors`), as `selections`.
+    pub fn ensemble_selections(&self) -> PathBuf {
+        with_suffix(&self.stem, ".ensemble-selections.csv")
+    }
+
     /// Every file a run writes.
     pub fn all(&self) -> Vec<PathBuf> {
         let meta = |p: PathBuf| p.with_extension("toml");
-        vec![
+        let members = (1..=crate::rl::config::MAX_SHADOW_ACTORS + 1)
+            .flat_map(|i| [self.member(i), meta(self.member(i))]);
+        let ensemble = std::iter::once(self.ensemble_selections()).chain(members);
+        let mut files = vec![
             self.csv(),
             self.selections(),
             self.checkpoint(),
@@ -78,7 +91,9 @@ impl Outputs {
             self.last(),
             meta(self.last()),
             self.config(),
-        ]
+        ];
+        files.extend(ensemble);
+        files
     }
 
     /// The files of the run here that exist: its stage checkpoints and checkpoint first, then
@@ -123,6 +138,9 @@ pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result
             .to_policy(b.params.clone(), seconds, true)
             .save(&out.policy())?,
         None => last.save(&out.policy())?,
+    }
+    for (i, member) in t.ensemble_policies(seconds).iter().enumerate() {
+        member.save(&out.member(i + 1))?;
     }
     Ok(())
 }
@@ -188,7 +206,7 @@ fn restart_log(
 /// `best` is 1 on every row of a selection whose actor became the best so far.
 pub const SELECTIONS_HEADER: &str = "episode,set,episodes,seed,success,collision,timeout,best";
 
-/// Opens the selections log: fresh, or (resuming at episode `keep`) cut back to the rows of
+/// Opens a selections log: fresh, or (resuming at episode `keep`) cut back to the rows of
 /// the selections made by then. A run from before the log existed resumes with it empty.
 fn open_selections(path: &Path, keep: u64) -> anyhow::Result<std::io::BufWriter<std::fs::File>> {
     let mut text = format!("{SELECTIONS_HEADER}\n");
@@ -240,6 +258,17 @@ fn append(
         .with_context(|| format!("{}: cannot write", path.display()))
 }
 
+/// A selection's rows: each part's (when the set has several), then the set's.
+fn selection_rows(episode: u64, report: &MapReport, parts: &[MapReport], better: bool) -> String {
+    let parts = if parts.len() > 1 { parts } else { &[] };
+    let mut rows = String::new();
+    for r in parts.iter().chain([report]) {
+        rows += &selection_row(episode, &r.map, r, better);
+        rows.push('\n');
+    }
+    rows
+}
+
 fn selection_row(episode: u64, set: &str, r: &MapReport, better: bool) -> String {
     format!(
         "{episode},{},{},{},{},{},{},{}",
@@ -258,6 +287,8 @@ pub struct RunLog {
     pub out: Outputs,
     csv: std::io::BufWriter<std::fs::File>,
     selections: std::io::BufWriter<std::fs::File>,
+    /// The ensemble's selections (`train.shadow_actors`).
+    ensemble_selections: Option<std::io::BufWriter<std::fs::File>>,
     /// Outcomes of the log's episodes so far, newest last (for a rolling success).
     pub outcomes: Vec<Event>,
 }
@@ -268,6 +299,11 @@ impl RunLog {
         // The logs first: a resume refused for a missing or short log writes nothing.
         let (csv, outcomes) = open_csv(&out.csv(), t.episode)?;
         let selections = open_selections(&out.selections(), t.episode)?;
+        let ensemble_selections = if t.agent.shadows.is_empty() {
+            None
+        } else {
+            Some(open_selections(&out.ensemble_selections(), t.episode)?)
+        };
         write_atomic(&out.config(), t.cfg.to_toml().as_bytes()).with_context(|| {
             format!("{}: cannot write the run's config", out.config().display())
         })?;
@@ -275,6 +311,7 @@ impl RunLog {
             out,
             csv,
             selections,
+            ensemble_selections,
             outcomes,
         })
     }
@@ -287,7 +324,7 @@ impl RunLog {
         t: &mut Trainer,
         s: &EpisodeSummary,
         seconds: f64,
-    ) -> anyhow::Result<Option<(MapReport, bool)>> {
+    ) -> anyhow::Result<Option<Selection>> {
         append(
             &mut self.csv,
             &format!("{}\n", s.csv_row()),
@@ -297,21 +334,16 @@ impl RunLog {
         let mut selection = None;
         if t.selection_due() {
             let sel = t.select(seconds)?;
-            if sel.better {
+            if sel.better || sel.ensemble.as_ref().is_some_and(|e| e.better) {
                 save_policies(t, &self.out, seconds)?;
             }
-            let parts = if sel.parts.len() > 1 {
-                &sel.parts[..]
-            } else {
-                &[]
-            };
-            let mut rows = String::new();
-            for r in parts.iter().chain([&sel.report]) {
-                rows += &selection_row(t.episode, &r.map, r, sel.better);
-                rows.push('\n');
-            }
+            let rows = selection_rows(t.episode, &sel.report, &sel.parts, sel.better);
             append(&mut self.selections, &rows, &self.out.selections())?;
-            selection = Some((sel.report, sel.better));
+            if let (Some(e), Some(w)) = (&sel.ensemble, &mut self.ensemble_selections) {
+                let rows = selection_rows(t.episode, &e.report, &e.parts, e.better);
+                append(w, &rows, &self.out.ensemble_selections())?;
+            }
+            selection = Some(sel);
         }
         if t.checkpoint_due() {
             checkpoint::save(t, &self.out.checkpoint(), seconds)?;
@@ -327,9 +359,34 @@ impl RunLog {
     pub fn close(&mut self, t: &Trainer, seconds: f64) -> anyhow::Result<()> {
         append(&mut self.csv, "", &self.out.csv())?;
         append(&mut self.selections, "", &self.out.selections())?;
+        if let Some(w) = &mut self.ensemble_selections {
+            append(w, "", &self.out.ensemble_selections())?;
+        }
         checkpoint::save(t, &self.out.checkpoint(), seconds)?;
         save_policies(t, &self.out, seconds)
     }
+}
+
+/// What the log prints of a selection: [`selection_line`], and the ensemble's (with
+/// `train.shadow_actors`) as "episode N: ensemble of K on MAP ...".
+pub fn selection_lines(episode: u64, sel: &Selection) -> Vec<String> {
+    let mut lines = vec![selection_line(episode, &sel.report, sel.better)];
+    if let Some(e) = &sel.ensemble {
+        let r = &e.report;
+        lines.push(format!(
+            "episode {episode}: ensemble on {} ({} episodes, seed {}): success {:.1}%{}",
+            r.map,
+            r.episodes,
+            r.seed,
+            100.0 * r.success,
+            if e.better {
+                "  (best so far, saved)"
+            } else {
+                ""
+            }
+        ));
+    }
+    lines
 }
 
 /// "episode N: selection on MAP (K episodes, seed S): success X%", as the log prints it.

@@ -10,6 +10,7 @@ use super::ddpg::{Algo, Ddpg, UpdateStats};
 use super::noise::Noise;
 use super::nstep::NStep;
 use super::replay::{Batch, Replay};
+use super::shadow::Shadow;
 use crate::config::Config;
 use crate::controller::Controller;
 use crate::eval::{self, MapReport};
@@ -193,9 +194,19 @@ pub struct Best {
 }
 
 /// One selection evaluation: the set's report (its parts merged when `train.select_map` has
-/// several), each part's own, and whether the actor became the best so far.
+/// several), each part's own, and whether the actor became the best so far; with
+/// `train.shadow_actors`, the ensemble's the same way.
 #[derive(Debug, Clone)]
 pub struct Selection {
+    pub report: MapReport,
+    pub parts: Vec<MapReport>,
+    pub better: bool,
+    pub ensemble: Option<Scored>,
+}
+
+/// A controller's score on the selection set.
+#[derive(Debug, Clone)]
+pub struct Scored {
     pub report: MapReport,
     pub parts: Vec<MapReport>,
     pub better: bool,
@@ -223,6 +234,9 @@ pub struct Trainer {
     pub updates: u64,
     cur: Option<Current>,
     pub best: Option<Best>,
+    /// With `train.shadow_actors`: the best ensemble the selection found, its members' weights
+    /// one after the other (the actor first, then the shadows in order).
+    pub best_ensemble: Option<Best>,
     /// The average of the actor's weights (`train.actor_average` > 0), the actor the run
     /// evaluates and writes in place of the online one.
     pub actor_avg: Option<Vec<f32>>,
@@ -274,6 +288,13 @@ impl Trainer {
         agent
             .set_precision(t.precision)
             .map_err(anyhow::Error::msg)?;
+        agent.shadows = (0..t.shadow_actors)
+            .map(|i| {
+                let (lr, init) = (t.ddpg.actor_lr as f32, t.net.output_init as f32);
+                let (a, c, avg) = (&agent.actor, &agent.critic, t.actor_average > 0.0);
+                Shadow::new(a, c, t.ddpg.batch, lr, init, seed, i, avg)
+            })
+            .collect();
         let obs_len = cfg.input_len();
         let pool = if t.parallel_update {
             Some(rayon::ThreadPoolBuilder::new().num_threads(2).build()?)
@@ -301,6 +322,7 @@ impl Trainer {
             updates: 0,
             cur: None,
             best: None,
+            best_ensemble: None,
             last_selection: None,
             prior_seconds: 0.0,
             forks: Vec::new(),
@@ -441,6 +463,9 @@ impl Trainer {
         // keeps no rate) and an unbroken one take the same rate from here on. Off, it is
         // `actor_lr`, the f32 the optimiser was built with.
         self.agent.actor_adam.lr = self.cfg.train.ddpg.actor_lr_at(e, total) as f32;
+        for s in &mut self.agent.shadows {
+            s.adam.lr = self.agent.actor_adam.lr;
+        }
         // A demonstration: the coin from a stream of its own, then the plan; an episode the
         // planner solves no plan for is the actor's.
         let demo = match &mut self.planner {
@@ -574,6 +599,12 @@ impl Trainer {
                 for (a, &p) in avg.iter_mut().zip(&self.agent.actor_p) {
                     *a = p * rate + *a * (1.0 - rate);
                 }
+                for s in &mut self.agent.shadows {
+                    let avg = s.avg.as_mut().expect("averaged with the actor");
+                    for (a, &p) in avg.iter_mut().zip(&s.p) {
+                        *a = p * rate + *a * (1.0 - rate);
+                    }
+                }
             }
             self.updates += 1;
             cur.updates += 1;
@@ -632,8 +663,49 @@ impl Trainer {
     /// The actor `params` as a policy file. With `best`, the metadata (counters, wall time,
     /// evaluation) are those recorded when the best actor was taken.
     pub fn to_policy(&self, params: Vec<f32>, seconds: f64, best: bool) -> Policy {
+        self.policy_of(
+            params,
+            seconds,
+            best.then_some(self.best.as_ref()).flatten(),
+        )
+    }
+
+    /// The ensemble's members as policy files: the best ensemble's (its counters and wall
+    /// time; no evaluation, which scored the ensemble and not the member), or before any
+    /// selection the actor and the shadows as they are. None without shadows.
+    pub fn ensemble_policies(&self, seconds: f64) -> Vec<Policy> {
+        if self.agent.shadows.is_empty() {
+            return Vec::new();
+        }
+        match &self.best_ensemble {
+            Some(b) => b
+                .params
+                .chunks_exact(self.agent.actor.n_params)
+                .map(|p| {
+                    let mut member = self.policy_of(p.to_vec(), seconds, Some(b));
+                    member.meta.evaluation = None;
+                    member
+                })
+                .collect(),
+            None => self
+                .ensemble_params()
+                .chunks_exact(self.agent.actor.n_params)
+                .map(|p| self.to_policy(p.to_vec(), seconds, false))
+                .collect(),
+        }
+    }
+
+    /// The actor's and the shadows' weights, one after the other.
+    pub fn ensemble_params(&self) -> Vec<f32> {
+        let mut all = self.actor_params().to_vec();
+        for s in &self.agent.shadows {
+            all.extend_from_slice(s.params());
+        }
+        all
+    }
+
+    fn policy_of(&self, params: Vec<f32>, seconds: f64, best: Option<&Best>) -> Policy {
         let t = self;
-        let best = best.then_some(t.best.as_ref()).flatten();
         let (episodes_trained, steps_trained, updates, wall_time_s) = best
             .map_or((t.episode, t.total_steps, t.updates, seconds), |b| {
                 (b.episode, b.steps, b.updates, b.wall_time_s)
@@ -678,14 +750,59 @@ impl Trainer {
     /// Evaluates the noiseless actor on the selection set; keeps it when it is the best so
     /// far. `seconds` is the run's wall time so far, recorded with a new best.
     pub fn select(&mut self, seconds: f64) -> anyhow::Result<Selection> {
+        let (report, parts) = self.score(&self.controller())?;
+        let better = self
+            .best
+            .as_ref()
+            .is_none_or(|b| report.success > b.report.success);
+        if better {
+            self.best = Some(self.record(self.actor_params().to_vec(), seconds, &report));
+        }
+        self.last_selection = Some(report.clone());
+        let mut ensemble = None;
+        if !self.agent.shadows.is_empty() {
+            let all = self.ensemble_params();
+            let members = all
+                .chunks_exact(self.agent.actor.n_params)
+                .enumerate()
+                .map(|(i, p)| {
+                    let name = format!("member {}", i + 1);
+                    let c = PolicyController::new(name, self.agent.actor.clone(), p.to_vec());
+                    Box::new(c) as Box<dyn Controller>
+                })
+                .collect();
+            let (report, parts) = self.score(&crate::controller::Ensemble::new(members))?;
+            let better = self
+                .best_ensemble
+                .as_ref()
+                .is_none_or(|b| report.success > b.report.success);
+            if better {
+                self.best_ensemble = Some(self.record(all, seconds, &report));
+            }
+            ensemble = Some(Scored {
+                report,
+                parts,
+                better,
+            });
+        }
+        Ok(Selection {
+            report,
+            parts,
+            better,
+            ensemble,
+        })
+    }
+
+    /// `ctrl` on the selection set: the set's report (its parts merged when there are
+    /// several) and each part's.
+    fn score(&self, ctrl: &dyn Controller) -> anyhow::Result<(MapReport, Vec<MapReport>)> {
         let t = &self.cfg.train;
-        let ctrl = self.controller();
         let mut parts = Vec::with_capacity(self.select_maps.len());
         for src in &self.select_maps {
             parts.push(eval::evaluate_source(
                 src,
                 &self.cfg.sim,
-                &ctrl,
+                ctrl,
                 t.select_episodes,
                 t.select_seed,
                 None,
@@ -696,26 +813,19 @@ impl Trainer {
             [one] => one.clone(),
             _ => MapReport::merged(&t.select_map, &parts),
         };
-        let better = self
-            .best
-            .as_ref()
-            .is_none_or(|b| report.success > b.report.success);
-        if better {
-            self.best = Some(Best {
-                params: self.actor_params().to_vec(),
-                episode: self.episode,
-                steps: self.total_steps,
-                updates: self.updates,
-                wall_time_s: seconds,
-                report: report.clone(),
-            });
+        Ok((report, parts))
+    }
+
+    /// `params` taken now, scored `report`.
+    fn record(&self, params: Vec<f32>, seconds: f64, report: &MapReport) -> Best {
+        Best {
+            params,
+            episode: self.episode,
+            steps: self.total_steps,
+            updates: self.updates,
+            wall_time_s: seconds,
+            report: report.clone(),
         }
-        self.last_selection = Some(report.clone());
-        Ok(Selection {
-            report,
-            parts,
-            better,
-        })
     }
 
     /// Whether the episode just finished ended a stage of the schedule before the last

@@ -1,0 +1,176 @@
+//! Shadow actors (`train.shadow_actors`): more actors, each from its own initialisation,
+//! trained on every update's sample against the one critic exactly as the actor is (eq. 3),
+//! but never acting and never feeding the critic's target. The run's episodes, critic and
+//! actor are what they are without them; what they add is members for an ensemble whose
+//! disagreement comes from the initialisation alone, at the price of one actor update each.
+
+use crate::nn::{ActorCache, ActorNet, Adam, CriticCache, CriticNet};
+
+#[derive(Debug, Clone)]
+pub struct Shadow {
+    pub p: Vec<f32>,
+    /// The average of its weights (`train.actor_average` > 0), kept as the actor's is: the
+    /// weights that stand for it in the ensemble.
+    pub avg: Option<Vec<f32>>,
+    g: Vec<f32>,
+    pub adam: Adam,
+    actor_c: ActorCache,
+    critic_c: CriticCache,
+    a_pi: Vec<f32>,
+    da: Vec<f32>,
+}
+
+impl Shadow {
+    /// Shadow `index` (from 0) of a run seeded `seed`: its own stream of the initialisation,
+    /// keyed past the actor's, so the run's own draws are unchanged.
+    pub fn new(
+        actor: &ActorNet,
+        critic: &CriticNet,
+        batch: usize,
+        lr: f32,
+        output_init: f32,
+        seed: u64,
+        index: usize,
+        average: bool,
+    ) -> Shadow {
+        let mut rng = crate::seed::rng(seed, crate::seed::Stream::Init, 1 + index as u64, 0);
+        let mut p = vec![0.0; actor.n_params];
+        actor.init(&mut p, &mut rng, output_init);
+        Shadow {
+            g: vec![0.0; actor.n_params],
+            adam: Adam::new(actor.n_params, lr),
+            actor_c: actor.cache(batch),
+            critic_c: critic.cache(batch),
+            a_pi: vec![0.0; batch],
+            da: vec![0.0; batch],
+            avg: average.then(|| p.clone()),
+            p,
+        }
+    }
+
+    /// The weights that stand for it: the average when one is kept.
+    pub fn params(&self) -> &[f32] {
+        self.avg.as_deref().unwrap_or(&self.p)
+    }
+
+    /// One step of eq. 3 on the sample's observations `obs` (batch × obs_len): ascend
+    /// mean Q(s, μ_shadow(s)) through the critic's parameters `critic_p` as they were at the
+    /// start of the update (the actor's own gradient is taken there too). `ascend` is the
+    /// loss gradient w.r.t. the critic's outputs, −1/N on each sample's Q.
+    pub fn step(
+        &mut self,
+        actor: &ActorNet,
+        critic: &CriticNet,
+        critic_p: &[f32],
+        obs: &[f32],
+        ascend: &[f32],
+        n: usize,
+    ) {
+        self.a_pi
+            .copy_from_slice(actor.forward(&self.p, obs, n, &mut self.actor_c));
+        critic.forward(critic_p, obs, &self.a_pi, n, &mut self.critic_c);
+        critic.backward_action_with(critic_p, None, ascend, n, &mut self.critic_c, &mut self.da);
+        actor.backward(&self.p, &mut self.g, &self.da, n, &mut self.actor_c);
+        self.adam.step(&mut self.p, &self.g);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{ActorKind, NetConfig};
+    use crate::rl::ddpg::{Ddpg, DdpgConfig, Td3Config};
+    use crate::rl::replay::Batch;
+    use rand::SeedableRng;
+
+    fn agent(td3: bool) -> Ddpg {
+        let net = NetConfig {
+            obstacle: vec![8, 6],
+            goal: vec![5, 6],
+            trunk: vec![8, 6],
+            critic: vec![10, 8],
+            output_init: 3e-3,
+            ..NetConfig::default()
+        };
+        let cfg = DdpgConfig {
+            batch: 4,
+            ..DdpgConfig::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let d = Ddpg::new(ActorKind::Hierarchical, 5, &net, &cfg, &mut rng);
+        if td3 {
+            d.with_td3(&Td3Config::default(), 3e-3, &mut rng)
+        } else {
+            d
+        }
+    }
+
+    fn batch(k: usize) -> Batch {
+        let mut b = Batch::new(4, 8);
+        for (i, x) in b.obs.iter_mut().enumerate() {
+            *x = (((i + k) * 7 % 11) as f32) / 11.0;
+        }
+        for (i, x) in b.next.iter_mut().enumerate() {
+            *x = (((i + k) * 5 % 13) as f32) / 13.0;
+        }
+        for i in 0..4 {
+            b.act[i] = (i as f32 / 4.0) * 2.0 - 1.0;
+            b.rew[i] = 0.1 * (i + k) as f32;
+        }
+        b
+    }
+
+    fn with_shadows(mut d: Ddpg, n: usize) -> Ddpg {
+        let lr = d.actor_adam.lr;
+        d.shadows = (0..n)
+            .map(|i| Shadow::new(&d.actor, &d.critic, 4, lr, 3e-3, 7, i, false))
+            .collect();
+        d
+    }
+
+    #[test]
+    fn shadows_change_no_bit_of_the_learners_own_update() {
+        for td3 in [false, true] {
+            let (mut plain, mut shadowed) = (agent(td3), with_shadows(agent(td3), 2));
+            for k in 0..6 {
+                let b = batch(k);
+                let (s1, s2) = (plain.update(&b, false), shadowed.update(&b, k % 2 == 1));
+                assert_eq!(s1, s2);
+            }
+            assert!(plain.actor_p == shadowed.actor_p && plain.actor_t == shadowed.actor_t);
+            assert!(plain.critic_p == shadowed.critic_p && plain.critic_t == shadowed.critic_t);
+            // ... while the shadows learn, each its own way.
+            let [a, b] = &shadowed.shadows[..] else {
+                panic!("two shadows")
+            };
+            assert!(a.p != b.p && a.p != shadowed.actor_p);
+            let steps = if td3 { 3 } else { 6 };
+            assert_eq!((a.adam.t, b.adam.t), (steps, steps), "td3 {td3}");
+        }
+    }
+
+    #[test]
+    fn a_shadow_that_starts_as_the_actor_steps_exactly_as_the_actor_does() {
+        for td3 in [false, true] {
+            let mut d = with_shadows(agent(td3), 1);
+            d.shadows[0].p.clone_from(&d.actor_p);
+            for k in 0..5 {
+                d.update(&batch(k), false);
+                assert!(d.shadows[0].p == d.actor_p, "update {k}, td3 {td3}");
+            }
+            assert_eq!(d.shadows[0].adam.t, d.actor_adam.t);
+        }
+    }
+
+    #[test]
+    fn each_shadow_draws_its_own_initialisation_and_repeats_for_a_seed() {
+        let d = agent(false);
+        let make = |seed, i| Shadow::new(&d.actor, &d.critic, 4, 1e-4, 3e-3, seed, i, true);
+        let (a, b, c) = (make(7, 0), make(7, 1), make(8, 0));
+        assert!(a.p == make(7, 0).p);
+        assert!(a.p != b.p && a.p != c.p && a.p != d.actor_p);
+        // The average starts at the initialisation, and stands for the shadow.
+        assert_eq!(a.avg.as_deref(), Some(&a.p[..]));
+        assert!(make(7, 0).params() == a.p);
+    }
+}
