@@ -405,12 +405,8 @@ pub fn load_as(
              train.shadow_actors = {shadows_then}"
         );
     }
-    let (batch, seed) = (t.cfg.train.ddpg.batch, t.seed);
     let mut shadows: Vec<Shadow> = (0..k)
-        .map(|i| {
-            let (a, c) = (&t.agent.actor, &t.agent.critic);
-            Shadow::new(a, c, batch, 0.0, 0.0, seed, i, t.actor_avg.is_some())
-        })
+        .map(|i| Shadow::new(&t.agent.actor, &t.agent.critic, &t.cfg.train, t.seed, i))
         .collect();
     let (al, na) = (t.agent.actor.tensors(), t.agent.actor_p.len());
     for (i, (s, &steps)) in shadows.iter_mut().zip(&state.shadow_adam_t).enumerate() {

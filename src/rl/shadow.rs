@@ -4,6 +4,7 @@
 //! actor are what they are without them; what they add is members for an ensemble whose
 //! disagreement comes from the initialisation alone, at the price of one actor update each.
 
+use super::config::TrainConfig;
 use crate::nn::{ActorCache, ActorNet, Adam, CriticCache, CriticNet};
 
 #[derive(Debug, Clone)]
@@ -21,29 +22,27 @@ pub struct Shadow {
 }
 
 impl Shadow {
-    /// Shadow `index` (from 0) of a run seeded `seed`: its own stream of the initialisation,
-    /// keyed past the actor's, so the run's own draws are unchanged.
+    /// Shadow `index` (from 0) of a run seeded `seed` under `t`: its own stream of the
+    /// initialisation, keyed past the actor's, so the run's own draws are unchanged.
     pub fn new(
         actor: &ActorNet,
         critic: &CriticNet,
-        batch: usize,
-        lr: f32,
-        output_init: f32,
+        t: &TrainConfig,
         seed: u64,
         index: usize,
-        average: bool,
     ) -> Shadow {
         let mut rng = crate::seed::rng(seed, crate::seed::Stream::Init, 1 + index as u64, 0);
         let mut p = vec![0.0; actor.n_params];
-        actor.init(&mut p, &mut rng, output_init);
+        actor.init(&mut p, &mut rng, t.net.output_init as f32);
+        let batch = t.ddpg.batch;
         Shadow {
             g: vec![0.0; actor.n_params],
-            adam: Adam::new(actor.n_params, lr),
+            adam: Adam::new(actor.n_params, t.ddpg.actor_lr as f32),
             actor_c: actor.cache(batch),
             critic_c: critic.cache(batch),
             a_pi: vec![0.0; batch],
             da: vec![0.0; batch],
-            avg: average.then(|| p.clone()),
+            avg: (t.actor_average > 0.0).then(|| p.clone()),
             p,
         }
     }
@@ -120,10 +119,18 @@ mod tests {
         b
     }
 
+    fn config(average: bool) -> TrainConfig {
+        let mut t = TrainConfig::default();
+        t.ddpg.batch = 4;
+        t.net.output_init = 3e-3;
+        t.actor_average = if average { 1e-3 } else { 0.0 };
+        t
+    }
+
     fn with_shadows(mut d: Ddpg, n: usize) -> Ddpg {
-        let lr = d.actor_adam.lr;
+        let t = config(false);
         d.shadows = (0..n)
-            .map(|i| Shadow::new(&d.actor, &d.critic, 4, lr, 3e-3, 7, i, false))
+            .map(|i| Shadow::new(&d.actor, &d.critic, &t, 7, i))
             .collect();
         d
     }
@@ -165,7 +172,8 @@ mod tests {
     #[test]
     fn each_shadow_draws_its_own_initialisation_and_repeats_for_a_seed() {
         let d = agent(false);
-        let make = |seed, i| Shadow::new(&d.actor, &d.critic, 4, 1e-4, 3e-3, seed, i, true);
+        let t = config(true);
+        let make = |seed, i| Shadow::new(&d.actor, &d.critic, &t, seed, i);
         let (a, b, c) = (make(7, 0), make(7, 1), make(8, 0));
         assert!(a.p == make(7, 0).p);
         assert!(a.p != b.p && a.p != c.p && a.p != d.actor_p);

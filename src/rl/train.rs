@@ -289,11 +289,7 @@ impl Trainer {
             .set_precision(t.precision)
             .map_err(anyhow::Error::msg)?;
         agent.shadows = (0..t.shadow_actors)
-            .map(|i| {
-                let (lr, init) = (t.ddpg.actor_lr as f32, t.net.output_init as f32);
-                let (a, c, avg) = (&agent.actor, &agent.critic, t.actor_average > 0.0);
-                Shadow::new(a, c, t.ddpg.batch, lr, init, seed, i, avg)
-            })
+            .map(|i| Shadow::new(&agent.actor, &agent.critic, t, seed, i))
             .collect();
         let obs_len = cfg.input_len();
         let pool = if t.parallel_update {
