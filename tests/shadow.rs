@@ -3,7 +3,7 @@
 //! byte for byte, and the ensemble's files steer exactly as the ensemble its selection scored.
 
 mod common;
-use common::{same_files, succeeds};
+use common::{edit_checkpoint, same_files, succeeds};
 
 use navtui::config::Config;
 use navtui::controller::{Controller, Ensemble};
@@ -201,7 +201,8 @@ fn a_fork_that_adds_shadows_leaves_the_runs_own_episodes_as_they_were() {
         ]));
         let log =
             std::fs::read_to_string(dir.join(format!("{stem}.ensemble-selections.csv"))).unwrap();
-        let row = log.lines().nth(2).unwrap();
+        // Its own log: the rows before the fork scored the other ensemble.
+        let row = log.lines().nth(1).unwrap();
         assert!(
             row.starts_with("8,") && row.ends_with(",1"),
             "{stem}: {log}"
@@ -216,4 +217,70 @@ fn a_fork_that_adds_shadows_leaves_the_runs_own_episodes_as_they_were() {
         );
         same_files(&dir, "parent", stem, &["csv", "selections.csv"], stem);
     }
+}
+
+#[test]
+fn a_checkpoint_whose_shadow_records_do_not_add_up_is_refused_with_the_reason() {
+    let dir = common::tmp_dir("shadow", "hostile");
+    let mut t = Trainer::new(small(2), 1).unwrap();
+    let out = Outputs {
+        stem: dir.join("run"),
+    };
+    run(&mut t, &out, Some(4), &AtomicBool::new(false), false).unwrap();
+    let (ckpt, edited) = (out.checkpoint(), dir.join("edited.ckpt.safetensors"));
+    let refused = |key: &str, edit: &dyn Fn(&str) -> String, why: &str| {
+        edit_checkpoint(&ckpt, &edited, key, edit);
+        let Err(e) = navtui::rl::checkpoint::load(&edited) else {
+            panic!("{why}: an edited checkpoint loaded")
+        };
+        assert!(e.to_string().contains(why), "{e}");
+    };
+    fn state(f: impl Fn(&mut serde_json::Value)) -> impl Fn(&str) -> String {
+        move |c: &str| {
+            let mut v: serde_json::Value = serde_json::from_str(c).unwrap();
+            f(&mut v);
+            v.to_string()
+        }
+    }
+    let counts = |v: &mut serde_json::Value, n: usize| {
+        let t = v["shadow_adam_t"][0].clone();
+        v["shadow_adam_t"] = vec![t; n].into();
+    };
+    refused(
+        "state",
+        &state(|v| counts(v, 3)),
+        "holds 3 shadow actors' states",
+    );
+    refused(
+        "state",
+        &state(|v| counts(v, 1_000_000)),
+        "holds 1000000 shadow",
+    );
+    refused(
+        "state",
+        &state(|v| v["shadow_adam_t"][1] = u64::MAX.into()),
+        "an optimiser's step count 18446744073709551615 is over",
+    );
+    refused(
+        "state",
+        &state(|v| v["actor_adam_t"] = (v["updates"].as_u64().unwrap() + 1).into()),
+        "is over the run's",
+    );
+    refused(
+        "state",
+        &state(|v| {
+            v.as_object_mut()
+                .unwrap()
+                .remove("best_ensemble")
+                .map(drop)
+                .unwrap()
+        }),
+        "holds a best ensemble's weights, but no record of it",
+    );
+    refused(
+        "config",
+        &|c: &str| c.replace("shadow_actors = 2", "shadow_actors = 3"),
+        "train.shadow_actors = 3",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

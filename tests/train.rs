@@ -3,7 +3,7 @@
 //! and a real (tiny) learning run.
 
 mod common;
-use common::{same_files, succeeds};
+use common::{edit_checkpoint, same_files, succeeds};
 
 use navtui::config::Config;
 use navtui::controller::Controller;
@@ -1182,29 +1182,6 @@ fn a_log_clearance_policy_and_a_linear_one_each_run_in_the_other_simulator() {
 /// string, `__metadata__.navtui`, in the safetensors header).
 fn edit_checkpoint_config(from: &Path, to: &Path, edit: impl Fn(&str) -> String) {
     edit_checkpoint(from, to, "config", edit)
-}
-
-/// Copies a checkpoint with its metadata string `key` (`config`, `state`) rewritten.
-fn edit_checkpoint(from: &Path, to: &Path, key: &str, edit: impl Fn(&str) -> String) {
-    let bytes = std::fs::read(from).unwrap();
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    let mut header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-    let text = header["__metadata__"]["navtui"].as_str().unwrap();
-    let mut md: serde_json::Value = serde_json::from_str(text).unwrap();
-    let old = md[key].as_str().unwrap().to_string();
-    let changed = edit(&old);
-    assert_ne!(changed, old, "the edit changed nothing");
-    md[key] = changed.into();
-    header["__metadata__"]["navtui"] = md.to_string().into();
-    let mut h = serde_json::to_vec(&header).unwrap();
-    // The data that follows stays 8-byte aligned (spaces pad a safetensors header).
-    while !h.len().is_multiple_of(8) {
-        h.push(b' ');
-    }
-    let mut out = (h.len() as u64).to_le_bytes().to_vec();
-    out.extend_from_slice(&h);
-    out.extend_from_slice(&bytes[8 + n..]);
-    std::fs::write(to, out).unwrap();
 }
 
 /// FNV-1a of a file's bytes.

@@ -156,8 +156,9 @@ fn fork(
             stem.display()
         );
     }
-    let (mut record, mut reselect) = (None, false);
+    let (mut record, mut reselect, mut shadows_then) = (None, false, 0);
     let mut t = checkpoint::load_as(ckpt, |cfg, episode| {
+        shadows_then = cfg.train.shadow_actors;
         let mut new = cfg.clone();
         if let Some(p) = &args.precision {
             new.train.precision = precision(p)?;
@@ -201,8 +202,9 @@ fn fork(
     ];
     let mut texts = Vec::new();
     for (i, (path, needed, what)) in logs.iter().enumerate() {
-        // The ensemble's log goes on only where the fork trains shadows too.
-        let unused = i == 2 && t.agent.shadows.is_empty();
+        // The ensemble's log goes on only where the fork trains the same ensemble: one of
+        // another size starts its own.
+        let unused = i == 2 && t.agent.shadows.len() != shadows_then;
         if unused || (!needed && !path.exists()) {
             texts.push(None);
             continue;
@@ -505,5 +507,16 @@ pub fn run_with(
         out.csv().display(),
         out.checkpoint().display()
     );
+    let n = t.agent.shadows.len();
+    if n > 0 {
+        let members: Vec<String> = (1..=n + 1)
+            .map(|i| out.member(i).display().to_string())
+            .collect();
+        crate::say!(
+            "the ensemble's members: {} (navtui eval --no-ui --ensemble {})",
+            members.join(", "),
+            members.join(",")
+        );
+    }
     Ok(ended)
 }

@@ -261,6 +261,21 @@ pub fn load_as(
             .ok_or_else(|| anyhow!("{shown}: no config"))?,
         &format!("{shown} (embedded config)"),
     )?;
+    // Adam's bias correction reads its step count as an i32, and no optimiser steps more
+    // often than the run updates.
+    let steps = [state.actor_adam_t, state.critic_adam_t]
+        .into_iter()
+        .chain(state.twin_adam_t)
+        .chain(state.shadow_adam_t.iter().copied());
+    for t in steps {
+        if t > state.updates || t > i32::MAX as u64 {
+            bail!(
+                "{shown}: an optimiser's step count {t} is over the run's {} updates (or {})",
+                state.updates,
+                i32::MAX
+            );
+        }
+    }
     let shadows_then = cfg.train.shadow_actors;
     let mut t = Trainer::new(config(cfg, state.episode)?, state.seed)?;
     let err = |e: String| anyhow!("{shown}: {e}");
@@ -437,7 +452,8 @@ pub fn load_as(
             })
         }
         None if !file.holds("best.ensemble") => None,
-        _ => bail!("{shown}: a best ensemble is recorded without shadow actors or its weights"),
+        None => bail!("{shown}: it holds a best ensemble's weights, but no record of it"),
+        Some(_) => bail!("{shown}: a best ensemble is recorded in a run without shadow actors"),
     };
     let want = md
         .get("checksum")

@@ -709,6 +709,7 @@ impl Ddpg {
             ..
         } = buf;
         let (actor, critic) = (&*actor, &*critic);
+        let shadowed = !shadows.is_empty();
 
         // Phase 1 reads parameters only. One half: eq. 1, the target
         // y = r + γ (1 − terminated) Q'(s', μ'(s')) (a truncated transition bootstraps), and
@@ -780,8 +781,9 @@ impl Ddpg {
             // thread, which is asleep after its shorter half of phase 2 and starts late
             // (~80 µs measured): the longer half stays here. Measured: in bf16 the actor's
             // when it steps (445 against 390 µs: its backward through the critic costs more
-            // than the third forward), in f32 the target's (1.82–1.92 against 1.72–1.79 ms).
-            if actor_step && wa.is_some() {
+            // than the third forward), in f32 the target's (1.82–1.92 against 1.72–1.79 ms);
+            // with shadow actors, which each add an actor step, the actor's.
+            if actor_step && (wa.is_some() || shadowed) {
                 join(parallel, actor_half, target_half);
             } else {
                 join(parallel, target_half, actor_half);

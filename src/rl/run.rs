@@ -128,9 +128,15 @@ pub fn run_of_stage_stem(stem: &str) -> Option<&str> {
     (!run.is_empty() && !e.is_empty() && e.bytes().all(|b| b.is_ascii_digit())).then_some(run)
 }
 
-/// Saves the best actor (or the current one before any selection) as the policy, and the
-/// current one as `.last`.
+/// Saves the best actor (or the current one before any selection) as the policy, the
+/// current one as `.last`, and the ensemble's members (`train.shadow_actors`).
 pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
+    save_actor(t, out, seconds)?;
+    save_members(t, out, seconds)
+}
+
+/// The best actor (or the current one) as the policy and the current one as `.last`.
+fn save_actor(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
     let last = t.to_policy(t.actor_params().to_vec(), seconds, false);
     last.save(&out.last())?;
     match &t.best {
@@ -139,6 +145,12 @@ pub fn save_policies(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result
             .save(&out.policy())?,
         None => last.save(&out.policy())?,
     }
+    Ok(())
+}
+
+/// The best ensemble's members (or the current ones before any selection); none without
+/// shadow actors.
+fn save_members(t: &Trainer, out: &Outputs, seconds: f64) -> anyhow::Result<()> {
     for (i, member) in t.ensemble_policies(seconds).iter().enumerate() {
         member.save(&out.member(i + 1))?;
     }
@@ -334,8 +346,13 @@ impl RunLog {
         let mut selection = None;
         if t.selection_due() {
             let sel = t.select(seconds)?;
-            if sel.better || sel.ensemble.as_ref().is_some_and(|e| e.better) {
-                save_policies(t, &self.out, seconds)?;
+            // Each best is saved when it is new, and only then: the actor's files are
+            // written when they would be without the shadows.
+            if sel.better {
+                save_actor(t, &self.out, seconds)?;
+            }
+            if sel.ensemble.as_ref().is_some_and(|e| e.better) {
+                save_members(t, &self.out, seconds)?;
             }
             let rows = selection_rows(t.episode, &sel.report, &sel.parts, sel.better);
             append(&mut self.selections, &rows, &self.out.selections())?;
@@ -368,7 +385,7 @@ impl RunLog {
 }
 
 /// What the log prints of a selection: [`selection_line`], and the ensemble's (with
-/// `train.shadow_actors`) as "episode N: ensemble of K on MAP ...".
+/// `train.shadow_actors`) as "episode N: ensemble on MAP ...".
 pub fn selection_lines(episode: u64, sel: &Selection) -> Vec<String> {
     let mut lines = vec![selection_line(episode, &sel.report, sel.better)];
     if let Some(e) = &sel.ensemble {
