@@ -202,6 +202,51 @@ pub struct PaperRow {
     pub success_pct: Vec<Option<f64>>,
 }
 
+/// Each experiment's row of `results`, mean ± sd over its seeds, labelled by `label`.
+fn rows(
+    results: &[RunResult],
+    maps: &[String],
+    label: &dyn Fn(u8) -> String,
+) -> Vec<ExperimentRow> {
+    experiments(results)
+        .into_iter()
+        .map(|e| {
+            let runs: Vec<&RunResult> = results.iter().filter(|r| r.experiment == e).collect();
+            let stat = |i: usize, f: &dyn Fn(&MapReport) -> f64| {
+                Stat::of(runs.iter().map(|r| f(&r.reports[i])).collect())
+            };
+            ExperimentRow {
+                experiment: e,
+                label: label(e),
+                maps: (0..maps.len())
+                    .map(|i| MapStat {
+                        map: maps[i].clone(),
+                        episodes: runs[0].reports[i].episodes,
+                        success: stat(i, &|m| m.success),
+                        collision: stat(i, &|m| m.collision),
+                        timeout: stat(i, &|m| m.timeout),
+                    })
+                    .collect(),
+                seeds: runs
+                    .iter()
+                    .map(|r| SeedRow {
+                        seed: r.seed,
+                        selected_at: r.selected_at,
+                        episodes: r.episodes,
+                        steps: r.steps,
+                        wall_time_s: r.wall_time_s,
+                        maps: r
+                            .reports
+                            .iter()
+                            .map(|m| [m.success, m.collision, m.timeout])
+                            .collect(),
+                    })
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
 /// The study's Table 2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table2 {
@@ -210,6 +255,10 @@ pub struct Table2 {
     pub baselines: Vec<BaselineRow>,
     /// The paper's Table 2 (and its random20 figure), for comparison.
     pub paper: Vec<PaperRow>,
+    /// The ensembles of the runs trained with `train.shadow_actors`: each run's best ensemble
+    /// of its actor and its shadows, as the experiments' rows are of its best actor.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ensembles: Vec<ExperimentRow>,
 }
 
 fn paper() -> Vec<PaperRow> {
@@ -230,51 +279,23 @@ fn paper() -> Vec<PaperRow> {
 }
 
 impl Table2 {
-    pub fn build(results: &[RunResult], baselines: &[(String, Vec<MapReport>)]) -> Table2 {
+    /// The table of the runs' selected actors (`results`), their ensembles (`ensembles`, runs
+    /// with shadow actors only) and the controllers without learning.
+    pub fn build(
+        results: &[RunResult],
+        ensembles: &[RunResult],
+        baselines: &[(String, Vec<MapReport>)],
+    ) -> Table2 {
         let maps: Vec<String> = results
             .first()
             .map(|r| r.reports.iter().map(|m| m.map.clone()).collect())
             .unwrap_or_default();
-        let experiments = experiments(results)
-            .into_iter()
-            .map(|e| {
-                let runs: Vec<&RunResult> = results.iter().filter(|r| r.experiment == e).collect();
-                let stat = |i: usize, f: &dyn Fn(&MapReport) -> f64| {
-                    Stat::of(runs.iter().map(|r| f(&r.reports[i])).collect())
-                };
-                ExperimentRow {
-                    experiment: e,
-                    label: experiment_label(e).to_string(),
-                    maps: (0..maps.len())
-                        .map(|i| MapStat {
-                            map: maps[i].clone(),
-                            episodes: runs[0].reports[i].episodes,
-                            success: stat(i, &|m| m.success),
-                            collision: stat(i, &|m| m.collision),
-                            timeout: stat(i, &|m| m.timeout),
-                        })
-                        .collect(),
-                    seeds: runs
-                        .iter()
-                        .map(|r| SeedRow {
-                            seed: r.seed,
-                            selected_at: r.selected_at,
-                            episodes: r.episodes,
-                            steps: r.steps,
-                            wall_time_s: r.wall_time_s,
-                            maps: r
-                                .reports
-                                .iter()
-                                .map(|m| [m.success, m.collision, m.timeout])
-                                .collect(),
-                        })
-                        .collect(),
-                }
-            })
-            .collect();
         Table2 {
+            experiments: rows(results, &maps, &|e| experiment_label(e).to_string()),
+            ensembles: rows(ensembles, &maps, &|e| {
+                format!("{}, ensemble with its shadow actors", experiment_label(e))
+            }),
             maps,
-            experiments,
             baselines: baselines
                 .iter()
                 .map(|(c, m)| BaselineRow {
@@ -319,7 +340,7 @@ impl Table2 {
         let mut cols = vec!["seeds", "selected at episode"];
         cols.extend(&maps);
         s += &head("experiment", &cols);
-        for e in &self.experiments {
+        for e in self.experiments.iter().chain(&self.ensembles) {
             let sel: Vec<String> = e
                 .seeds
                 .iter()
@@ -373,7 +394,7 @@ impl Table2 {
         }
         s += "\nCollision and timeout (%) of the same actors, mean ± sd over seeds:\n\n";
         s += &head("experiment", &maps);
-        for e in &self.experiments {
+        for e in self.experiments.iter().chain(&self.ensembles) {
             s += &format!("| {} |", e.label);
             for m in &e.maps {
                 s += &format!(" {} / {} |", m.collision.pct(), m.timeout.pct());
@@ -385,10 +406,11 @@ was selected at, and the run's training episodes, steps and wall time.\n\n";
         let mut cols = vec!["selected at", "episodes", "steps", "wall time (s)"];
         cols.extend(&maps);
         s += &head("run", &cols);
-        for e in &self.experiments {
+        let ensembles = self.ensembles.iter().map(|e| (e, " ensemble"));
+        for (e, what) in self.experiments.iter().map(|e| (e, "")).chain(ensembles) {
             for r in &e.seeds {
                 s += &format!(
-                    "| exp{}-seed{} | {} | {} | {} | {:.0} |",
+                    "| exp{}-seed{}{what} | {} | {} | {} | {:.0} |",
                     e.experiment,
                     r.seed,
                     r.selected_at.map_or("-".into(), |x| x.to_string()),

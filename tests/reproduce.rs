@@ -491,3 +491,59 @@ fn a_signal_once_the_runs_are_trained_ends_the_study_at_once() {
     assert!(!out.join("table2.md").exists());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+#[test]
+fn runs_with_shadow_actors_add_their_ensembles_to_the_table() {
+    let dir = tmp("shadows");
+    let cfg = tiny_config(&dir);
+    let out = dir.join("study");
+    let mut args = study_args(&out, &cfg);
+    let at = args.iter().position(|a| a == "1,4").unwrap();
+    args[at] = "4".into();
+    args.extend(["--set".into(), "train.shadow_actors=1".into()]);
+    succeeds(Command::new(BIN).args(&args));
+    let t = table(&out);
+    let rows = t["ensembles"].as_array().expect("ensemble rows");
+    assert_eq!(rows.len(), 1);
+    assert!(rows[0]["label"].as_str().unwrap().contains("ensemble"));
+    let seeds = rows[0]["seeds"].as_array().unwrap();
+    assert_eq!(seeds.len(), 2);
+    let md = std::fs::read_to_string(out.join("table2.md")).unwrap();
+    assert!(md.contains("| exp4-seed2 ensemble |"), "{md}");
+    // Each seed's row is the members' ensemble on the protocol, as `eval --ensemble` reads it.
+    for (i, s) in [1, 2].iter().enumerate() {
+        let members = format!(
+            "{0}/exp4-seed{s}.ensemble-1.safetensors,{0}/exp4-seed{s}.ensemble-2.safetensors",
+            out.display()
+        );
+        let json = succeeds(Command::new(BIN).args([
+            "eval",
+            "--no-ui",
+            "--json",
+            "--map",
+            "all",
+            "--episodes",
+            "3",
+            "--ensemble",
+            &members,
+        ]))
+        .stdout;
+        let v: serde_json::Value = serde_json::from_slice(&json).unwrap();
+        let success: Vec<f64> = v["maps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m["success"].as_f64().unwrap())
+            .collect();
+        let row: Vec<f64> = seeds[i]["maps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|m| m[0].as_f64().unwrap())
+            .collect();
+        assert_eq!(row, success, "seed {s}");
+        let selected = seeds[i]["selected_at"].as_u64().unwrap();
+        assert!(selected > 0 && selected % 5 == 0, "{selected}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

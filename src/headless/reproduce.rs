@@ -411,7 +411,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
     // The runs' sim config (all runs of a study share it); baselines run under the same.
     let first = runs.first().context("no runs")?.outputs(dir);
     let sim = Config::load(&first.config())?.sim;
-    let mut results = Vec::new();
+    let (mut results, mut ensembles) = (Vec::new(), Vec::new());
     for r in runs {
         let out = r.outputs(dir);
         let cfg = Config::load(&out.config())?;
@@ -434,7 +434,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         let csv =
             crate::fsio::read_text_limited(&out.csv(), crate::fsio::LOG_LIMIT, "a training log")
                 .with_context(|| format!("{}: cannot read", out.csv().display()))?;
-        results.push(RunResult {
+        let result = RunResult {
             experiment: r.experiment,
             seed: r.seed,
             selected_at: meta.evaluation.as_ref().map(|e| e.at_episode),
@@ -445,7 +445,33 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
             curve: report::success_curve(&csv, 100)
                 .with_context(|| format!("{}", out.csv().display()))?,
             reports,
-        });
+        };
+        // A run with shadow actors: its best ensemble too, on the same maps.
+        let shadows = cfg.train.shadow_actors;
+        if shadows > 0 {
+            let members: Vec<PathBuf> = (1..=shadows + 1).map(|i| out.member(i)).collect();
+            let mut bytes = Vec::new();
+            for m in &members {
+                bytes.extend(
+                    crate::fsio::read_limited(m, crate::fsio::POLICY_LIMIT, "a policy")
+                        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", m.display()))?,
+                );
+            }
+            let path = dir.join(format!("{}.ensemble.eval.json", r.name()));
+            let reports = cached_eval(&path, &maps, &sim, n, &bytes, || {
+                let members = members
+                    .iter()
+                    .map(|m| crate::policy::load_controller(&m.display().to_string(), &sim))
+                    .collect::<anyhow::Result<Vec<_>>>()?;
+                Ok(Box::new(crate::controller::Ensemble::new(members)) as Box<dyn Controller>)
+            })?;
+            ensembles.push(RunResult {
+                selected_at: Some(PolicyMeta::read(&members[0])?.episodes_trained),
+                reports,
+                ..result.clone()
+            });
+        }
+        results.push(result);
     }
     let mut baselines = Vec::new();
     for name in ["apf", "straight", "planner"] {
@@ -455,7 +481,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         })?;
         baselines.push((name.to_string(), reports));
     }
-    let table = report::Table2::build(&results, &baselines);
+    let table = report::Table2::build(&results, &ensembles, &baselines);
     for (name, text) in [
         ("table2.md", table.markdown()),
         ("table2.json", serde_json::to_string_pretty(&table)?),
