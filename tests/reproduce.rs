@@ -543,7 +543,7 @@ fn runs_with_shadow_actors_add_their_ensembles_to_the_table() {
             .collect();
         assert_eq!(row, success, "seed {s}");
         let selected = seeds[i]["selected_at"].as_u64().unwrap();
-        assert!(selected > 0 && selected % 5 == 0, "{selected}");
+        assert!(selected > 0 && selected.is_multiple_of(5), "{selected}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
