@@ -186,6 +186,15 @@ fn bench(c: &mut Criterion) {
     g.bench_function("update_2threads", |bench| {
         bench.iter(|| pool.install(|| black_box(d.update(&b, true))))
     });
+    // Two shadow actors (`train.shadow_actors = 2`), each one more actor step on the batch.
+    let mut d_shadows = paper_agent().0;
+    let t = navtui::rl::train::TrainConfig::default();
+    d_shadows.shadows = (0..2)
+        .map(|i| navtui::rl::shadow::Shadow::new(&d_shadows.actor, &d_shadows.critic, &t, 0, i))
+        .collect();
+    g.bench_function("update_1thread_2shadows", |bench| {
+        bench.iter(|| black_box(d_shadows.update(&b, false)))
+    });
     if amx_ok {
         let mut d16 = paper_agent().0;
         d16.set_precision(Precision::Bf16).unwrap();
@@ -248,6 +257,22 @@ fn bench(c: &mut Criterion) {
     g.bench_function("train_step_1thread_aux", |bench| {
         bench.iter(|| black_box(t_aux.step().unwrap()))
     });
+    // Experiment 5's recipe, without and with two shadow actors (geodesic reward, averaged
+    // actors, the egocentric observation): what a fork with them costs a step.
+    for shadows in [0, 2] {
+        let mut cfg = navtui::config::Config::default()
+            .with_sets(&navtui::config::RECIPE.map(String::from))
+            .unwrap();
+        cfg.train.shadow_actors = shadows;
+        let mut t = navtui::rl::train::Trainer::new(cfg, 0).unwrap();
+        while t.updates < 200 {
+            t.step().unwrap();
+        }
+        g.bench_function(
+            format!("train_step_1thread_recipe_{shadows}shadows"),
+            |bench| bench.iter(|| black_box(t.step().unwrap())),
+        );
+    }
     if amx_ok {
         let mut cfg = navtui::config::Config::default();
         cfg.train.schedule = navtui::rl::train::Schedule::Simple;
