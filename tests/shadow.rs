@@ -15,16 +15,11 @@ use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::AtomicBool;
 
+/// `common::small`'s run of 8 episodes with `shadows` shadow actors, selecting often.
 fn small(shadows: usize) -> Config {
-    let mut c = Config::default();
-    c.train.episodes = 8;
-    c.train.net.obstacle = vec![16, 8];
-    c.train.net.goal = vec![16, 8];
-    c.train.net.trunk = vec![16, 16];
-    c.train.net.critic = vec![32, 16];
+    let mut c = common::small(8);
     c.train.select_every = 2;
     c.train.select_episodes = 6;
-    c.train.checkpoint_every = 0;
     c.train.ddpg.warmup = 60;
     c.train.actor_average = 1e-2;
     c.train.shadow_actors = shadows;

@@ -3,7 +3,7 @@
 //! and a real (tiny) learning run.
 
 mod common;
-use common::{edit_checkpoint, same_files, succeeds};
+use common::{edit_checkpoint, same_files, small, succeeds};
 
 use navtui::config::Config;
 use navtui::controller::Controller;
@@ -17,20 +17,6 @@ use std::sync::atomic::AtomicBool;
 
 fn tmp(name: &str) -> PathBuf {
     common::tmp_dir("train", name)
-}
-
-/// A small but real configuration: paper algorithm, small networks, short stages.
-fn small(episodes: u64) -> Config {
-    let mut c = Config::default();
-    c.train.episodes = episodes;
-    c.train.net.obstacle = vec![16, 8];
-    c.train.net.goal = vec![16, 8];
-    c.train.net.trunk = vec![16, 16];
-    c.train.net.critic = vec![32, 16];
-    c.train.select_every = 4;
-    c.train.select_episodes = 8;
-    c.train.checkpoint_every = 0;
-    c
 }
 
 /// A run of `c` with `seed` into `dir/stem`, stopped after `stop` episodes when given.

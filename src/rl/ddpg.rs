@@ -934,7 +934,7 @@ fn clone_demos(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::nn::CriticNorm;
     use rand::SeedableRng;
@@ -977,7 +977,7 @@ mod tests {
         }
     }
 
-    fn batch(n: usize, obs_len: usize, term: f32) -> Batch {
+    pub(crate) fn batch(n: usize, obs_len: usize, term: f32) -> Batch {
         let mut b = Batch::new(n, obs_len);
         for (i, x) in b.obs.iter_mut().enumerate() {
             *x = ((i * 7 % 11) as f32) / 11.0;
@@ -993,7 +993,7 @@ mod tests {
         b
     }
 
-    fn agent(batch: usize) -> Ddpg {
+    pub(crate) fn agent(batch: usize) -> Ddpg {
         agent_with(batch, &small())
     }
 
@@ -1513,7 +1513,7 @@ mod tests {
         assert_eq!(x.critic_p, y.critic_p);
     }
 
-    fn td3_agent(batch: usize) -> Ddpg {
+    pub(crate) fn td3_agent(batch: usize) -> Ddpg {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
         agent(batch).with_td3(&Td3Config::default(), 3e-3, &mut rng)
     }

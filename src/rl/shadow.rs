@@ -77,45 +77,19 @@ impl Shadow {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::{ActorKind, NetConfig};
-    use crate::rl::ddpg::{Ddpg, DdpgConfig, Td3Config};
+    use crate::rl::ddpg::Ddpg;
+    use crate::rl::ddpg::tests::{agent as ddpg_agent, batch as sample, td3_agent};
     use crate::rl::replay::Batch;
-    use rand::SeedableRng;
 
     fn agent(td3: bool) -> Ddpg {
-        let net = NetConfig {
-            obstacle: vec![8, 6],
-            goal: vec![5, 6],
-            trunk: vec![8, 6],
-            critic: vec![10, 8],
-            output_init: 3e-3,
-            ..NetConfig::default()
-        };
-        let cfg = DdpgConfig {
-            batch: 4,
-            ..DdpgConfig::default()
-        };
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let d = Ddpg::new(ActorKind::Hierarchical, 5, &net, &cfg, &mut rng);
-        if td3 {
-            d.with_td3(&Td3Config::default(), 3e-3, &mut rng)
-        } else {
-            d
-        }
+        if td3 { td3_agent(4) } else { ddpg_agent(4) }
     }
 
+    /// Distinct samples for update `k`.
     fn batch(k: usize) -> Batch {
-        let mut b = Batch::new(4, 8);
-        for (i, x) in b.obs.iter_mut().enumerate() {
-            *x = (((i + k) * 7 % 11) as f32) / 11.0;
-        }
-        for (i, x) in b.next.iter_mut().enumerate() {
-            *x = (((i + k) * 5 % 13) as f32) / 13.0;
-        }
-        for i in 0..4 {
-            b.act[i] = (i as f32 / 4.0) * 2.0 - 1.0;
-            b.rew[i] = 0.1 * (i + k) as f32;
-        }
+        let mut b = sample(4, 8, 0.0);
+        b.rew.iter_mut().for_each(|r| *r += 0.1 * k as f32);
+        b.obs.rotate_left(k);
         b
     }
 

@@ -1,6 +1,7 @@
 //! Helpers the integration tests share.
 #![allow(dead_code)]
 
+use navtui::config::Config;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -92,4 +93,18 @@ pub fn edit_checkpoint(from: &Path, to: &Path, key: &str, edit: impl Fn(&str) ->
     out.extend_from_slice(&h);
     out.extend_from_slice(&bytes[8 + n..]);
     std::fs::write(to, out).unwrap();
+}
+
+/// A small but real configuration: paper algorithm, small networks, short stages.
+pub fn small(episodes: u64) -> Config {
+    let mut c = Config::default();
+    c.train.episodes = episodes;
+    c.train.net.obstacle = vec![16, 8];
+    c.train.net.goal = vec![16, 8];
+    c.train.net.trunk = vec![16, 16];
+    c.train.net.critic = vec![32, 16];
+    c.train.select_every = 4;
+    c.train.select_episodes = 8;
+    c.train.checkpoint_every = 0;
+    c
 }
