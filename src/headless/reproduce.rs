@@ -424,8 +424,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         }
         let path = dir.join(format!("{}.eval.json", r.name()));
         let weights = out.policy();
-        let bytes = crate::fsio::read_limited(&weights, crate::fsio::POLICY_LIMIT, "a policy")
-            .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", weights.display()))?;
+        let bytes = policy_bytes(&weights)?;
         let reports = cached_eval(&path, &maps, &sim, n, &bytes, || {
             crate::policy::load_controller(&weights.display().to_string(), &sim)
         })?;
@@ -452,10 +451,7 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
             let members: Vec<PathBuf> = (1..=shadows + 1).map(|i| out.member(i)).collect();
             let mut bytes = Vec::new();
             for m in &members {
-                bytes.extend(
-                    crate::fsio::read_limited(m, crate::fsio::POLICY_LIMIT, "a policy")
-                        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", m.display()))?,
-                );
+                bytes.extend(policy_bytes(m)?);
             }
             let path = dir.join(format!("{}.ensemble.eval.json", r.name()));
             let reports = cached_eval(&path, &maps, &sim, n, &bytes, || {
@@ -528,6 +524,12 @@ fn collect(dir: &Path, runs: &[RunSpec], args: &ReproduceArgs) -> anyhow::Result
         dir.join("curves.png").display()
     );
     Ok(())
+}
+
+/// A policy file's bytes (what its cached evaluation is keyed by), bounded in size.
+fn policy_bytes(path: &Path) -> anyhow::Result<Vec<u8>> {
+    crate::fsio::read_limited(path, crate::fsio::POLICY_LIMIT, "a policy")
+        .map_err(|e| anyhow::anyhow!("{}: cannot read: {e}", path.display()))
 }
 
 fn check_eval_episodes(args: &ReproduceArgs) -> anyhow::Result<()> {

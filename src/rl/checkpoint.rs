@@ -64,6 +64,29 @@ struct Taken {
     report: MapReport,
 }
 
+impl Taken {
+    fn of(b: &Best) -> Taken {
+        Taken {
+            episode: b.episode,
+            steps: b.steps,
+            updates: b.updates,
+            wall_time_s: b.wall_time_s,
+            report: b.report.clone(),
+        }
+    }
+
+    fn with(self, params: Vec<f32>) -> Best {
+        Best {
+            params,
+            episode: self.episode,
+            steps: self.steps,
+            updates: self.updates,
+            wall_time_s: self.wall_time_s,
+            report: self.report,
+        }
+    }
+}
+
 fn flat<'a>(name: &str, data: &'a [f32]) -> Out<'a> {
     Out {
         name: name.to_string(),
@@ -201,13 +224,7 @@ pub fn save(t: &Trainer, path: &Path, elapsed_s: f64) -> anyhow::Result<()> {
         elapsed_s,
         forks: t.forks.clone(),
         shadow_adam_t: a.shadows.iter().map(|s| s.adam.t).collect(),
-        best_ensemble: t.best_ensemble.as_ref().map(|b| Taken {
-            episode: b.episode,
-            steps: b.steps,
-            updates: b.updates,
-            wall_time_s: b.wall_time_s,
-            report: b.report.clone(),
-        }),
+        best_ensemble: t.best_ensemble.as_ref().map(Taken::of),
     };
     let mut md = BTreeMap::new();
     md.insert("format".into(), "navtui-checkpoint".into());
@@ -442,14 +459,7 @@ pub fn load_as(
             let mut params = vec![0.0; (k + 1) * na];
             file.read_into("best.ensemble", &[params.len()], &mut params)
                 .map_err(err)?;
-            Some(Best {
-                params,
-                episode: b.episode,
-                steps: b.steps,
-                updates: b.updates,
-                wall_time_s: b.wall_time_s,
-                report: b.report,
-            })
+            Some(b.with(params))
         }
         None if !file.holds("best.ensemble") => None,
         None => bail!("{shown}: it holds a best ensemble's weights, but no record of it"),

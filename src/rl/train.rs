@@ -180,6 +180,14 @@ struct Current {
     demo: bool,
 }
 
+/// Moves the average `avg` the fraction `rate` of the way to the weights `p`. In this form
+/// a rate of 1 gives `p` exactly.
+fn track_average(avg: &mut [f32], p: &[f32], rate: f32) {
+    for (a, &p) in avg.iter_mut().zip(p) {
+        *a = p * rate + *a * (1.0 - rate);
+    }
+}
+
 /// The best noiseless actor found by the selection evaluation.
 #[derive(Debug, Clone)]
 pub struct Best {
@@ -592,14 +600,10 @@ impl Trainer {
             if let Some(avg) = &mut self.actor_avg {
                 // In this form a rate of 1 gives the online actor exactly.
                 let rate = self.cfg.train.actor_average as f32;
-                for (a, &p) in avg.iter_mut().zip(&self.agent.actor_p) {
-                    *a = p * rate + *a * (1.0 - rate);
-                }
+                track_average(avg, &self.agent.actor_p, rate);
                 for s in &mut self.agent.shadows {
                     let avg = s.avg.as_mut().expect("averaged with the actor");
-                    for (a, &p) in avg.iter_mut().zip(&s.p) {
-                        *a = p * rate + *a * (1.0 - rate);
-                    }
+                    track_average(avg, &s.p, rate);
                 }
             }
             self.updates += 1;
